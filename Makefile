@@ -1,0 +1,48 @@
+# Flat-jointed BPM calibration in YADE.  `make ucs` runs one uniaxial compression test at the
+# paper's base parameters; `make test` runs the test suite.  Every target installs what it needs.
+SHELL := /bin/bash
+.SHELLFLAGS := -o pipefail -c
+PY := /usr/bin/python3
+YADE := yade -n -x
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+DEBIAN_PACKAGES := yade python3-numpy python3-scipy python3-pandas python3-statsmodels \
+                   python3-matplotlib python3-pytest
+
+# Lab-test inputs (paper's units); empty means the default of analysis/parameters.py
+# (Table 3/4 of the paper).
+PARAM_NAMES := E_STAR K_STAR T_BOND C_BOND PHI_B MU G0 WD SEED POROSITY RMAX_RMIN WIDTH HEIGHT \
+               V_PLATEN DENSITY_SCALING DT_SAFETY DAMPING STOP_FRACTION MAX_STRAIN
+PARAM_ARGS = $(foreach p,$(PARAM_NAMES),$(p)=$($(p)))
+PARAM_ENV = $(foreach p,$(PARAM_NAMES),FJM_$(p)='$($(p))') FJM_OUT='$(OUT)'
+# yade's banner lines go to stdout; keep the scene's own output
+QUIET_YADE := grep -v -E "^(Welcome to Yade|Using python version|TCP python prompt|XMLRPC info provider|Running script)" || true
+
+.PHONY: setup ucs dtt test check-params clean-cache
+
+## setup: install YADE and Debian's python3 packages (idempotent, quick when already there)
+setup:
+	@if command -v yade >/dev/null 2>&1 && command -v yade-batch >/dev/null 2>&1 && \
+	    $(PY) -c "import numpy, scipy, pandas, statsmodels, matplotlib, pytest" 2>/dev/null; then \
+	  echo "setup: yade and python packages present"; \
+	else \
+	  $(SUDO) apt-get update && \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y --no-install-recommends $(DEBIAN_PACKAGES); \
+	fi
+
+check-params: setup
+	@$(PY) -m analysis.parameters $(PARAM_ARGS)
+
+## ucs: one uniaxial compression test (record: OUT, default results/ucs/ucs_wd<WD>_seed<SEED>.json)
+ucs: check-params
+	@$(PARAM_ENV) $(YADE) yade_scripts/uniaxial_compression.py 2>&1 | $(QUIET_YADE)
+
+## dtt: one direct tension test (record: OUT, default results/dtt/dtt_wd<WD>_seed<SEED>.json)
+dtt: check-params
+	@$(PARAM_ENV) $(YADE) yade_scripts/direct_tension.py 2>&1 | $(QUIET_YADE)
+
+## test: the test suite (tiny specimens, a few minutes)
+test: setup
+	$(PY) -m pytest -q tests
+
+clean-cache:
+	rm -rf cache/specimens

@@ -1,0 +1,64 @@
+"""Macro-properties from lab-test curves: strain of a particle region, E, ν, peak strength.
+
+Definitions (stated in README):
+* axial stress  σ = mean of the two platen (or grip) forces / (w T);
+* axial strain  ε_a = platen approach / initial platen distance (compression positive);
+* local strains ε_xx, ε_yy: affine fit of the displacements of the particles in the central half
+  of the specimen (|y - y_mid| < h/4), i.e. a strain gauge on the specimen's middle;
+* E: secant-free linear fit of σ against ε_a over the elastic window;
+* ν: -dε_xx/dε_yy, the slope of the lateral against the axial local strain, over the same window;
+* elastic window: from the first sample up to the last one before any bond has broken, and
+  below 50 % of the peak (elastic constants must come from a stage without cracking; one crack
+  already shifts the central gauge's ν); at least three samples are used even if a bond breaks
+  earlier, and the record says how many were;
+* UCS and TS: the peak stress.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+WINDOW_HIGH = 0.50
+MIN_SAMPLES = 3
+
+
+def affine_strain(initial_xy, current_xy):
+    """(ε_xx, ε_yy) of the best affine map between two sets of particle positions."""
+    x0 = np.asarray(initial_xy, float)
+    u = np.asarray(current_xy, float) - x0
+    design = np.column_stack([np.ones(len(x0)), x0 - x0.mean(axis=0)])
+    coef, *_ = np.linalg.lstsq(design, u, rcond=None)
+    grad = coef[1:].T          # du_i/dx_j
+    return float(grad[0, 0]), float(grad[1, 1])
+
+
+def elastic_window(stress, cracked_fraction):
+    """Boolean mask of the samples used for E and ν (see the module doc)."""
+    stress = np.asarray(stress, float)
+    cracked = np.asarray(cracked_fraction, float)
+    ipeak = int(np.argmax(stress))
+    mask = np.zeros(len(stress), bool)
+    mask[:ipeak + 1] = stress[:ipeak + 1] <= WINDOW_HIGH * stress[ipeak]
+    first_cracked = np.nonzero(cracked > 0)[0]
+    if len(first_cracked):
+        mask[first_cracked[0]:] = False
+    if mask.sum() < MIN_SAMPLES:  # cracking began at once: the first samples are the best we have
+        mask[:] = False
+        mask[:min(MIN_SAMPLES, ipeak + 1)] = True
+    return mask
+
+
+def slope(x, y):
+    x = np.asarray(x, float)
+    y = np.asarray(y, float)
+    if len(x) < 2 or np.ptp(x) == 0:
+        return float("nan")
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def elastic_constants(axial_strain, stress, local_axial, local_lateral, cracked_fraction):
+    """E (Pa) and ν from a compression curve, with the window used."""
+    mask = elastic_window(stress, cracked_fraction)
+    e = slope(np.asarray(axial_strain)[mask], np.asarray(stress)[mask])
+    nu = -slope(np.asarray(local_axial)[mask], np.asarray(local_lateral)[mask])
+    return {"E": e, "nu": nu, "window_samples": int(mask.sum()),
+            "window_stress_Pa": [float(np.min(np.asarray(stress)[mask])), float(np.max(np.asarray(stress)[mask]))]}

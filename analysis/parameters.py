@@ -1,0 +1,138 @@
+"""The parameter contract shared by the make targets, the YADE scenes and yade-batch tables.
+
+Every input of a lab test has one name (the make variable, the parameter-table column and the
+key in the result record), one unit, a default and an allowed range.  Defaults are the paper's
+Table 3 (specimen, boundary) and Table 4 (constitutive base) values; the residual friction
+coefficient MU is not given by the paper and defaults to 0.5.
+
+``validate(values)`` is called before anything is simulated or written: a value that is not a
+number, or lies outside its physical range, raises ``ParameterError`` naming the parameter, its
+unit and its allowed range.
+
+Command line: ``/usr/bin/python3 -m analysis.parameters NAME=VALUE ...`` validates and exits 2 on
+the first bad value (the make targets call it before they start YADE).
+"""
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass
+
+
+class ParameterError(ValueError):
+    """A lab-test input is not a number or lies outside its allowed range."""
+
+
+@dataclass(frozen=True)
+class Spec:
+    name: str
+    default: float
+    unit: str
+    low: float
+    high: float
+    low_open: bool = False   # True: the lower bound itself is not allowed
+    high_open: bool = False
+    integer: bool = False
+    meaning: str = ""
+
+    def range_text(self) -> str:
+        lo = "(" if self.low_open else "["
+        hi = ")" if self.high_open else "]"
+        unit = f" {self.unit}" if self.unit else ""
+        return f"{lo}{self.low:g}, {self.high:g}{hi}{unit}"
+
+    def check(self, raw) -> float:
+        try:
+            value = float(raw)
+        except (TypeError, ValueError):
+            raise ParameterError(
+                f"{self.name}={raw!r} is not a number; allowed range {self.range_text()} ({self.meaning})"
+            ) from None
+        bad = (not math.isfinite(value)
+               or value < self.low or value > self.high
+               or (self.low_open and value == self.low)
+               or (self.high_open and value == self.high))
+        if self.integer and math.isfinite(value) and value != int(value):
+            bad = True
+        if bad:
+            kind = "an integer in " if self.integer else ""
+            raise ParameterError(
+                f"{self.name}={raw} is out of range: it must be {kind}{self.range_text()} ({self.meaning})"
+            )
+        return int(value) if self.integer else value
+
+
+# Micro-parameters (paper's units), specimen, and the loading cost controls.
+SPECS = {s.name: s for s in [
+    # constitutive micro-parameters, Table 4 base
+    Spec("E_STAR", 20.0, "GPa", 0.0, 1e4, low_open=True, meaning="effective modulus E* of the bonds"),
+    Spec("K_STAR", 2.0, "", 0.0, 100.0, low_open=True, meaning="stiffness ratio k* = kn/ks"),
+    Spec("T_BOND", 4.0, "MPa", 0.0, 1e5, low_open=True, meaning="bond tensile strength t"),
+    Spec("C_BOND", 40.0, "MPa", 0.0, 1e5, low_open=True, meaning="bond cohesion c"),
+    Spec("PHI_B", 35.0, "deg", 0.0, 90.0, high_open=True, meaning="local friction angle phi_b"),
+    Spec("MU", 0.5, "", 0.0, 10.0, meaning="residual friction coefficient of broken bonds"),
+    Spec("G0", 1e-4, "m", 0.0, 1e-2, meaning="installation gap g0: pairs closer than this are bonded"),
+    # specimen, Table 3
+    Spec("WD", 45.0, "", 4.0, 200.0, meaning="specimen width over median particle diameter w/d"),
+    Spec("SEED", 1, "", 0, 2**31 - 1, integer=True, meaning="random seed of the packing"),
+    Spec("POROSITY", 0.16, "", 0.0, 1.0, low_open=True, high_open=True,
+         meaning="target 2D porosity of the packing"),
+    Spec("RMAX_RMIN", 1.66, "", 1.0, 10.0, meaning="ratio of largest to smallest radius"),
+    Spec("WIDTH", 0.054, "m", 0.0, 10.0, low_open=True, meaning="specimen width"),
+    Spec("HEIGHT", 0.108, "m", 0.0, 10.0, low_open=True, meaning="specimen height"),
+    # loading cost controls (what the accuracy/time study tunes)
+    Spec("V_PLATEN", 0.02, "m/s", 0.0, 100.0, low_open=True, meaning="velocity of each platen or grip"),
+    Spec("DENSITY_SCALING", 10.0, "", 1.0, 1e8, meaning="factor on the real density 2650 kg/m3"),
+    Spec("DT_SAFETY", 0.4, "", 0.0, 1.0, low_open=True,
+         meaning="time step as a fraction of the critical one (above 1 is unstable)"),
+    Spec("DAMPING", 0.5, "", 0.0, 1.0, high_open=True, meaning="local (Cundall) damping coefficient"),
+    Spec("STOP_FRACTION", 0.8, "", 0.0, 1.0, low_open=True, high_open=True,
+         meaning="stop once the post-peak stress has fallen to this fraction of the peak"),
+    Spec("MAX_STRAIN", 0.03, "", 0.0, 1.0, low_open=True,
+         meaning="stop in any case at this axial strain"),
+]}
+
+# Inputs of each lab test, in the order they are listed in records.
+MICRO = ["E_STAR", "K_STAR", "T_BOND", "C_BOND", "PHI_B", "MU", "G0"]
+SPECIMEN = ["WD", "SEED", "POROSITY", "RMAX_RMIN", "WIDTH", "HEIGHT"]
+LOADING = ["V_PLATEN", "DENSITY_SCALING", "DT_SAFETY", "DAMPING", "STOP_FRACTION", "MAX_STRAIN"]
+ALL = MICRO + SPECIMEN + LOADING
+
+REAL_DENSITY = 2650.0  # kg/m3, a quartz-rich rock grain
+
+
+def defaults() -> dict:
+    return {name: SPECS[name].default for name in ALL}
+
+
+def validate(values: dict) -> dict:
+    """Return the checked inputs (defaults filled in); raise ParameterError on the first bad one."""
+    unknown = [k for k in values if k not in SPECS]
+    if unknown:
+        raise ParameterError(f"unknown parameter(s) {', '.join(sorted(unknown))}; known: {', '.join(ALL)}")
+    checked = defaults()
+    for name, raw in values.items():
+        checked[name] = SPECS[name].check(raw)
+    return checked
+
+
+def _main(argv) -> int:
+    pairs = {}
+    for arg in argv:
+        if "=" not in arg:
+            print(f"error: expected NAME=VALUE, got {arg!r}", file=sys.stderr)
+            return 2
+        name, raw = arg.split("=", 1)
+        if raw == "":
+            continue  # unset make variable: keep the default
+        pairs[name] = raw
+    try:
+        validate(pairs)
+    except ParameterError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_main(sys.argv[1:]))

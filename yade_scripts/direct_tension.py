@@ -1,0 +1,82 @@
+"""Direct tension of a bonded 54 x 108 mm specimen: top and bottom bands of particles gripped
+and pulled apart.
+
+Standalone:  yade -n -x yade_scripts/direct_tension.py   (FJM_<NAME> env overrides)
+Batch:       yade-batch table.txt yade_scripts/direct_tension.py
+Records TS (peak tensile stress) and the curve.  No walls, no gravity; the grip bands are
+GRIP_DEPTH median diameters deep and move rigidly at ±V_PLATEN; samples every STRAIN_STEP of
+strain; stops once the post-peak stress has fallen to STOP_FRACTION of the peak.
+"""
+import os
+import sys
+import time
+
+# yade runs scenes with exec(): __file__ is yade itself, argv[0] is this script
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(sys.argv[0]))))
+
+import numpy as np
+import yade
+from yade.minieigenHP import Vector3
+
+from analysis.flatjoint import stress_from_force
+from yade_scripts import bonded_specimen, scene_io, specimen_genesis
+
+O = yade.wrapper.Omega()
+STRAIN_STEP = 2e-6   # strain between two samples (tensile failure comes at ~1e-4)
+GRIP_DEPTH = 2.0     # grip bands, in median particle diameters from each end
+
+
+def main():
+    start = time.time()
+    inputs, out = scene_io.read_inputs("dtt")
+    spec = bonded_specimen.build(inputs, specimen_genesis.packing(inputs), platens=False)
+    v = inputs["V_PLATEN"]
+    depth = GRIP_DEPTH * inputs["WIDTH"] / inputs["WD"]
+    y = spec["positions"][:, 1]
+    top = [int(i) for i in spec["ids"][y > spec["ymax"] - depth]]
+    bottom = [int(i) for i in spec["ids"][y < spec["ymin"] + depth]]
+    for ids, sense in ((top, 1.0), (bottom, -1.0)):
+        for i in ids:
+            O.bodies[i].state.blockedDOFs = "xyzXYZ"     # rigid grip: prescribed motion
+            O.bodies[i].state.vel = Vector3(0, sense * v, 0)
+    gauge = float(np.min(y[top]) - np.max(y[bottom]))   # distance between the grips' inner rows
+    width = spec["xmax"] - spec["xmin"]
+    n_bonds = spec["info"]["n_bonds"]
+    curve = []
+    state = {"peak": 0.0}
+
+    def sample():
+        opening = O.bodies[top[0]].state.displ()[1] - O.bodies[bottom[0]].state.displ()[1]
+        strain = opening / gauge
+        f_top = sum(O.forces.f(i)[1] for i in top)
+        f_bottom = sum(O.forces.f(i)[1] for i in bottom)
+        stress = stress_from_force(0.5 * (-f_top + f_bottom), width)   # tension positive
+        counts = spec["keeper"].counts()
+        curve.append({"step": O.iter, "time_s": O.time, "axial_strain": strain, "stress_Pa": stress,
+                      "cracked_fraction": 1.0 - counts["intact_bonds"] / n_bonds,
+                      "shear_cracks": counts["shear_cracks"], "tensile_cracks": counts["tensile_cracks"]})
+        state["peak"] = max(state["peak"], stress)
+        return stress < inputs["STOP_FRACTION"] * state["peak"] or strain > inputs["MAX_STRAIN"]
+
+    scene_io.run_sampled(sample, STRAIN_STEP * gauge / (2 * v))
+    s = scene_io.columns(curve)
+    ipeak = int(np.argmax(s["stress_Pa"]))
+    record = dict(inputs)
+    record.update({
+        "test": "direct_tension",
+        "TS_MPa": float(s["stress_Pa"][ipeak]) / 1e6,
+        "strain_at_peak": float(s["axial_strain"][ipeak]),
+        "stopped_by": "post_peak_drop" if s["stress_Pa"][-1] < inputs["STOP_FRACTION"] * s["stress_Pa"][ipeak]
+                      else "max_strain",
+        "grip_particles": [len(bottom), len(top)],
+        "steps": int(O.iter),
+        "dt_s": float(O.dt),
+        "final_cracks": {"shear": int(s["shear_cracks"][-1]), "tensile": int(s["tensile_cracks"][-1])},
+        "engines": scene_io.engines_run(),
+        **spec["info"],
+    })
+    record.update(scene_io.provenance(start))
+    scene_io.finish(out, record, curve)
+
+
+main()

@@ -1,0 +1,103 @@
+"""Inputs and outputs of a lab-test scene.
+
+Inputs come from ``readParamsFromTable`` (so yade-batch drives a scene with a parameter table);
+run standalone, a scene takes the defaults, overridden by environment variables ``FJM_<NAME>``
+(that is how the make targets pass E_STAR=..., WD=..., OUT=...).  Everything is validated before
+any simulation: a bad value prints one line naming the parameter and its range, and the scene
+exits with status 2 having written nothing.
+"""
+from __future__ import annotations
+
+import os
+import socket
+import sys
+import time
+
+import yade
+from yade import utils
+
+from analysis import parameters, records
+
+REPO = records.REPO
+
+
+def read_inputs(test_name: str) -> tuple[dict, str]:
+    """Checked inputs and the path of the record to write."""
+    defaults = parameters.defaults()
+    try:
+        utils.readParamsFromTable(noTableOk=True, unknownOk=False, OUT="", **defaults)
+    except Exception as err:  # an unknown column in a yade-batch table
+        _refuse(f"parameter table: {err}")
+    from yade.params import table
+    raw = {name: getattr(table, name) for name in parameters.ALL}
+    out = table.OUT
+    if not os.environ.get("YADE_BATCH"):   # standalone: make passes FJM_<NAME> variables
+        for name in parameters.ALL:
+            value = os.environ.get("FJM_" + name, "")
+            if value != "":
+                raw[name] = value
+        out = os.environ.get("FJM_OUT", "") or out
+    try:
+        inputs = parameters.validate(raw)
+    except parameters.ParameterError as err:
+        _refuse(str(err))
+    if not out:
+        out = os.path.join(REPO, "results", test_name,
+                           "{}_wd{:g}_seed{}.json".format(test_name, inputs["WD"], inputs["SEED"]))
+    return inputs, out
+
+
+def _refuse(message: str):
+    print("error: " + message, file=sys.stderr, flush=True)
+    os._exit(2)  # leave YADE at once, nothing written
+
+
+def provenance(start_time: float) -> dict:
+    return {
+        "yade_version": yade.config.version,
+        "git_commit": records.git_commit(),
+        "host": socket.gethostname(),
+        "threads": yade.wrapper.Omega().numThreads,
+        "wall_time_s": round(time.time() - start_time, 3),
+    }
+
+
+def engines_run() -> list[str]:
+    """Names of the engines (and functors) the scene ran: the record says what was simulated."""
+    names = []
+    for e in yade.wrapper.Omega().engines:
+        name = e.__class__.__name__
+        if name == "InteractionLoop":
+            name += "[" + ",".join(f.__class__.__name__ for f in
+                                   list(e.geomDispatcher.functors) + list(e.physDispatcher.functors)
+                                   + list(e.lawDispatcher.functors)) + "]"
+        names.append(name)
+    return names
+
+
+def run_sampled(sample, sample_period_s: float):
+    """Run the scene, calling ``sample()`` every ``sample_period_s`` of simulated time, until it
+    returns True (its stop criterion)."""
+    import __main__
+    from yade.wrapper import PyRunner
+    omega = yade.wrapper.Omega()
+
+    def guarded():
+        if sample():
+            omega.pause()
+    __main__._fjm_sample = guarded              # PyRunner commands run in __main__'s namespace
+    omega.engines = omega.engines + [PyRunner(virtPeriod=sample_period_s, command="_fjm_sample()",
+                                              label="sampler")]
+    omega.run()
+    omega.wait()
+
+
+def columns(curve: list[dict]) -> dict:
+    import numpy as np
+    return {k: np.array([row[k] for row in curve]) for k in curve[0]}
+
+
+def finish(out: str, record: dict, curve: list[dict]):
+    records.write(out, record, curve)
+    print("result: " + " ".join(f"{k}={record[k]:.4g}" for k in ("E_GPa", "nu", "UCS_MPa", "TS_MPa")
+                                  if isinstance(record.get(k), (int, float))) + f" -> {out}", flush=True)

@@ -1,0 +1,90 @@
+"""Uniaxial compression of a bonded 54 x 108 mm specimen between two rigid, frictionless platens.
+
+Standalone:  yade -n -x yade_scripts/uniaxial_compression.py   (FJM_<NAME> env overrides)
+Batch:       yade-batch table.txt yade_scripts/uniaxial_compression.py
+Records E (fit of the elastic window), ν (central-region strains), UCS (peak) and the curve.
+No gravity, no lateral walls; samples every STRAIN_STEP of axial strain; stops once the
+post-peak stress has fallen to STOP_FRACTION of the peak (or at MAX_STRAIN).
+"""
+import os
+import sys
+import time
+
+# yade runs scenes with exec(): __file__ is yade itself, argv[0] is this script
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(sys.argv[0]))))
+
+import numpy as np
+import yade
+from yade import utils
+from yade.minieigenHP import Vector3
+
+from analysis import lab_measurements, parameters
+from analysis.flatjoint import stress_from_force
+from yade_scripts import bonded_specimen, scene_io, specimen_genesis
+
+O = yade.wrapper.Omega()
+STRAIN_STEP = 2e-5   # axial strain between two samples of the curve
+
+
+def main():
+    start = time.time()
+    inputs, out = scene_io.read_inputs("ucs")
+    spec = bonded_specimen.build(inputs, specimen_genesis.packing(inputs), platens=True)
+    v = inputs["V_PLATEN"]
+    wall_mat = O.materials.append(bonded_specimen.platen_material(spec["micro"]))
+    bottom = O.bodies.append(utils.wall(spec["ymin"], axis=1, sense=1, material=wall_mat))
+    top = O.bodies.append(utils.wall(spec["ymax"], axis=1, sense=-1, material=wall_mat))
+    O.bodies[bottom].state.vel = Vector3(0, v, 0)
+    O.bodies[top].state.vel = Vector3(0, -v, 0)
+    height0 = spec["ymax"] - spec["ymin"]
+    width = spec["xmax"] - spec["xmin"]
+    ymid = 0.5 * (spec["ymin"] + spec["ymax"])
+    central = [int(i) for i in spec["ids"][np.abs(spec["positions"][:, 1] - ymid) < height0 / 4]]
+    central_xy0 = spec["positions"][central]
+    n_bonds = spec["info"]["n_bonds"]
+    curve = []
+    state = {"peak": 0.0}
+
+    def sample():
+        approach = O.bodies[top].state.displ()[1] * -1 + O.bodies[bottom].state.displ()[1]
+        strain = approach / height0
+        force = 0.5 * (abs(O.forces.f(top)[1]) + abs(O.forces.f(bottom)[1]))
+        stress = stress_from_force(force, width)
+        xy = np.array([[O.bodies[i].state.pos[0], O.bodies[i].state.pos[1]] for i in central])
+        exx, eyy = lab_measurements.affine_strain(central_xy0, xy)
+        counts = spec["keeper"].counts()
+        curve.append({"step": O.iter, "time_s": O.time, "axial_strain": strain, "stress_Pa": stress,
+                      "local_strain_xx": exx, "local_strain_yy": eyy,
+                      "cracked_fraction": 1.0 - counts["intact_bonds"] / n_bonds,
+                      "shear_cracks": counts["shear_cracks"], "tensile_cracks": counts["tensile_cracks"],
+                      "kinetic_energy_J": utils.kineticEnergy()})
+        state["peak"] = max(state["peak"], stress)
+        return stress < inputs["STOP_FRACTION"] * state["peak"] or strain > inputs["MAX_STRAIN"]
+
+    scene_io.run_sampled(sample, STRAIN_STEP * height0 / (2 * v))
+    s = scene_io.columns(curve)
+    elastic = lab_measurements.elastic_constants(s["axial_strain"], s["stress_Pa"], s["local_strain_yy"],
+                                                 s["local_strain_xx"], s["cracked_fraction"])
+    ipeak = int(np.argmax(s["stress_Pa"]))
+    record = dict(inputs)
+    record.update({
+        "test": "uniaxial_compression",
+        "E_GPa": elastic["E"] / 1e9,
+        "nu": elastic["nu"],
+        "UCS_MPa": float(s["stress_Pa"][ipeak]) / 1e6,
+        "strain_at_peak": float(s["axial_strain"][ipeak]),
+        "elastic_window_samples": elastic["window_samples"],
+        "elastic_window_stress_MPa": [x / 1e6 for x in elastic["window_stress_Pa"]],
+        "stopped_by": "post_peak_drop" if s["stress_Pa"][-1] < inputs["STOP_FRACTION"] * s["stress_Pa"][ipeak]
+                      else "max_strain",
+        "steps": int(O.iter),
+        "dt_s": float(O.dt),
+        "final_cracks": {"shear": int(s["shear_cracks"][-1]), "tensile": int(s["tensile_cracks"][-1])},
+        "engines": scene_io.engines_run(),
+        **spec["info"],
+    })
+    record.update(scene_io.provenance(start))
+    scene_io.finish(out, record, curve)
+
+
+main()
