@@ -1,0 +1,211 @@
+"""Campaign runner: a yade-batch parameter table in, one result record per job out, resumable.
+
+A campaign is a table under ``campaigns/`` in yade-batch's format: a header line, then one job a
+line, with the columns
+  description  the job's name (unique; names its log),
+  !SCRIPT      the scene (yade_scripts/uniaxial_compression.py or yade_scripts/direct_tension.py),
+  OUT          the record the job writes (results/<campaign>/records/<description>.json),
+and any inputs of ``analysis.parameters`` (missing ones take their defaults).
+
+``run(table)`` checks the whole table before anything starts (unknown column, bad value, duplicate
+name: refused, nothing written), skips every job whose record exists (records are written
+atomically, so a killed campaign resumes with no finished record lost and none doubled), runs the
+rest with ``yade-batch`` (one job per core), shows jobs done / total and the time left, lists the
+failed jobs with their logs, and collects all records into ``results/<campaign>/runs.csv``.
+
+Command line:  /usr/bin/python3 -m analysis.campaign_runner campaigns/<name>.table [-j N]
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import re
+import subprocess
+import sys
+import time
+
+from analysis import parameters, records
+
+REPO = records.REPO
+SCENES = ("yade_scripts/uniaxial_compression.py", "yade_scripts/direct_tension.py")
+SPECIAL = ("description", "!SCRIPT", "OUT")
+
+
+class CampaignError(ValueError):
+    """The campaign table is malformed; nothing was run."""
+
+
+def campaign_name(table_path: str) -> str:
+    return os.path.splitext(os.path.basename(table_path))[0]
+
+
+def read_table(path: str) -> list[dict]:
+    """Rows as dicts of strings, each with its line number in the file (yade-batch's --lines)."""
+    rows, header = [], None
+    with open(path) as f:
+        for number, line in enumerate(f, start=1):
+            text = line.split("#", 1)[0].strip()
+            if not text:
+                continue
+            cells = text.split()
+            if header is None:
+                header = cells
+                continue
+            if len(cells) != len(header):
+                raise CampaignError(f"{path}:{number}: {len(cells)} values for {len(header)} columns")
+            rows.append(dict(zip(header, cells), _line=number))
+    if header is None:
+        raise CampaignError(f"{path}: empty table")
+    return rows
+
+
+def check(rows: list[dict], path: str = "table"):
+    """Refuse a table with a missing or unknown column, a bad value or a duplicate job."""
+    if not rows:
+        raise CampaignError(f"{path}: no jobs")
+    columns = [k for k in rows[0] if k != "_line"]
+    missing = [c for c in SPECIAL if c not in columns]
+    if missing:
+        raise CampaignError(f"{path}: missing column(s) {', '.join(missing)} (needed: {', '.join(SPECIAL)})")
+    unknown = [c for c in columns if c not in SPECIAL and c not in parameters.SPECS]
+    if unknown:
+        raise CampaignError(f"{path}: unknown column(s) {', '.join(unknown)}; "
+                            f"known inputs: {', '.join(parameters.ALL)}")
+    names = set()
+    for row in rows:
+        where = f"{path}:{row['_line']}"
+        if row["description"] in names:
+            raise CampaignError(f"{where}: duplicate description {row['description']}")
+        names.add(row["description"])
+        if row["!SCRIPT"] not in SCENES:
+            raise CampaignError(f"{where}: !SCRIPT must be one of {', '.join(SCENES)}")
+        try:
+            parameters.validate({c: row[c] for c in columns if c not in SPECIAL})
+        except parameters.ParameterError as err:
+            raise CampaignError(f"{where}: {err}") from None
+
+
+def record_file(row: dict) -> str:
+    out = row["OUT"].strip("'\"")
+    return out if os.path.isabs(out) else os.path.join(REPO, out)
+
+
+def _log_dir(table_path: str) -> str:
+    return os.path.join(REPO, "cache", "logs", campaign_name(table_path))
+
+
+def run(table_path: str, jobs: int = 2, collect_to: str | None = None, echo=print) -> dict:
+    rows = read_table(table_path)
+    check(rows, table_path)
+    todo = [r for r in rows if not os.path.exists(record_file(r))]
+    for r in todo:   # leftovers of a job killed while writing
+        for leftover in (record_file(r) + ".tmp", records.curve_path(record_file(r)) + ".tmp"):
+            if os.path.exists(leftover):
+                os.remove(leftover)
+    skipped = len(rows) - len(todo)
+    echo(f"campaign {campaign_name(table_path)}: {len(rows)} jobs, {skipped} already done, {len(todo)} to run")
+    logs = _log_dir(table_path)
+    os.makedirs(logs, exist_ok=True)
+    if todo:
+        _run_batch(table_path, todo, jobs, logs, len(rows), skipped, echo)
+    failed = [r for r in todo if not os.path.exists(record_file(r))]
+    for r in failed:
+        echo(f"FAILED {r['description']}: log {os.path.join(logs, r['description'] + '.log')}")
+    ran = len(todo) - len(failed)
+    table_csv = collect(rows, collect_to or default_runs_csv(table_path))
+    echo(f"summary: {ran} ran, {skipped} skipped, {len(failed)} failed; table {table_csv}")
+    return {"ran": ran, "skipped": skipped, "failed": [r["description"] for r in failed], "runs_csv": table_csv}
+
+
+def _run_batch(table_path, todo, jobs, logs, total, skipped, echo):
+    lines = ",".join(str(r["_line"]) for r in todo)
+    cmd = ["yade-batch", "-j", str(jobs), "--job-threads", "1", "--log", os.path.join(logs, "@.log"),
+           "--lines", lines, os.path.abspath(table_path)]
+    start = time.time()
+    done = 0
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    for line in proc.stdout:
+        if re.search(r"^#\d+ .* done ", line):
+            done += 1
+            elapsed = time.time() - start
+            left = elapsed / done * (len(todo) - done)
+            echo(f"progress: {skipped + done}/{total} jobs done, about {_duration(left)} left")
+    proc.wait()
+
+
+def _duration(seconds: float) -> str:
+    seconds = int(round(seconds))
+    return f"{seconds // 3600}h{seconds % 3600 // 60:02d}m" if seconds >= 3600 else f"{seconds // 60}m{seconds % 60:02d}s"
+
+
+def default_runs_csv(table_path: str) -> str:
+    return os.path.join(REPO, "results", campaign_name(table_path), "runs.csv")
+
+
+def flatten(record: dict) -> dict:
+    """One row: scalars as they are, lists and dicts as JSON text."""
+    row = {}
+    for key, value in record.items():
+        row[key] = json.dumps(value) if isinstance(value, (list, dict)) else value
+    return row
+
+
+def collect(rows: list[dict], out_csv: str) -> str:
+    """Gather the campaign's existing records into one tidy CSV (one row per run), atomically."""
+    table = []
+    for r in rows:
+        path = record_file(r)
+        if os.path.exists(path):
+            table.append(dict(job=r["description"], **flatten(records.read(path))))
+    os.makedirs(os.path.dirname(out_csv), exist_ok=True)
+    columns = []
+    for row in table:
+        columns += [k for k in row if k not in columns]
+    tmp = out_csv + ".tmp"
+    with open(tmp, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=columns or ["job"])
+        writer.writeheader()
+        writer.writerows(table)
+    os.replace(tmp, out_csv)
+    return out_csv
+
+
+def write_table(path: str, jobs: list[dict], comment: str = ""):
+    """Write a campaign table from job dicts (description, !SCRIPT, OUT and inputs)."""
+    columns = list(SPECIAL)
+    for job in jobs:
+        columns += [k for k in job if k not in columns]
+    with open(path, "w") as f:
+        for line in comment.strip().splitlines():
+            f.write(f"# {line}\n")
+        f.write(" ".join(columns) + "\n")
+        for job in jobs:
+            cells = [_cell(job.get(c, parameters.SPECS[c].default if c in parameters.SPECS else "")) for c in columns]
+            cells[columns.index("OUT")] = f"'{job['OUT']}'"   # a path: quoted so yade reads it as text
+            f.write(" ".join(cells) + "\n")
+
+
+def _cell(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("table")
+    ap.add_argument("-j", "--jobs", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--runs-csv", default=None)
+    args = ap.parse_args(argv)
+    try:
+        summary = run(args.table, args.jobs, args.runs_csv, echo=lambda s: print(s, flush=True))
+    except CampaignError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 1 if summary["failed"] else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

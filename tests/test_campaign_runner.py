@@ -1,0 +1,76 @@
+"""The campaign runner on a smoke campaign: tables checked, jobs resumed after kill -9."""
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from analysis import campaign_runner as cr
+from conftest import REPO
+
+UCS, DTT = cr.SCENES
+
+
+def smoke_jobs(folder, levels=(4, 8)):
+    jobs = []
+    for t in levels:
+        for scene, tag in ((UCS, "ucs"), (DTT, "dtt")):
+            name = f"{tag}_t{t}"
+            jobs.append({"description": name, "!SCRIPT": scene, "OUT": str(folder / "records" / f"{name}.json"),
+                         "WD": 8, "T_BOND": t})
+    return jobs
+
+
+def test_a_table_with_an_unknown_or_missing_column_is_refused(tmp_path):
+    table = tmp_path / "bad.table"
+    cr.write_table(str(table), [{"description": "a", "!SCRIPT": UCS, "OUT": "x.json", "WD": 8}])
+    text = table.read_text()
+    table.write_text(text.replace(" WD", " YOUNG"))
+    with pytest.raises(cr.CampaignError, match="unknown column.*YOUNG"):
+        cr.run(str(table), collect_to=str(tmp_path / "runs.csv"))
+    table.write_text(text.replace("description ", "name "))
+    with pytest.raises(cr.CampaignError, match="missing column.*description"):
+        cr.run(str(table), collect_to=str(tmp_path / "runs.csv"))
+    assert not (tmp_path / "runs.csv").exists()
+
+
+def test_a_table_with_a_bad_value_is_refused_before_anything_runs(tmp_path):
+    table = tmp_path / "bad.table"
+    cr.write_table(str(table), [{"description": "a", "!SCRIPT": UCS, "OUT": str(tmp_path / "a.json"), "E_STAR": -1}])
+    with pytest.raises(cr.CampaignError, match=r"bad.table:2: E_STAR=-1 is out of range"):
+        cr.run(str(table), collect_to=str(tmp_path / "runs.csv"))
+    assert not (tmp_path / "a.json").exists()
+
+
+def test_killed_campaign_resumes_with_exactly_one_record_per_job(tmp_path):
+    jobs = smoke_jobs(tmp_path)
+    table = tmp_path / "smoke.table"
+    cr.write_table(str(table), jobs, comment="smoke campaign")
+    cmd = [sys.executable, "-m", "analysis.campaign_runner", str(table), "-j", "2",
+           "--runs-csv", str(tmp_path / "runs.csv")]
+    env = dict(os.environ, FJM_CACHE_DIR=str(tmp_path / "cache"))
+    first = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             text=True, start_new_session=True)
+    records = tmp_path / "records"
+    deadline = time.time() + 300
+    while time.time() < deadline and not (records.exists() and any(p.suffix == ".json" for p in records.iterdir())):
+        time.sleep(0.2)
+    os.killpg(first.pid, signal.SIGKILL)          # the runner, yade-batch and its jobs, at once
+    first.wait()
+    finished = sorted(p.name for p in records.glob("*.json"))
+    assert 1 <= len(finished) < len(jobs)
+    second = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
+    assert second.returncode == 0, second.stdout + second.stderr
+    assert f"{len(finished)} already done" in second.stdout
+    assert "progress: " in second.stdout and "about" in second.stdout
+    assert sorted(p.name for p in records.glob("*.json")) == sorted(j["description"] + ".json" for j in jobs)
+    assert not list(records.glob("*.tmp"))
+    rows = list(csv.DictReader(open(tmp_path / "runs.csv")))
+    assert sorted(r["job"] for r in rows) == sorted(j["description"] for j in jobs)
+    ts = {r["job"]: float(r["TS_MPa"]) for r in rows if r["job"].startswith("dtt")}
+    assert ts["dtt_t8"] > 1.5 * ts["dtt_t4"]       # the records are real runs of their own inputs
+    third = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    assert f"0 ran, {len(jobs)} skipped, 0 failed" in third.stdout
