@@ -56,9 +56,11 @@ def main():
                       "cracked_fraction": 1.0 - counts["intact_bonds"] / n_bonds,
                       "shear_cracks": counts["shear_cracks"], "tensile_cracks": counts["tensile_cracks"]})
         state["peak"] = max(state["peak"], stress)
-        return stress < inputs["STOP_FRACTION"] * state["peak"] or strain > inputs["MAX_STRAIN"]
+        failed = stress < inputs["STOP_FRACTION"] * state["peak"] and counts["intact_bonds"] < n_bonds
+        return failed or strain > inputs["MAX_STRAIN"]
 
-    scene_io.run_sampled(sample, STRAIN_STEP * gauge / (2 * v))
+    # sample every STRAIN_STEP of grip strain: that many steps at the initial time step
+    scene_io.run_sampled(sample, max(1, int(STRAIN_STEP * gauge / (2 * v) / O.dt)))
     s = scene_io.columns(curve)
     ipeak = int(np.argmax(s["stress_Pa"]))
     record = dict(inputs)

@@ -75,9 +75,9 @@ def engines_run() -> list[str]:
     return names
 
 
-def run_sampled(sample, sample_period_s: float):
-    """Run the scene, calling ``sample()`` every ``sample_period_s`` of simulated time, until it
-    returns True (its stop criterion)."""
+def run_sampled(sample, iter_period: int):
+    """Run the scene, calling ``sample()`` every ``iter_period`` steps, until it returns True (its
+    stop criterion)."""
     import __main__
     from yade.wrapper import PyRunner
     omega = yade.wrapper.Omega()
@@ -86,7 +86,7 @@ def run_sampled(sample, sample_period_s: float):
         if sample():
             omega.pause()
     __main__._fjm_sample = guarded              # PyRunner commands run in __main__'s namespace
-    omega.engines = omega.engines + [PyRunner(virtPeriod=sample_period_s, command="_fjm_sample()",
+    omega.engines = omega.engines + [PyRunner(iterPeriod=iter_period, command="_fjm_sample()",
                                               label="sampler")]
     omega.run()
     omega.wait()

@@ -5,6 +5,11 @@ Batch:       yade-batch table.txt yade_scripts/uniaxial_compression.py
 Records E (fit of the elastic window), ν (central-region strains), UCS (peak) and the curve.
 No gravity, no lateral walls; samples every STRAIN_STEP of axial strain; stops once the
 post-peak stress has fallen to STOP_FRACTION of the peak (or at MAX_STRAIN).
+
+Platen speed: fixed at V_PLATEN, or, with KE_TARGET > 0, governed by how far the specimen is from
+quasi-static: the ratio of its kinetic energy to the work done by the platens so far.  The speed
+is raised while the ratio stays below KE_TARGET and cut as soon as it exceeds it, never above
+V_PLATEN: fast in the elastic stage, slow where cracking releases energy.
 """
 import os
 import sys
@@ -24,6 +29,8 @@ from yade_scripts import bonded_specimen, scene_io, specimen_genesis
 
 O = yade.wrapper.Omega()
 STRAIN_STEP = 2e-5   # axial strain between two samples of the curve
+CONTROL_STEPS = 10   # steps between two checks of strain and speed
+SLOWEST = 1e-3       # the adaptive speed never falls below this fraction of V_PLATEN
 
 
 def main():
@@ -34,8 +41,6 @@ def main():
     wall_mat = O.materials.append(bonded_specimen.platen_material(spec["micro"]))
     bottom = O.bodies.append(utils.wall(spec["ymin"], axis=1, sense=1, material=wall_mat))
     top = O.bodies.append(utils.wall(spec["ymax"], axis=1, sense=-1, material=wall_mat))
-    O.bodies[bottom].state.vel = Vector3(0, v, 0)
-    O.bodies[top].state.vel = Vector3(0, -v, 0)
     height0 = spec["ymax"] - spec["ymin"]
     width = spec["xmax"] - spec["xmin"]
     ymid = 0.5 * (spec["ymin"] + spec["ymax"])
@@ -43,13 +48,34 @@ def main():
     central_xy0 = spec["positions"][central]
     n_bonds = spec["info"]["n_bonds"]
     curve = []
-    state = {"peak": 0.0}
+    adaptive = inputs["KE_TARGET"] > 0
+    state = {"peak": 0.0, "next": 0.0, "work": 0.0, "approach": 0.0,
+             "speed": 0.1 if adaptive else 1.0}
 
-    def sample():
-        approach = O.bodies[top].state.displ()[1] * -1 + O.bodies[bottom].state.displ()[1]
-        strain = approach / height0
+    def set_speed(fraction):
+        state["speed"] = fraction
+        O.bodies[bottom].state.vel = Vector3(0, v * fraction, 0)
+        O.bodies[top].state.vel = Vector3(0, -v * fraction, 0)
+    set_speed(state["speed"])
+
+    def control():
+        approach = O.bodies[bottom].state.displ()[1] - O.bodies[top].state.displ()[1]
         force = 0.5 * (abs(O.forces.f(top)[1]) + abs(O.forces.f(bottom)[1]))
-        stress = stress_from_force(force, width)
+        state["work"] += force * (approach - state["approach"])   # both platens: F times approach
+        state["approach"] = approach
+        if adaptive and state["work"] > 0:
+            u = utils.kineticEnergy() / state["work"]
+            if u > inputs["KE_TARGET"]:
+                set_speed(max(SLOWEST, 0.7 * state["speed"]))
+            elif u < 0.5 * inputs["KE_TARGET"]:
+                set_speed(min(1.0, 1.2 * state["speed"]))
+        strain = approach / height0
+        if strain < state["next"]:
+            return False
+        state["next"] = strain + STRAIN_STEP
+        return sample(strain, stress_from_force(force, width))
+
+    def sample(strain, stress):
         xy = np.array([[O.bodies[i].state.pos[0], O.bodies[i].state.pos[1]] for i in central])
         exx, eyy = lab_measurements.affine_strain(central_xy0, xy)
         counts = spec["keeper"].counts()
@@ -57,11 +83,14 @@ def main():
                       "local_strain_xx": exx, "local_strain_yy": eyy,
                       "cracked_fraction": 1.0 - counts["intact_bonds"] / n_bonds,
                       "shear_cracks": counts["shear_cracks"], "tensile_cracks": counts["tensile_cracks"],
-                      "kinetic_energy_J": utils.kineticEnergy()})
+                      "kinetic_energy_J": utils.kineticEnergy(), "platen_work_J": state["work"],
+                      "platen_speed_m_s": v * state["speed"]})
         state["peak"] = max(state["peak"], stress)
-        return stress < inputs["STOP_FRACTION"] * state["peak"] or strain > inputs["MAX_STRAIN"]
+        # failure, not a wobble of the elastic stage: the drop must come with broken bonds
+        failed = stress < inputs["STOP_FRACTION"] * state["peak"] and counts["intact_bonds"] < n_bonds
+        return failed or strain > inputs["MAX_STRAIN"]
 
-    scene_io.run_sampled(sample, STRAIN_STEP * height0 / (2 * v))
+    scene_io.run_sampled(control, CONTROL_STEPS)
     s = scene_io.columns(curve)
     elastic = lab_measurements.elastic_constants(s["axial_strain"], s["stress_Pa"], s["local_strain_yy"],
                                                  s["local_strain_xx"], s["cracked_fraction"])
