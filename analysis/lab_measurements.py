@@ -62,3 +62,29 @@ def elastic_constants(axial_strain, stress, local_axial, local_lateral, cracked_
     nu = -slope(np.asarray(local_axial)[mask], np.asarray(local_lateral)[mask])
     return {"E": e, "nu": nu, "window_samples": int(mask.sum()),
             "window_stress_Pa": [float(np.min(np.asarray(stress)[mask])), float(np.max(np.asarray(stress)[mask]))]}
+
+
+def stability_indicators(curve: dict, size) -> dict:
+    """Signs of a numerically sound compression test, from its curve columns.
+
+    * ``max_extent_ratio_elastic``: largest size of the box around all particles during the elastic
+      stage (up to the first crack), over the specimen's initial size: 1 + strain when no particle
+      leaves, much more when one flies off;
+    * ``max_ke_over_work_prepeak``: largest kinetic energy over the work done by the platens, from
+      10 % of the peak stress up to the peak (quasi-static loading keeps it small);
+    * ``peak_after_elastic``: the peak comes after the elastic window.
+    """
+    stress = np.asarray(curve["stress_Pa"], float)
+    ipeak = int(np.argmax(stress))
+    window = elastic_window(stress, curve["cracked_fraction"])
+    elastic = np.zeros(len(stress), bool)
+    elastic[:int(np.nonzero(window)[0].max()) + 1] = True
+    ratio = max(np.max(np.asarray(curve["extent_x_m"])[elastic]) / size[0],
+                np.max(np.asarray(curve["extent_y_m"])[elastic]) / size[1])
+    pre = np.zeros(len(stress), bool)
+    pre[:ipeak + 1] = stress[:ipeak + 1] >= 0.1 * stress[ipeak]
+    work = np.asarray(curve["platen_work_J"], float)[pre]
+    ke = np.asarray(curve["kinetic_energy_J"], float)[pre]
+    return {"max_extent_ratio_elastic": float(ratio),
+            "max_ke_over_work_prepeak": float(np.max(ke / np.where(work > 0, work, np.inf))) if pre.any() else float("nan"),
+            "peak_after_elastic": bool(ipeak > int(np.nonzero(window)[0].max()))}

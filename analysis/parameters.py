@@ -107,6 +107,12 @@ def defaults() -> dict:
     return {name: SPECS[name].default for name in ALL}
 
 
+# Cundall's local damping can amplify a particle's force by (1 + DAMPING), which shortens the
+# stable time step by sqrt(1 + DAMPING).  Measured on this scene (w/d 10, unbreakable bonds):
+# DT_SAFETY 0.5 with DAMPING 0.5 (0.61) stable, with 0.6 (0.63) unstable.
+STABILITY_LIMIT = 0.6
+
+
 def validate(values: dict) -> dict:
     """Return the checked inputs (defaults filled in); raise ParameterError on the first bad one."""
     unknown = [k for k in values if k not in SPECS]
@@ -115,6 +121,12 @@ def validate(values: dict) -> dict:
     checked = defaults()
     for name, raw in values.items():
         checked[name] = SPECS[name].check(raw)
+    effective = checked["DT_SAFETY"] * math.sqrt(1.0 + checked["DAMPING"])
+    if effective > STABILITY_LIMIT:
+        raise ParameterError(
+            f"DT_SAFETY={checked['DT_SAFETY']:g} with DAMPING={checked['DAMPING']:g} cannot be stable: "
+            f"DT_SAFETY*sqrt(1+DAMPING) = {effective:.3f} must be at most {STABILITY_LIMIT} "
+            f"(allowed DT_SAFETY <= {STABILITY_LIMIT / math.sqrt(1 + checked['DAMPING']):.3f} at this damping)")
     return checked
 
 

@@ -4,7 +4,8 @@ and pulled apart.
 Standalone:  yade -n -x yade_scripts/direct_tension.py   (FJM_<NAME> env overrides)
 Batch:       yade-batch table.txt yade_scripts/direct_tension.py
 Records TS (peak tensile stress) and the curve.  No walls, no gravity; the grip bands are
-GRIP_DEPTH median diameters deep and move rigidly at ±V_PLATEN; samples every STRAIN_STEP of
+GRIP_DEPTH median diameters deep and move rigidly, reaching ±V_PLATEN over two elastic wave
+transits; samples every STRAIN_STEP of
 strain; stops once the post-peak stress has fallen to STOP_FRACTION of the peak.
 """
 import os
@@ -18,11 +19,14 @@ import numpy as np
 import yade
 from yade.minieigenHP import Vector3
 
-from analysis.flatjoint import stress_from_force
+from analysis.flatjoint import loading_ramp_time, stress_from_force
+from analysis.parameters import REAL_DENSITY
 from yade_scripts import bonded_specimen, scene_io, specimen_genesis
 
 O = yade.wrapper.Omega()
-STRAIN_STEP = 2e-6   # strain between two samples (tensile failure comes at ~1e-4)
+STRAIN_STEP = 2e-6   # strain between two samples (tensile failure comes at ~1e-4) ...
+SAMPLES_TO_FAILURE = 20   # ... and at least this many samples before the bonds' failure strain t/E*
+CONTROL_STEPS = 10
 GRIP_DEPTH = 2.0     # grip bands, in median particle diameters from each end
 
 
@@ -35,19 +39,31 @@ def main():
     y = spec["positions"][:, 1]
     top = [int(i) for i in spec["ids"][y > spec["ymax"] - depth]]
     bottom = [int(i) for i in spec["ids"][y < spec["ymin"] + depth]]
-    for ids, sense in ((top, 1.0), (bottom, -1.0)):
-        for i in ids:
-            O.bodies[i].state.blockedDOFs = "xyzXYZ"     # rigid grip: prescribed motion
-            O.bodies[i].state.vel = Vector3(0, sense * v, 0)
+    for i in top + bottom:
+        O.bodies[i].state.blockedDOFs = "xyzXYZ"         # rigid grip: prescribed motion
+    ramp = loading_ramp_time(spec["ymax"] - spec["ymin"], spec["micro"], REAL_DENSITY * inputs["DENSITY_SCALING"])
+
+    def set_grip_speed():
+        velocity = v * min(1.0, O.time / ramp)
+        for ids, sense in ((top, 1.0), (bottom, -1.0)):
+            for i in ids:
+                O.bodies[i].state.vel = Vector3(0, sense * velocity, 0)
     gauge = float(np.min(y[top]) - np.max(y[bottom]))   # distance between the grips' inner rows
     width = spec["xmax"] - spec["xmin"]
     n_bonds = spec["info"]["n_bonds"]
     curve = []
-    state = {"peak": 0.0}
+    state = {"peak": 0.0, "next": 0.0}
+    micro = spec["micro"]
+    strain_step = min(STRAIN_STEP, micro.t / micro.E_star / SAMPLES_TO_FAILURE)
 
     def sample():
+        if O.time < ramp + CONTROL_STEPS * O.dt:
+            set_grip_speed()
         opening = O.bodies[top[0]].state.displ()[1] - O.bodies[bottom[0]].state.displ()[1]
         strain = opening / gauge
+        if strain < state["next"]:
+            return False
+        state["next"] = strain + strain_step
         f_top = sum(O.forces.f(i)[1] for i in top)
         f_bottom = sum(O.forces.f(i)[1] for i in bottom)
         stress = stress_from_force(0.5 * (-f_top + f_bottom), width)   # tension positive
@@ -59,8 +75,7 @@ def main():
         failed = stress < inputs["STOP_FRACTION"] * state["peak"] and counts["intact_bonds"] < n_bonds
         return failed or strain > inputs["MAX_STRAIN"]
 
-    # sample every STRAIN_STEP of grip strain: that many steps at the initial time step
-    scene_io.run_sampled(sample, max(1, int(STRAIN_STEP * gauge / (2 * v) / O.dt)))
+    scene_io.run_sampled(sample, CONTROL_STEPS)
     s = scene_io.columns(curve)
     ipeak = int(np.argmax(s["stress_Pa"]))
     record = dict(inputs)

@@ -1,7 +1,7 @@
 """Specimen genesis: a dense 2D packing of disks, built once per definition and cached.
 
 Procedure (the PFC "radius expansion" genesis, frictionless so that the packing is isotropic):
-1. a random cloud of N disks at 70 % of their final radii inside four fixed walls of the
+1. a random cloud of N disks at 70 % of their final radii (less if they do not fit) inside four fixed walls of the
    specimen's size (N from the target porosity, radii uniform in [r_min, RMAX_RMIN r_min]);
 2. radii grown to their final size in small steps, then cycled to equilibrium;
 3. the locked-in stress released by shrinking all radii until the mean wall stress is about
@@ -99,10 +99,15 @@ def build(inputs: dict) -> dict:
                                       frictionAngle=0.0, density=2650.0))
     walls = [O.bodies.append(utils.wall(pos, axis=ax, material=mat))
              for pos, ax in ((0.0, 0), (width, 0), (0.0, 1), (height, 1))]
-    cloud = pack.SpherePack()
-    cloud.makeCloud((rmax, rmax, 0), (width - rmax, height - rmax, 0), rMean=INITIAL_SCALE * rmean,
-                    rRelFuzz=(rmax - rmin) / (rmax + rmin), num=n_target, seed=int(inputs["SEED"]) + 1)
-    if len(cloud) < n_target:
+    # random placement jams near 50 % area: start smaller when a coarse specimen does not fit
+    for scale, margin in ((INITIAL_SCALE, rmax), (0.6, 0.5 * rmax), (0.5, 0.5 * rmax), (0.4, 0.5 * rmax)):
+        cloud = pack.SpherePack()
+        cloud.makeCloud((margin, margin, 0), (width - margin, height - margin, 0),
+                        rMean=scale * rmean, rRelFuzz=(rmax - rmin) / (rmax + rmin), num=n_target,
+                        seed=int(inputs["SEED"]) + 1)
+        if len(cloud) == n_target:
+            break
+    else:
         raise RuntimeError(f"genesis placed only {len(cloud)} of {n_target} particles")
     for centre, radius in cloud:
         b = utils.sphere(centre, radius, material=mat)
@@ -120,7 +125,7 @@ def build(inputs: dict) -> dict:
     ]
     O.dt = 1e-9
     steps = 0
-    growth = (1.0 / INITIAL_SCALE) ** (1.0 / GROWTH_STAGES)
+    growth = (1.0 / scale) ** (1.0 / GROWTH_STAGES)
     for _ in range(GROWTH_STAGES):
         utils.growParticles(growth, updateMass=True, dynamicOnly=True)
         O.run(100, True)

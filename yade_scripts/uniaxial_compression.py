@@ -6,7 +6,7 @@ Records E (fit of the elastic window), ν (central-region strains), UCS (peak) a
 No gravity, no lateral walls; samples every STRAIN_STEP of axial strain; stops once the
 post-peak stress has fallen to STOP_FRACTION of the peak (or at MAX_STRAIN).
 
-Platen speed: fixed at V_PLATEN, or, with KE_TARGET > 0, governed by how far the specimen is from
+Platen speed: reached smoothly over two elastic wave transits, then fixed at V_PLATEN, or, with KE_TARGET > 0, governed by how far the specimen is from
 quasi-static: the ratio of its kinetic energy to the work done by the platens so far.  The speed
 is raised while the ratio stays below KE_TARGET and cut as soon as it exceeds it, never above
 V_PLATEN: fast in the elastic stage, slow where cracking releases energy.
@@ -24,7 +24,8 @@ from yade import utils
 from yade.minieigenHP import Vector3
 
 from analysis import lab_measurements, parameters
-from analysis.flatjoint import stress_from_force
+from analysis.flatjoint import loading_ramp_time, stress_from_force
+from analysis.parameters import REAL_DENSITY
 from yade_scripts import bonded_specimen, scene_io, specimen_genesis
 
 O = yade.wrapper.Omega()
@@ -52,23 +53,27 @@ def main():
     state = {"peak": 0.0, "next": 0.0, "work": 0.0, "approach": 0.0,
              "speed": 0.1 if adaptive else 1.0}
 
+    ramp = loading_ramp_time(height0, spec["micro"], REAL_DENSITY * inputs["DENSITY_SCALING"])
+
     def set_speed(fraction):
         state["speed"] = fraction
-        O.bodies[bottom].state.vel = Vector3(0, v * fraction, 0)
-        O.bodies[top].state.vel = Vector3(0, -v * fraction, 0)
-    set_speed(state["speed"])
+        velocity = v * fraction * min(1.0, O.time / ramp)
+        O.bodies[bottom].state.vel = Vector3(0, velocity, 0)
+        O.bodies[top].state.vel = Vector3(0, -velocity, 0)
 
     def control():
         approach = O.bodies[bottom].state.displ()[1] - O.bodies[top].state.displ()[1]
         force = 0.5 * (abs(O.forces.f(top)[1]) + abs(O.forces.f(bottom)[1]))
         state["work"] += force * (approach - state["approach"])   # both platens: F times approach
         state["approach"] = approach
+        speed = state["speed"]
         if adaptive and state["work"] > 0:
             u = utils.kineticEnergy() / state["work"]
             if u > inputs["KE_TARGET"]:
-                set_speed(max(SLOWEST, 0.7 * state["speed"]))
+                speed = max(SLOWEST, 0.7 * speed)
             elif u < 0.5 * inputs["KE_TARGET"]:
-                set_speed(min(1.0, 1.2 * state["speed"]))
+                speed = min(1.0, 1.2 * speed)
+        set_speed(speed)
         strain = approach / height0
         if strain < state["next"]:
             return False
@@ -76,6 +81,8 @@ def main():
         return sample(strain, stress_from_force(force, width))
 
     def sample(strain, stress):
+        lo, hi = utils.aabbExtrema()          # box around all particles: has any left the specimen?
+        extent = hi - lo
         xy = np.array([[O.bodies[i].state.pos[0], O.bodies[i].state.pos[1]] for i in central])
         exx, eyy = lab_measurements.affine_strain(central_xy0, xy)
         counts = spec["keeper"].counts()
@@ -84,6 +91,7 @@ def main():
                       "cracked_fraction": 1.0 - counts["intact_bonds"] / n_bonds,
                       "shear_cracks": counts["shear_cracks"], "tensile_cracks": counts["tensile_cracks"],
                       "kinetic_energy_J": utils.kineticEnergy(), "platen_work_J": state["work"],
+                      "extent_x_m": extent[0], "extent_y_m": extent[1],
                       "platen_speed_m_s": v * state["speed"]})
         state["peak"] = max(state["peak"], stress)
         # failure, not a wobble of the elastic stage: the drop must come with broken bonds
@@ -102,6 +110,7 @@ def main():
         "nu": elastic["nu"],
         "UCS_MPa": float(s["stress_Pa"][ipeak]) / 1e6,
         "strain_at_peak": float(s["axial_strain"][ipeak]),
+        **lab_measurements.stability_indicators(s, (width, height0)),
         "elastic_window_samples": elastic["window_samples"],
         "elastic_window_stress_MPa": [x / 1e6 for x in elastic["window_stress_Pa"]],
         "stopped_by": "post_peak_drop" if s["stress_Pa"][-1] < inputs["STOP_FRACTION"] * s["stress_Pa"][ipeak]

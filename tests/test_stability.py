@@ -1,0 +1,55 @@
+"""Hard cases stay numerically stable (small specimens, w/d 8 unless the case is w/d itself).
+
+Each case must finish with finite numbers, keep every particle near the specimen during the
+elastic stage, load quasi-statically (kinetic energy small against the platens' work before the
+peak) and give a plausible curve (positive E, peak after the elastic stage).
+"""
+import math
+
+import pytest
+
+from analysis import parameters
+
+HARD_CASES = {
+    "k*=1": dict(K_STAR=1), "k*=20": dict(K_STAR=20),
+    "E*=1GPa": dict(E_STAR=1), "E*=200GPa": dict(E_STAR=200),
+    "t,c=0.1MPa": dict(T_BOND=0.1, C_BOND=0.1), "t,c=1000MPa": dict(T_BOND=1000, C_BOND=1000),
+    "phi_b=0": dict(PHI_B=0), "phi_b=60": dict(PHI_B=60),
+    "w/d=5": dict(WD=5),
+    "platens x10": dict(V_PLATEN=0.2),
+    "density x1": dict(DENSITY_SCALING=1), "density x1e4": dict(DENSITY_SCALING=1e4),
+}
+# Kinetic energy over the platens' work before the peak.  A numerical instability creates energy
+# (the ratio grows past 1); the base case is quasi-static (below 1 %); the deliberately dynamic
+# cases (platens x10, density x1e4, bonds so weak the specimen is a loose granular column) reach
+# 10-25 % and must stay bounded.
+KE_LIMIT = 0.3
+KE_LIMIT_BASE = 0.01
+EXTENT_LIMIT = 1.05   # no particle more than 5 % of the specimen's size outside it (elastic stage)
+
+
+@pytest.mark.parametrize("case", list(HARD_CASES))
+def test_hard_case_is_stable(scene, case):
+    params = {"WD": 8, **HARD_CASES[case]}
+    r = scene("uniaxial_compression", **params)
+    for key in ("E_GPa", "nu", "UCS_MPa"):
+        assert r[key] is not None and math.isfinite(r[key]), key
+    assert r["E_GPa"] > 0 and r["UCS_MPa"] > 0
+    assert r["max_extent_ratio_elastic"] < EXTENT_LIMIT
+    assert r["max_ke_over_work_prepeak"] < KE_LIMIT
+    assert r["peak_after_elastic"]
+    t = scene("direct_tension", **params)
+    assert t["TS_MPa"] is not None and math.isfinite(t["TS_MPa"]) and t["TS_MPa"] > 0
+
+
+def test_base_case_is_quasi_static(scene):
+    r = scene("uniaxial_compression", WD=8)
+    assert r["max_ke_over_work_prepeak"] < KE_LIMIT_BASE
+    assert r["max_extent_ratio_elastic"] < 1.01
+
+
+def test_a_setting_that_cannot_be_stable_is_refused():
+    with pytest.raises(parameters.ParameterError, match="cannot be stable"):
+        parameters.validate({"DT_SAFETY": 0.6, "DAMPING": 0.5})
+    with pytest.raises(parameters.ParameterError, match=r"DT_SAFETY=1.5 is out of range"):
+        parameters.validate({"DT_SAFETY": 1.5})
