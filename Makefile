@@ -11,13 +11,14 @@ DEBIAN_PACKAGES := yade python3-numpy python3-scipy python3-pandas python3-stats
 # Lab-test inputs (paper's units); empty means the default of analysis/parameters.py
 # (Table 3/4 of the paper).
 PARAM_NAMES := E_STAR K_STAR T_BOND C_BOND PHI_B MU G0 WD SEED POROSITY RMAX_RMIN WIDTH HEIGHT \
-               V_PLATEN DENSITY_SCALING DT_SAFETY DAMPING STOP_FRACTION KE_TARGET MAX_STRAIN
+               V_PLATEN DENSITY_SCALING DT_SAFETY DAMPING STOP_FRACTION KE_TARGET MAX_STRAIN ALL_EFFECTS
 PARAM_ARGS = $(foreach p,$(PARAM_NAMES),$(p)=$($(p)))
 PARAM_ENV = $(foreach p,$(PARAM_NAMES),FJM_$(p)='$($(p))') FJM_OUT='$(OUT)'
 # yade's banner lines go to stdout; keep the scene's own output
 QUIET_YADE := grep -v -E "^(Welcome to Yade|Using python version|TCP python prompt|XMLRPC info provider|Running script)" || true
 
-.PHONY: setup ucs dtt test check-params clean-cache
+.PHONY: setup ucs dtt test check-params clean-cache cost-accuracy benchmark sensitivity wd-sweep
+JOBS ?= 2
 
 ## setup: install YADE and Debian's python3 packages (idempotent, quick when already there)
 setup:
@@ -46,3 +47,22 @@ test: setup
 
 clean-cache:
 	rm -rf cache/specimens
+
+## cost-accuracy: the accuracy/time campaign (resumable) and its table, plot and chosen defaults
+cost-accuracy: setup
+	$(PY) -m analysis.campaign_runner campaigns/cost_accuracy.table -j $(JOBS)
+	$(PY) -m analysis.cost_accuracy
+
+## benchmark: defaults vs a naive scene and vs every effect on, timed in one run (WD=45 default)
+benchmark: setup
+	WD='$(WD)' $(PY) -m analysis.benchmark_loading
+
+## sensitivity: one-at-a-time campaign at w/d 45 (resumable), Table 5, Fig 8 and the report
+sensitivity: setup
+	$(PY) -m analysis.campaign_runner campaigns/sensitivity.table -j $(JOBS)
+	$(PY) -m analysis.sensitivity
+
+## wd-sweep: 11 ratios x 10 seeds of UCS tests (resumable), Fig 7, COV table and report
+wd-sweep: setup
+	$(PY) -m analysis.campaign_runner campaigns/wd_sweep.table -j $(JOBS)
+	$(PY) -m analysis.wd_sweep

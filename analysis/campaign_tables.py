@@ -56,11 +56,63 @@ def cost_accuracy() -> list[dict]:
     return jobs
 
 
-CAMPAIGNS = {"cost_accuracy": (cost_accuracy, "Accuracy against time at the base parameters, w/d 45 (issue: cost-accuracy)")}
+# One-at-a-time levels around the Table 4 base (k* 2, E* 20 GPa, t 4 MPa, c 40 MPa, φb 35°).
+# k* spans the paper's 1.4-3.6; the other ranges are ours (the paper does not state them), wide
+# enough to show each trend: a factor 5 on E* and t, a factor 4 on c, 15-55° for φb.
+SENSITIVITY_LEVELS = {
+    "K_STAR": [1.4, 1.95, 2.5, 3.05, 3.6],
+    "E_STAR": [10, 20, 30, 40, 50],
+    "T_BOND": [2, 4, 6, 8, 10],
+    "C_BOND": [20, 30, 40, 60, 80],
+    "PHI_B": [15, 25, 35, 45, 55],
+}
+SENSITIVITY_BASE = {"K_STAR": 2, "E_STAR": 20, "T_BOND": 4, "C_BOND": 40, "PHI_B": 35}
+
+
+def sensitivity_settings(levels_of: dict = None) -> dict:
+    """Setting name -> micro-parameters; the base, shared by every parameter's sweep, once."""
+    settings = {"base": dict(SENSITIVITY_BASE)}
+    for name, levels in (levels_of or SENSITIVITY_LEVELS).items():
+        for level in levels:
+            if level != SENSITIVITY_BASE[name]:
+                settings[f"{name}={level:g}"] = dict(SENSITIVITY_BASE, **{name: level})
+    return settings
+
+
+def sensitivity(wd: float = 45, levels_of: dict = None, campaign: str = "sensitivity") -> list[dict]:
+    jobs = []
+    for name, micro in sensitivity_settings(levels_of).items():
+        jobs += _both(name, campaign, WD=wd, **micro)
+    return jobs
+
+
+# w/d sweep (Section 3.1.4): 11 ratios from 5 to 60, 10 seeds each, UCS tests at the base.
+WD_SWEEP_RATIOS = [5, 10, 15, 20, 25, 30, 35, 40, 45, 50, 60]
+WD_SWEEP_SEEDS = list(range(1, 11))
+
+
+def wd_sweep(ratios=WD_SWEEP_RATIOS, seeds=WD_SWEEP_SEEDS, campaign: str = "wd_sweep") -> list[dict]:
+    jobs = []
+    for wd in ratios:
+        for seed in seeds:
+            job = f"ucs_wd{wd:g}_seed{seed}"
+            jobs.append({"description": job, "!SCRIPT": UCS, "OUT": f"results/{campaign}/records/{job}.json",
+                         "WD": wd, "SEED": seed})
+    return jobs
+
+
+CAMPAIGNS = {
+    "cost_accuracy": (cost_accuracy, "Accuracy against time at the base parameters, w/d 45 (issue: cost-accuracy)"),
+    "sensitivity": (sensitivity, "One-at-a-time sensitivity around Table 4, w/d 45: a UCS test and a DTT per setting"),
+    "wd_sweep": (wd_sweep, "w/d sweep: 11 ratios from 5 to 60, 10 seeds each, UCS at the Table 4 base"),
+}
 
 
 def main(argv) -> int:
     for name in argv or CAMPAIGNS:
+        if name not in CAMPAIGNS:
+            print(f"error: unknown campaign {name}; known: {', '.join(CAMPAIGNS)}", file=sys.stderr)
+            return 2
         make, comment = CAMPAIGNS[name]
         path = os.path.join(cr.REPO, "campaigns", name + ".table")
         cr.write_table(path, make(), comment=comment)

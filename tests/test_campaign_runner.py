@@ -74,3 +74,32 @@ def test_killed_campaign_resumes_with_exactly_one_record_per_job(tmp_path):
     assert ts["dtt_t8"] > 1.5 * ts["dtt_t4"]       # the records are real runs of their own inputs
     third = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
     assert f"0 ran, {len(jobs)} skipped, 0 failed" in third.stdout
+
+
+def test_smoke_sensitivity_and_wd_sweep_campaigns(tmp_path):
+    """Both campaigns at smoke size (w/d 8, two levels) run through the runner and their analyses."""
+    from analysis import campaign_tables as ct
+    from analysis import sensitivity as sa
+    from analysis import wd_sweep as ws
+    levels = {k: [v[0], v[-1]] for k, v in ct.SENSITIVITY_LEVELS.items()}
+    jobs = ct.sensitivity(wd=8, levels_of=levels, campaign="smoke")
+    jobs += ct.wd_sweep(ratios=[6, 8], seeds=[1, 2], campaign="smoke_wd")
+    for job in jobs:
+        job["OUT"] = str(tmp_path / job["OUT"])
+    table = tmp_path / "smoke.table"
+    cr.write_table(str(table), jobs)
+    env = dict(os.environ, FJM_CACHE_DIR=str(tmp_path / "cache"))
+    proc = subprocess.run([sys.executable, "-m", "analysis.campaign_runner", str(table), "-j", "2",
+                           "--runs-csv", str(tmp_path / "runs.csv")], cwd=REPO, env=env,
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stdout[-3000:]
+    import pandas as pd
+    runs = pd.read_csv(tmp_path / "runs.csv")
+    assert len(runs) == len(jobs)
+    sens = runs[~runs["job"].str.contains("_wd")]
+    t5 = sa.table5(sa.settings(sens), levels)
+    assert t5.loc["T_BOND", "TS"] > 20          # t 2 -> 10 MPa moves TS a lot ...
+    assert t5.loc["E_STAR", "E"] > 20           # ... and E* moves E
+    assert t5.loc["C_BOND", "TS"] < 5           # c leaves TS alone
+    wd = ws.per_ratio(runs[runs["job"].str.contains("_wd")])
+    assert list(wd.index) == [6, 8] and (wd["runs"] == 2).all()

@@ -71,7 +71,12 @@ def engines_run() -> list[str]:
             name += "[" + ",".join(f.__class__.__name__ for f in
                                    list(e.geomDispatcher.functors) + list(e.physDispatcher.functors)
                                    + list(e.lawDispatcher.functors)) + "]"
+        elif getattr(e, "label", ""):
+            name += "(" + e.label + ")"
         names.append(name)
+    omega = yade.wrapper.Omega()
+    if omega.trackEnergy:
+        names.append("trackEnergy")
     return names
 
 

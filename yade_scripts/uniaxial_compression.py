@@ -34,6 +34,21 @@ CONTROL_STEPS = 10   # steps between two checks of strain and speed
 SLOWEST = 1e-3       # the adaptive speed never falls below this fraction of V_PLATEN
 
 
+def switch_on_every_effect(spec, wall_mat):
+    """For measuring what the lean scene saves: gravity, energy tracking, lateral walls (10 % of
+    the width away, so that they do not change the test), a time step recomputed every step, and
+    (in control) a sample at every check.  Never used for results."""
+    O.trackEnergy = True
+    for engine in O.engines:
+        if isinstance(engine, yade.wrapper.NewtonIntegrator):
+            engine.gravity = Vector3(0, -9.81, 0)
+        if isinstance(engine, yade.wrapper.GlobalStiffnessTimeStepper):
+            engine.timeStepUpdateInterval = 1
+    gap = 0.1 * (spec["xmax"] - spec["xmin"])
+    O.bodies.append(utils.wall(spec["xmin"] - gap, axis=0, sense=1, material=wall_mat))
+    O.bodies.append(utils.wall(spec["xmax"] + gap, axis=0, sense=-1, material=wall_mat))
+
+
 def main():
     start = time.time()
     inputs, out = scene_io.read_inputs("ucs")
@@ -42,6 +57,8 @@ def main():
     wall_mat = O.materials.append(bonded_specimen.platen_material(spec["micro"]))
     bottom = O.bodies.append(utils.wall(spec["ymin"], axis=1, sense=1, material=wall_mat))
     top = O.bodies.append(utils.wall(spec["ymax"], axis=1, sense=-1, material=wall_mat))
+    if inputs["ALL_EFFECTS"]:
+        switch_on_every_effect(spec, wall_mat)
     height0 = spec["ymax"] - spec["ymin"]
     width = spec["xmax"] - spec["xmin"]
     ymid = 0.5 * (spec["ymin"] + spec["ymax"])
@@ -75,7 +92,7 @@ def main():
                 speed = min(1.0, 1.2 * speed)
         set_speed(speed)
         strain = approach / height0
-        if strain < state["next"]:
+        if strain < state["next"] and not inputs["ALL_EFFECTS"]:
             return False
         state["next"] = strain + STRAIN_STEP
         return sample(strain, stress_from_force(force, width))

@@ -1,0 +1,17 @@
+"""Small helpers for the markdown reports (no extra dependencies)."""
+from __future__ import annotations
+
+import pandas as pd
+
+
+def markdown_table(df: pd.DataFrame, digits: int = 3) -> str:
+    """A pipe table of a DataFrame, index first."""
+    def cell(v):
+        if isinstance(v, float):
+            return f"{v:.{digits}g}" if abs(v) < 1e-3 or abs(v) >= 1e4 else f"{round(v, digits)}"
+        return str(v)
+    head = [df.index.name or ""] + [str(c) for c in df.columns]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for idx, row in df.iterrows():
+        lines.append("| " + " | ".join([str(idx)] + [cell(v) for v in row.tolist()]) + " |")
+    return "\n".join(lines)

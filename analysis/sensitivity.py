@@ -1,0 +1,155 @@
+"""One-at-a-time sensitivity (Section 3.2, Table 5, Fig 8) from the sensitivity campaign's runs.
+
+For each micro-parameter, the runs where the other four sit at the Table 4 base form its sweep;
+the COV (sample standard deviation over the mean, in %) of E, ν, UCS and TS over that sweep is its
+row of Table 5.  Writes, under ``results/sensitivity/``: ``table5.csv``, ``fig8.png`` (each
+property normalised by its maximum against each parameter, five panels) and ``report.md`` (our
+Table 5 beside the paper's, and a verdict on each claim of Section 3.2).
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+import numpy as np
+import pandas as pd
+
+from analysis import records
+from analysis.campaign_tables import SENSITIVITY_BASE, SENSITIVITY_LEVELS
+from analysis.reporting import markdown_table
+
+PROPERTIES = {"E": "E_GPa", "nu": "nu", "UCS": "UCS_MPa", "TS": "TS_MPa"}
+PAPER_ROWS = {"K_STAR": "k_star", "E_STAR": "E_star", "T_BOND": "t", "C_BOND": "c", "PHI_B": "phi_b"}
+LABELS = {"K_STAR": "k*", "E_STAR": "E* (GPa)", "T_BOND": "t (MPa)", "C_BOND": "c (MPa)", "PHI_B": "φb (°)"}
+# Section 3.2: the property each parameter drives
+PAPER_CLAIMS = [("E", "E_STAR"), ("nu", "K_STAR"), ("TS", "T_BOND"), ("UCS", "C_BOND"), ("UCS", "PHI_B")]
+
+
+def cov_pct(values) -> float:
+    v = np.asarray(values, float)
+    return float(100.0 * np.std(v, ddof=1) / abs(np.mean(v)))
+
+
+def settings(runs: pd.DataFrame) -> pd.DataFrame:
+    """One row per micro-parameter set: its inputs and the four properties (UCS and DTT merged)."""
+    keys = list(SENSITIVITY_BASE)
+    ucs = runs[runs["test"] == "uniaxial_compression"].set_index(keys)[["E_GPa", "nu", "UCS_MPa"]]
+    dtt = runs[runs["test"] == "direct_tension"].set_index(keys)[["TS_MPa"]]
+    return ucs.join(dtt, how="inner").reset_index()
+
+
+def sweep(table: pd.DataFrame, parameter: str, levels_of: dict = None) -> pd.DataFrame:
+    """The rows of one parameter's sweep, at its design levels, sorted."""
+    levels = (levels_of or SENSITIVITY_LEVELS)[parameter]
+    others = [k for k in SENSITIVITY_BASE if k != parameter]
+    mask = np.ones(len(table), bool)
+    for k in others:
+        mask &= np.isclose(table[k].astype(float), SENSITIVITY_BASE[k])
+    rows = table[mask & table[parameter].astype(float).apply(
+        lambda x: any(np.isclose(x, lv) for lv in levels))]
+    return rows.sort_values(parameter)
+
+
+def table5(table: pd.DataFrame, levels_of: dict = None) -> pd.DataFrame:
+    rows = {}
+    for parameter in SENSITIVITY_LEVELS:
+        s = sweep(table, parameter, levels_of)
+        rows[parameter] = {p: cov_pct(s[c]) if len(s) > 1 else float("nan") for p, c in PROPERTIES.items()}
+        rows[parameter]["levels"] = len(s)
+    out = pd.DataFrame(rows).T
+    out.index.name = "parameter"
+    return out
+
+
+def trends(table: pd.DataFrame) -> dict:
+    """Sign of the Spearman-like trend (correlation of ranks) of each property along each sweep."""
+    result = {}
+    for parameter in SENSITIVITY_LEVELS:
+        s = sweep(table, parameter)
+        result[parameter] = {p: float(pd.Series(s[parameter].astype(float).values).corr(
+            pd.Series(s[c].values), method="spearman")) if len(s) > 2 else float("nan")
+            for p, c in PROPERTIES.items()}
+    return result
+
+
+def claims(ours: pd.DataFrame, paper: pd.DataFrame) -> list[str]:
+    lines = []
+    for prop, parameter in PAPER_CLAIMS:
+        col = ours[prop]
+        top = col.idxmax()
+        if prop == "UCS":
+            ok = parameter in col.sort_values(ascending=False).index[:2]
+            rank = list(col.sort_values(ascending=False).index).index(parameter) + 1
+            verdict = "reproduced" if ok else "not reproduced"
+            lines.append(f"- {prop} driven by {LABELS[parameter]}: {verdict} (COV {col[parameter]:.2f} %, "
+                         f"rank {rank} of 5 for UCS; paper {paper.loc[parameter, prop]:.2f} %).")
+        else:
+            verdict = "reproduced" if top == parameter else f"not reproduced (largest: {LABELS[top]})"
+            lines.append(f"- {prop} driven by {LABELS[parameter]}: {verdict} (COV {col[parameter]:.2f} % against "
+                         f"at most {col.drop(parameter).max():.2f} % for the others; paper "
+                         f"{paper.loc[parameter, prop]:.2f} %).")
+    for prop in PROPERTIES:
+        o = list(ours[prop].sort_values(ascending=False).index)
+        p = list(paper[prop].sort_values(ascending=False).index)
+        same = "same" if o == p else "different"
+        lines.append(f"- COV ranking for {prop}: ours {' > '.join(LABELS[x] for x in o)}; paper "
+                     f"{' > '.join(LABELS[x] for x in p)} ({same}).")
+    return lines
+
+
+def paper_table5() -> pd.DataFrame:
+    ref = json.load(open(os.path.join(records.REPO, "analysis", "paper_reference.json")))["table5_cov_pct"]
+    rows = {param: dict(zip(ref["columns"], ref[key])) for param, key in PAPER_ROWS.items()}
+    out = pd.DataFrame(rows).T
+    out.index.name = "parameter"
+    return out
+
+
+def plot(table: pd.DataFrame, path: str):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 5, figsize=(17, 3.6), sharey=True)
+    for ax, parameter in zip(axes, SENSITIVITY_LEVELS):
+        s = sweep(table, parameter)
+        x = s[parameter].astype(float)
+        for (name, col), marker in zip(PROPERTIES.items(), "osD^"):
+            ax.plot(x, s[col] / s[col].max(), marker + "-", label=name)
+        ax.set_xlabel(LABELS[parameter])
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("property / its maximum")
+    axes[0].legend(fontsize=8)
+    fig.suptitle("Macro-properties against each micro-parameter (YADE, w/d 45; cf. the paper's Fig 8)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    folder = os.path.join(records.REPO, "results", "sensitivity")
+    runs = pd.read_csv(os.path.join(folder, "runs.csv"))
+    table = settings(runs)
+    ours = table5(table)
+    paper = paper_table5()
+    ours.to_csv(os.path.join(folder, "table5.csv"), float_format="%.4g")
+    plot(table, os.path.join(folder, "fig8.png"))
+    side = pd.concat({"YADE": ours[list(PROPERTIES)], "paper (PFC2D)": paper[list(PROPERTIES)]}, axis=1)
+    side.columns = [f"{a} {b}" for a, b in side.columns]
+    side.index = [LABELS[i] for i in side.index]
+    side.index.name = "COV (%)"
+    ranges = "; ".join(f"{LABELS[k]} {v[0]:g}–{v[-1]:g}" for k, v in SENSITIVITY_LEVELS.items())
+    lines = ["# Sensitivity of E, ν, UCS, TS to each micro-parameter (Table 5, Fig 8)", "",
+             f"Made by `make sensitivity` from `results/sensitivity/runs.csv` ({len(runs)} runs, w/d "
+             f"{runs['WD'].iloc[0]:g}). Levels: {ranges} (five each, others at the Table 4 base). The paper gives "
+             "only the k* range, so COVs of the other rows depend on our ranges.", "",
+             markdown_table(side), "", "![Fig 8](fig8.png)", "", "## The paper's claims (Section 3.2)", ""]
+    lines += claims(ours, paper)
+    with open(os.path.join(folder, "report.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    print(markdown_table(side))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

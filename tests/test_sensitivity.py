@@ -1,0 +1,58 @@
+"""Sensitivity analysis on synthetic runs of known trends: COVs, sweeps, verdicts on the claims."""
+import numpy as np
+import pandas as pd
+import pytest
+
+from analysis import campaign_tables as ct
+from analysis import sensitivity as sa
+
+
+def fake_runs():
+    rows = []
+    for name, p in ct.sensitivity_settings().items():
+        k, e, t, c, phi = p["K_STAR"], p["E_STAR"], p["T_BOND"], p["C_BOND"], p["PHI_B"]
+        common = dict(WD=45, **p)
+        rows.append(dict(test="uniaxial_compression", E_GPa=e * (1.15 - 0.185 * np.log(k)),
+                         nu=0.155 * np.log(k) + 0.053, UCS_MPa=c * (1.2 + 0.8 * np.tan(np.radians(phi))) + t,
+                         TS_MPa=None, **common))
+        rows.append(dict(test="direct_tension", E_GPa=None, nu=None, UCS_MPa=None, TS_MPa=0.57 * t, **common))
+    return pd.DataFrame(rows)
+
+
+def test_table5_from_a_known_model():
+    table = sa.settings(fake_runs())
+    t5 = sa.table5(table)
+    assert (t5["levels"] == 5).all()
+    assert t5.loc["T_BOND", "TS"] == pytest.approx(sa.cov_pct(0.57 * np.array([2, 4, 6, 8, 10])))
+    assert t5.loc["E_STAR", "nu"] == pytest.approx(0.0)
+    assert t5.loc["C_BOND", "TS"] == pytest.approx(0.0)
+
+
+def test_claims_are_judged_from_the_data():
+    table = sa.settings(fake_runs())
+    lines = sa.claims(sa.table5(table), sa.paper_table5())
+    text = "\n".join(lines)
+    assert "E driven by E* (GPa): reproduced" in text
+    assert "nu driven by k*: reproduced" in text
+    assert "TS driven by t (MPa): reproduced" in text
+
+
+def test_cov_is_the_sample_cov():
+    assert sa.cov_pct([1, 2, 3]) == pytest.approx(50.0)
+
+
+def test_wd_sweep_finds_the_smallest_converged_ratio():
+    from analysis import wd_sweep as ws
+    rng = np.random.default_rng(1)
+    rows = []
+    for wd in [5, 10, 20, 30, 45, 60]:
+        spread = 0.3 / wd           # scatter falls with resolution: COV 6 % at 5, 0.5 % at 60
+        for seed in range(10):
+            rows.append(dict(WD=wd, SEED=seed, UCS_MPa=70 * (1 + spread * rng.standard_normal()),
+                             E_GPa=17 * (1 + 0.2 * spread * rng.standard_normal()),
+                             nu=0.16 * (1 + spread * rng.standard_normal())))
+    table = ws.per_ratio(pd.DataFrame(rows))
+    assert (table["runs"] == 10).all()
+    wd = ws.smallest_converged(table)
+    assert wd is not None and wd <= 20
+    assert (table.loc[table.index >= wd, ["UCS_cov_pct", "E_cov_pct", "nu_cov_pct"]] <= 5).all().all()
