@@ -17,7 +17,7 @@ PARAM_ENV = $(foreach p,$(PARAM_NAMES),FJM_$(p)='$($(p))') FJM_OUT='$(OUT)'
 # yade's banner lines go to stdout; keep the scene's own output
 QUIET_YADE := grep -v -E "^(Welcome to Yade|Using python version|TCP python prompt|XMLRPC info provider|Running script)" || true
 
-.PHONY: setup ucs dtt test check-params clean-cache cost-accuracy benchmark sensitivity wd-sweep
+.PHONY: setup ucs dtt test check-params clean-cache cost-accuracy benchmark sensitivity wd-sweep regression
 JOBS ?= 2
 
 ## setup: install YADE and Debian's python3 packages (idempotent, quick when already there)
@@ -66,3 +66,8 @@ sensitivity: setup
 wd-sweep: setup
 	$(PY) -m analysis.campaign_runner campaigns/wd_sweep.table -j $(JOBS)
 	$(PY) -m analysis.wd_sweep
+
+## regression: the 90-set campaign (resumable), fits of Eqs 15/17/19/20, coefficients.json, report
+regression: setup
+	$(PY) -m analysis.campaign_runner campaigns/regression.table -j $(JOBS)
+	$(PY) -m analysis.regression

@@ -8,6 +8,8 @@ from __future__ import annotations
 import os
 import sys
 
+import numpy as np
+
 from analysis import campaign_runner as cr
 
 UCS, DTT = cr.SCENES
@@ -101,9 +103,40 @@ def wd_sweep(ratios=WD_SWEEP_RATIOS, seeds=WD_SWEEP_SEEDS, campaign: str = "wd_s
     return jobs
 
 
+# Regression campaign (Section 4): Latin hypercube, seeded, over ranges that cover real rocks
+# (ν 0.10-0.35 needs k* about 1.3-7 by Eq 15; E up to 80 GPa; TS 0.5-25 MPa; UCS 15-250 MPa).
+# t is sampled through t/c so that the strength ratio stays rock-like (the paper's Table 7 has
+# t/c 0.15-0.53).
+REGRESSION_SETS = 90
+REGRESSION_SEED = 2018
+REGRESSION_RANGES = {"K_STAR": (1.2, 8.0, "log"), "E_STAR": (5.0, 90.0, "lin"), "C_BOND": (15.0, 120.0, "lin"),
+                     "T_OVER_C": (0.05, 0.5, "lin"), "PHI_B": (15.0, 55.0, "lin")}
+
+
+def regression_sets(n=REGRESSION_SETS, seed=REGRESSION_SEED) -> list[dict]:
+    from scipy.stats import qmc
+    unit = qmc.LatinHypercube(d=len(REGRESSION_RANGES), seed=seed).random(n)
+    sets = []
+    for row in unit:
+        p = {}
+        for u, (name, (lo, hi, scale)) in zip(row, REGRESSION_RANGES.items()):
+            p[name] = float(np.exp(np.log(lo) + u * (np.log(hi) - np.log(lo)))) if scale == "log" else lo + u * (hi - lo)
+        p["T_BOND"] = p.pop("T_OVER_C") * p["C_BOND"]
+        sets.append({k: round(v, 4) for k, v in p.items()})
+    return sets
+
+
+def regression(wd: float = 45) -> list[dict]:
+    jobs = []
+    for i, micro in enumerate(regression_sets()):
+        jobs += _both(f"set{i:03d}", "regression", WD=wd, **micro)
+    return jobs
+
+
 CAMPAIGNS = {
     "cost_accuracy": (cost_accuracy, "Accuracy against time at the base parameters, w/d 45 (issue: cost-accuracy)"),
     "sensitivity": (sensitivity, "One-at-a-time sensitivity around Table 4, w/d 45: a UCS test and a DTT per setting"),
+    "regression": (regression, "Regression campaign: 90 Latin-hypercube sets, a UCS test and a DTT each, w/d 45"),
     "wd_sweep": (wd_sweep, "w/d sweep: 11 ratios from 5 to 60, 10 seeds each, UCS at the Table 4 base"),
 }
 

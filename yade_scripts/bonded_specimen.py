@@ -160,6 +160,8 @@ def build(inputs: dict, specimen: dict, platens: bool):
             "n_bonds": int(len(pairs)),
             "bonds_per_particle": float(2 * len(pairs) / len(radii)),
             "floaters_lt3_bonds": int(np.sum(bonds_of < 3)),
+            "mean_radius_m": float(np.mean(radii)),
+            "mean_bond_kn_N_per_m": float(np.mean(attrs["kn"])),   # for Chang & Misra's Eq 18
             "porosity": float(specimen["info"]["porosity"]),
             "locked_in_stress_Pa": float(specimen["info"]["locked_in_stress_Pa"]),
             "specimen_key": specimen["info"]["key"],

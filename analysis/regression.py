@@ -1,0 +1,229 @@
+"""Regressions of the macro-properties on the micro-parameters (Section 4, Eqs 15, 17, 19, 20).
+
+Fit objects do no I/O: ``fit_all(table)`` takes one row per parameter set (k*, E*, t, c, φb and
+E, ν, UCS, TS) and returns the fitted relationships; ``main()`` reads
+``results/regression/runs.csv`` and writes ``coefficients.json`` (the only input the calibration
+reads), figures and ``report.md``.
+
+Forms, as in the paper:
+  Eq 15  ν      = a ln k* + b
+  Eq 17  E/E*   = a ln k* + b
+  Eq 19  TS/t   = a ln k* + b
+  Eq 20  UCS/c  = a1 k* + a2 tan φb + a3 E*/c + a4 t/c + a0
+For Eq 20 the k* term is tested (F-test of the nested model, and AIC); the form the data support
+is kept.  Every relationship reports coefficients with standard errors and 95 % intervals, R² and
+the leave-one-out prediction error of the property itself, in percent.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+import statsmodels.api as sm
+
+from analysis import records
+
+PAPER = {
+    "eq15_nu": {"ln_k_star": 0.155, "const": 0.053, "R2": 0.995},
+    "eq17_E": {"ln_k_star": -0.185, "const": 1.151, "R2": 0.991},
+    "eq19_TS": {"ln_k_star": -0.035, "const": 0.596, "R2": 0.965},
+    "eq20_UCS": {"k_star": -0.056, "tan_phi_b": 0.777, "E_star_over_c": 0.1419, "t_over_c": 2.126, "const": 1.167},
+}
+
+
+def design(table: pd.DataFrame) -> pd.DataFrame:
+    """Regressors and responses from the parameter sets (units: GPa, MPa, degrees)."""
+    d = pd.DataFrame(index=table.index)
+    d["k_star"] = table["K_STAR"].astype(float)
+    d["ln_k_star"] = np.log(d["k_star"])
+    d["tan_phi_b"] = np.tan(np.radians(table["PHI_B"].astype(float)))
+    # the paper's E*/c is E* in GPa over c in MPa (with it, Eq 20 gives its Table 2 UCS of 75 MPa)
+    d["E_star_over_c"] = table["E_STAR"].astype(float) / table["C_BOND"].astype(float)
+    d["t_over_c"] = table["T_BOND"].astype(float) / table["C_BOND"].astype(float)
+    d["nu"] = table["nu"].astype(float)
+    d["E_over_E_star"] = table["E_GPa"].astype(float) / table["E_STAR"].astype(float)
+    d["TS_over_t"] = table["TS_MPa"].astype(float) / table["T_BOND"].astype(float)
+    d["UCS_over_c"] = table["UCS_MPa"].astype(float) / table["C_BOND"].astype(float)
+    return d
+
+
+@dataclass
+class Relationship:
+    """One fitted relationship: response = sum(coef * term)."""
+    name: str
+    response: str
+    terms: list
+    scale: str = ""            # input column the ratio is taken of (E*, t, c), to get the property back
+    model: object = field(default=None, repr=False)
+
+    def fit(self, d: pd.DataFrame):
+        X = sm.add_constant(d[self.terms], has_constant="add")
+        self.model = sm.OLS(d[self.response], X).fit()
+        return self
+
+    def predict(self, d: pd.DataFrame) -> np.ndarray:
+        X = sm.add_constant(d[self.terms], has_constant="add")
+        return np.asarray(self.model.predict(X))
+
+    def loo_error_pct(self, d: pd.DataFrame) -> float:
+        """Mean absolute leave-one-out error of the property itself, in % (exact for OLS: the
+        left-out residual is e_i / (1 - h_ii)); the property's scale (E*, t, c) cancels."""
+        influence = self.model.get_influence()
+        loo_residual = self.model.resid / (1.0 - influence.hat_matrix_diag)
+        return float(100 * np.mean(np.abs(loo_residual / d[self.response])))
+
+    def summary(self, d: pd.DataFrame) -> dict:
+        m = self.model
+        ci = m.conf_int(0.05)
+        coef = {}
+        for term in ["const"] + self.terms:
+            coef[term] = {"value": float(m.params[term]), "se": float(m.bse[term]),
+                          "ci95": [float(ci.loc[term, 0]), float(ci.loc[term, 1])],
+                          "p": float(m.pvalues[term])}
+        return {"response": self.response, "terms": self.terms, "coefficients": coef,
+                "R2": float(m.rsquared), "n": int(m.nobs), "aic": float(m.aic),
+                "loo_error_pct": self.loo_error_pct(d), "paper": PAPER.get(self.name)}
+
+
+def fit_all(table: pd.DataFrame) -> dict:
+    d = design(table)
+    result = {}
+    for rel in (Relationship("eq15_nu", "nu", ["ln_k_star"]),
+                Relationship("eq17_E", "E_over_E_star", ["ln_k_star"]),
+                Relationship("eq19_TS", "TS_over_t", ["ln_k_star"])):
+        result[rel.name] = rel.fit(d).summary(d)
+    full = Relationship("eq20_UCS", "UCS_over_c", ["k_star", "tan_phi_b", "E_star_over_c", "t_over_c"]).fit(d)
+    reduced = Relationship("eq20_UCS", "UCS_over_c", ["tan_phi_b", "E_star_over_c", "t_over_c"]).fit(d)
+    f_value, p_value, _ = full.model.compare_f_test(reduced.model)
+    keep_k = p_value < 0.05 and full.model.aic < reduced.model.aic
+    chosen = full if keep_k else reduced
+    summary = chosen.summary(d)
+    summary["k_star_test"] = {"F": float(f_value), "p": float(p_value), "aic_with_k_star": float(full.model.aic),
+                              "aic_without_k_star": float(reduced.model.aic), "k_star_kept": bool(keep_k)}
+    result["eq20_UCS"] = summary
+    return result
+
+
+def evaluate(coefficients: dict, name: str, **regressors) -> float:
+    """Value of a fitted relationship for given regressors (as in ``design``)."""
+    coef = coefficients[name]["coefficients"]
+    return coef["const"]["value"] + sum(coef[t]["value"] * regressors[t] for t in coefficients[name]["terms"])
+
+
+def chang_misra_nu(k_star):
+    """Eq 16: ν = (k* − 1)/(4k* + 1)."""
+    k = np.asarray(k_star, float)
+    return (k - 1) / (4 * k + 1)
+
+
+def chang_misra_E_over_E_star(k_star, radius, contacts, kn_over_E_star, volume):
+    """Eq 18 divided by E*: E/E* = 2 r² N (kn/E*) / (3V) · (2k* + 3)/(4k* + 1)."""
+    k = np.asarray(k_star, float)
+    return 2 * radius ** 2 * contacts * kn_over_E_star / (3 * volume) * (2 * k + 3) / (4 * k + 1)
+
+
+def _plots(table, coefficients, folder):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from analysis.flatjoint import THICKNESS
+    d = design(table)
+    k = np.linspace(d["k_star"].min(), d["k_star"].max(), 100)
+    paper = {"eq15_nu": (0.155, 0.053), "eq17_E": (-0.185, 1.151), "eq19_TS": (-0.035, 0.596)}
+    specs = [("eq15_nu", "nu", "ν", "fig9_nu.png"), ("eq17_E", "E_over_E_star", "E/E*", "fig10_E.png"),
+             ("eq19_TS", "TS_over_t", "TS/t", "fig11_TS.png")]
+    for name, col, label, fname in specs:
+        fig, (ax, res) = plt.subplots(1, 2, figsize=(10, 4))
+        ax.plot(d["k_star"], d[col], "o", ms=4, label="YADE runs")
+        ours = evaluate(coefficients, name, ln_k_star=np.log(k))
+        ax.plot(k, ours, "-", label=f"fit (R² {coefficients[name]['R2']:.3f})")
+        a, b = paper[name]
+        ax.plot(k, a * np.log(k) + b, "--", label="paper (PFC2D)")
+        if name == "eq15_nu":
+            ax.plot(k, chang_misra_nu(k), ":", label="Chang & Misra Eq 16")
+        if name == "eq17_E" and "mean_radius_m" in table:
+            r = table["mean_radius_m"].astype(float).mean()
+            n_c = table["n_bonds"].astype(float).mean()
+            kn = (table["mean_bond_kn_N_per_m"].astype(float) / (table["E_STAR"].astype(float) * 1e9)).mean()
+            vol = (table["WIDTH"].astype(float) * table["HEIGHT"].astype(float)).mean() * THICKNESS
+            ax.plot(k, chang_misra_E_over_E_star(k, r, n_c, kn, vol), ":", label="Chang & Misra Eq 18")
+        ax.set_xlabel("k*")
+        ax.set_ylabel(label)
+        ax.legend(fontsize=8)
+        fitted = evaluate(coefficients, name, ln_k_star=d["ln_k_star"])
+        res.plot(fitted, d[col] - fitted, "o", ms=4)
+        res.axhline(0, color="k", lw=0.7)
+        res.set_xlabel(f"fitted {label}")
+        res.set_ylabel("residual")
+        fig.tight_layout()
+        fig.savefig(os.path.join(folder, fname), dpi=110)
+        plt.close(fig)
+    fig, (ax, res) = plt.subplots(1, 2, figsize=(10, 4))
+    terms = coefficients["eq20_UCS"]["terms"]
+    fitted = evaluate(coefficients, "eq20_UCS", **{t: d[t] for t in terms})
+    ax.plot(d["UCS_over_c"], fitted, "o", ms=4)
+    lim = [d["UCS_over_c"].min(), d["UCS_over_c"].max()]
+    ax.plot(lim, lim, "k-", lw=0.7)
+    ax.set_xlabel("UCS/c (YADE)")
+    ax.set_ylabel("UCS/c (Eq 20 fit)")
+    res.plot(fitted, d["UCS_over_c"] - fitted, "o", ms=4)
+    res.axhline(0, color="k", lw=0.7)
+    res.set_xlabel("fitted UCS/c")
+    res.set_ylabel("residual")
+    fig.tight_layout()
+    fig.savefig(os.path.join(folder, "eq20_UCS.png"), dpi=110)
+    plt.close(fig)
+
+
+def paired(runs: pd.DataFrame) -> pd.DataFrame:
+    """One row per parameter set: the UCS record's columns plus TS_MPa of its DTT."""
+    runs = runs.copy()
+    runs["set"] = runs["job"].str.split("_", n=1).str[1]
+    ucs = runs[runs["test"] == "uniaxial_compression"].set_index("set")
+    dtt = runs[runs["test"] == "direct_tension"].set_index("set")[["TS_MPa"]]
+    return ucs.drop(columns=["TS_MPa"], errors="ignore").join(dtt, how="inner")
+
+
+def report(coefficients: dict, n_sets: int) -> str:
+    lines = ["# Regressions of macro-properties on micro-parameters (Section 4)", "",
+             f"Made by `make regression` from `results/regression/runs.csv` ({n_sets} parameter sets, "
+             "a UCS test and a DTT each, w/d 45). Ours beside the paper's (PFC2D).", ""]
+    for name, fit in coefficients.items():
+        lines += [f"## {name}: {fit['response']} on {', '.join(fit['terms'])}", "",
+                  "| term | ours | SE | 95 % interval | paper |", "|---|---|---|---|---|"]
+        for term, c in fit["coefficients"].items():
+            paper = (fit["paper"] or {}).get(term, "")
+            lines.append(f"| {term} | {c['value']:.4g} | {c['se']:.2g} | [{c['ci95'][0]:.4g}, {c['ci95'][1]:.4g}] | {paper} |")
+        lines += ["", f"R² = {fit['R2']:.4f} (paper {(fit['paper'] or {}).get('R2', '—')}), n = {fit['n']}, "
+                  f"leave-one-out error of the property: {fit['loo_error_pct']:.2f} %.", ""]
+        if "k_star_test" in fit:
+            t = fit["k_star_test"]
+            lines += [f"k* term: F = {t['F']:.3g}, p = {t['p']:.3g}; AIC {t['aic_with_k_star']:.1f} with, "
+                      f"{t['aic_without_k_star']:.1f} without: k* {'kept' if t['k_star_kept'] else 'dropped'}.", ""]
+    lines += ["![ν](fig9_nu.png) ![E](fig10_E.png) ![TS](fig11_TS.png) ![UCS](eq20_UCS.png)"]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    folder = os.path.join(records.REPO, "results", "regression")
+    table = paired(pd.read_csv(os.path.join(folder, "runs.csv")))
+    coefficients = fit_all(table)
+    tmp = os.path.join(folder, "coefficients.json.tmp")
+    with open(tmp, "w") as f:
+        json.dump(coefficients, f, indent=1, sort_keys=True)
+    os.replace(tmp, os.path.join(folder, "coefficients.json"))
+    _plots(table, coefficients, folder)
+    with open(os.path.join(folder, "report.md"), "w") as f:
+        f.write(report(coefficients, len(table)))
+    for name, fit in coefficients.items():
+        print(f"{name}: R2 {fit['R2']:.4f}, LOO error {fit['loo_error_pct']:.2f} %")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,64 @@
+"""Regressions on synthetic data drawn from the paper's own equations (plus noise)."""
+import numpy as np
+import pandas as pd
+import pytest
+
+from analysis import regression as rg
+
+
+def synthetic(n=90, with_k_in_ucs=True, seed=3):
+    rng = np.random.default_rng(seed)
+    k = np.exp(rng.uniform(np.log(1.2), np.log(8), n))
+    e = rng.uniform(5, 90, n)
+    t = rng.uniform(1, 40, n)
+    c = rng.uniform(10, 150, n)
+    phi = rng.uniform(20, 50, n)
+    noise = lambda s: 1 + s * rng.standard_normal(n)
+    ucs_c = 0.777 * np.tan(np.radians(phi)) + 0.1419 * e / c + 2.126 * t / c + 1.167
+    if with_k_in_ucs:
+        ucs_c += -0.056 * k
+    return pd.DataFrame({"K_STAR": k, "E_STAR": e, "T_BOND": t, "C_BOND": c, "PHI_B": phi,
+                         "nu": (0.155 * np.log(k) + 0.053) * noise(0.01),
+                         "E_GPa": e * (-0.185 * np.log(k) + 1.151) * noise(0.01),
+                         "TS_MPa": t * (-0.035 * np.log(k) + 0.596) * noise(0.01),
+                         "UCS_MPa": c * ucs_c * noise(0.01)})
+
+
+def test_recovers_the_papers_coefficients_within_their_intervals():
+    fits = rg.fit_all(synthetic())
+    for name, truth in rg.PAPER.items():
+        for term, value in truth.items():
+            if term in ("R2",) or term not in fits[name]["coefficients"]:
+                continue
+            lo, hi = fits[name]["coefficients"][term]["ci95"]
+            assert lo - 0.02 * abs(value) <= value <= hi + 0.02 * abs(value), (name, term)
+    assert fits["eq15_nu"]["R2"] > 0.98
+    assert fits["eq20_UCS"]["k_star_test"]["k_star_kept"]
+    assert all(f["loo_error_pct"] < 3 for f in fits.values())
+
+
+def test_drops_a_k_star_term_the_data_do_not_support():
+    fits = rg.fit_all(synthetic(with_k_in_ucs=False))
+    assert not fits["eq20_UCS"]["k_star_test"]["k_star_kept"]
+    assert "k_star" not in fits["eq20_UCS"]["terms"]
+
+
+def test_fit_is_deterministic():
+    a, b = rg.fit_all(synthetic()), rg.fit_all(synthetic())
+    assert a == b
+
+
+def test_paper_eq20_gives_table2_ucs_in_the_papers_units():
+    # k* 2, φb 35°, E* 20 GPa, c 40 MPa, t 4 MPa -> about 75 MPa (Table 2)
+    coef = {"eq20_UCS": {"terms": ["k_star", "tan_phi_b", "E_star_over_c", "t_over_c"],
+                         "coefficients": {k: {"value": v} for k, v in rg.PAPER["eq20_UCS"].items()}}}
+    d = rg.design(pd.DataFrame({"K_STAR": [2], "E_STAR": [20], "T_BOND": [4], "C_BOND": [40], "PHI_B": [35],
+                                "nu": [0.2], "E_GPa": [20], "TS_MPa": [2], "UCS_MPa": [75]}))
+    ucs = 40 * rg.evaluate(coef, "eq20_UCS", **{t: d[t].iloc[0] for t in coef["eq20_UCS"]["terms"]})
+    assert ucs == pytest.approx(75, rel=0.02)
+
+
+def test_chang_misra_closed_forms():
+    assert rg.chang_misra_nu(1.0) == 0 and rg.chang_misra_nu(1e9) == pytest.approx(0.25)
+    # (2k*+3)/(4k*+1) is 1 at k* = 1
+    assert rg.chang_misra_E_over_E_star(1.0, 1.0, 3.0, 1.0, 2.0) == pytest.approx(1.0)
