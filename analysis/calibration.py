@@ -1,0 +1,143 @@
+"""Calibration maths (Sections 4.5 and 5): from a rock's UCS, TS, E and ν to micro-parameters.
+
+No I/O and no YADE here: ``first_guess`` inverts the fitted relationships in the paper's order
+(k* from ν, E* from E and k*, t from TS and k*, c from UCS), ``check_reachable`` refuses targets
+the model cannot produce, and ``correct`` turns one verification (mean properties over seeds)
+into the next micro-parameters.  Units: UCS, TS, t, c in MPa; E, E* in GPa; φb in degrees.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from analysis.regression import evaluate
+
+K_STAR_MAX = 20.0     # the paper: k* should stay below 20 for a realistic ν
+K_STAR_MIN = 1.0
+TOLERANCE_PCT = {"E_GPa": 2.0, "nu": 2.0, "TS_MPa": 2.0, "UCS_MPa": 3.0}
+
+
+class CalibrationError(ValueError):
+    """A target the model cannot reach, or an invalid number: refused before any simulation."""
+
+
+@dataclass(frozen=True)
+class Target:
+    name: str
+    UCS_MPa: float
+    TS_MPa: float
+    E_GPa: float
+    nu: float
+
+    def as_dict(self):
+        return {"UCS_MPa": self.UCS_MPa, "TS_MPa": self.TS_MPa, "E_GPa": self.E_GPa, "nu": self.nu}
+
+
+def _ln_fit(coefficients, name):
+    c = coefficients[name]["coefficients"]
+    return c["ln_k_star"]["value"], c["const"]["value"]
+
+
+def nu_range(coefficients):
+    a, b = _ln_fit(coefficients, "eq15_nu")
+    values = sorted([a * math.log(K_STAR_MIN) + b, a * math.log(K_STAR_MAX) + b])
+    return values[0], values[1]
+
+
+def validate_target(target: Target):
+    for key, value in target.as_dict().items():
+        if value is None or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            raise CalibrationError(f"{key}={value!r}: must be a positive number")
+    if target.nu >= 0.5:
+        raise CalibrationError(f"nu={target.nu}: must be below 0.5")
+
+
+def k_star_for(nu, coefficients):
+    a, b = _ln_fit(coefficients, "eq15_nu")
+    return math.exp((nu - b) / a)
+
+
+def ucs_terms(k_star, phi_b, e_star, t, coefficients):
+    """Eq 20 as UCS = A c + B: the slope A (UCS/c part free of c) and the c-free part B (MPa)."""
+    fit = coefficients["eq20_UCS"]
+    coef = {k: v["value"] for k, v in fit["coefficients"].items()}
+    a = coef["const"] + coef.get("k_star", 0.0) * k_star + coef.get("tan_phi_b", 0.0) * math.tan(math.radians(phi_b))
+    b = coef.get("E_star_over_c", 0.0) * e_star + coef.get("t_over_c", 0.0) * t
+    return a, b
+
+
+def check_reachable(target: Target, coefficients, phi_b=35.0):
+    """Refuse, with the reachable range, what the fitted model cannot produce."""
+    validate_target(target)
+    lo, hi = nu_range(coefficients)
+    if not lo <= target.nu <= hi:
+        raise CalibrationError(f"nu={target.nu}: out of reach; with {K_STAR_MIN:g} <= k* <= {K_STAR_MAX:g} the "
+                               f"model gives {lo:.3f} <= nu <= {hi:.3f}")
+    guess = first_guess(target, coefficients, phi_b, check=False)
+    a, b = ucs_terms(guess["K_STAR"], phi_b, guess["E_STAR"], guess["T_BOND"], coefficients)
+    if a <= 0 or guess["C_BOND"] <= 0:
+        raise CalibrationError(
+            f"UCS_MPa={target.UCS_MPa}: out of reach for TS {target.TS_MPa} MPa and E {target.E_GPa} GPa; "
+            f"Eq 20 needs UCS > {b:.1f} MPa (UCS/TS > {b / target.TS_MPa:.1f}) with phi_b {phi_b:g}°")
+
+
+def first_guess(target: Target, coefficients, phi_b=35.0, check=True) -> dict:
+    if check:
+        check_reachable(target, coefficients, phi_b)
+    k = k_star_for(target.nu, coefficients)
+    e_star = target.E_GPa / evaluate(coefficients, "eq17_E", ln_k_star=math.log(k))
+    t = target.TS_MPa / evaluate(coefficients, "eq19_TS", ln_k_star=math.log(k))
+    a, b = ucs_terms(k, phi_b, e_star, t, coefficients)
+    c = (target.UCS_MPa - b) / a if a > 0 else float("nan")
+    return {"K_STAR": k, "E_STAR": e_star, "T_BOND": t, "C_BOND": c, "PHI_B": phi_b}
+
+
+def errors_pct(target: Target, achieved: dict) -> dict:
+    return {k: 100.0 * (achieved[k] - v) / v for k, v in target.as_dict().items()}
+
+
+def converged(errors: dict, tolerance=TOLERANCE_PCT) -> bool:
+    return all(abs(errors[k]) <= tolerance[k] for k in tolerance)
+
+
+def correct(micro: dict, target: Target, achieved: dict, coefficients) -> dict:
+    """Next micro-parameters from one verification.
+
+    ν: shift ln k* by the ν error over the fitted slope dν/dln k*; E and TS are proportional to E*
+    and t at fixed k* (Eqs 17, 19), so both are scaled by their ratios (and by the change the k*
+    step makes in E/E* and TS/t); UCS: c moved by the UCS error over the slope dUCS/dc of Eq 20 (the
+    paper's adjustment of c).
+    """
+    a_nu, _ = _ln_fit(coefficients, "eq15_nu")
+    k_old = micro["K_STAR"]
+    k_new = min(K_STAR_MAX, max(K_STAR_MIN, k_old * math.exp((target.nu - achieved["nu"]) / a_nu)))
+    ratio_e = evaluate(coefficients, "eq17_E", ln_k_star=math.log(k_old)) / \
+        evaluate(coefficients, "eq17_E", ln_k_star=math.log(k_new))
+    ratio_t = evaluate(coefficients, "eq19_TS", ln_k_star=math.log(k_old)) / \
+        evaluate(coefficients, "eq19_TS", ln_k_star=math.log(k_new))
+    e_star = micro["E_STAR"] * target.E_GPa / achieved["E_GPa"] * ratio_e
+    t = micro["T_BOND"] * target.TS_MPa / achieved["TS_MPa"] * ratio_t
+    slope, _ = ucs_terms(k_new, micro["PHI_B"], e_star, t, coefficients)
+    c = max(0.05 * micro["C_BOND"], micro["C_BOND"] + (target.UCS_MPa - achieved["UCS_MPa"]) / slope)
+    return {"K_STAR": k_new, "E_STAR": e_star, "T_BOND": t, "C_BOND": c, "PHI_B": micro["PHI_B"]}
+
+
+def cov_pair_pct(a, b) -> float:
+    """The paper's COV of an (experiment, numerical) pair: |a − b| / (√2 · mean(a, b))."""
+    return 100.0 * abs(a - b) / (math.sqrt(2) * 0.5 * (a + b))
+
+
+def r2_eq21(observed, predicted) -> float:
+    """Eq 21 as printed: 1 − Σ(obs − pred)² / Σ(obs − mean)², the mean taken of the numerical values."""
+    import numpy as np
+    obs = np.asarray(observed, float)
+    pred = np.asarray(predicted, float)
+    return float(1 - np.sum((obs - pred) ** 2) / np.sum((obs - pred.mean()) ** 2))
+
+
+def aarep_pct(observed, predicted) -> float:
+    """Eq 22: mean of |pred − obs| / obs, in %."""
+    import numpy as np
+    obs = np.asarray(observed, float)
+    pred = np.asarray(predicted, float)
+    return float(100 * np.mean(np.abs(pred - obs) / obs))

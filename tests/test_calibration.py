@@ -1,0 +1,63 @@
+"""Calibration maths with the paper's own coefficients: the paper's Table 7 is the first guess."""
+import json
+import math
+
+import pytest
+
+from analysis import calibration as cal
+from analysis.regression import PAPER
+
+
+def paper_coefficients():
+    out = {}
+    for name, coef in PAPER.items():
+        terms = [k for k in coef if k not in ("const", "R2")]
+        out[name] = {"terms": terms, "coefficients": {k: {"value": v} for k, v in coef.items() if k != "R2"}}
+    return out
+
+
+ROCKS = {"granite": cal.Target("granite", 192.0, 13.0, 72.0, 0.200),
+         "coal": cal.Target("coal", 22.3, 0.88, 18.48, 0.303)}
+# the paper's Table 7
+TABLE7 = {"granite": (2.582, 73.774, 23.102, 84.53), "coal": (5.015, 21.662, 1.631, 11.01)}
+
+
+@pytest.mark.parametrize("rock", list(ROCKS))
+def test_first_guess_reproduces_the_papers_table_7(rock):
+    g = cal.first_guess(ROCKS[rock], paper_coefficients(), phi_b=35.0)
+    k, e, t, c = TABLE7[rock]
+    assert g["K_STAR"] == pytest.approx(k, rel=0.01)
+    assert g["E_STAR"] == pytest.approx(e, rel=0.01)
+    assert g["T_BOND"] == pytest.approx(t, rel=0.01)
+    assert g["C_BOND"] == pytest.approx(c, rel=0.03)
+
+
+def test_unreachable_targets_are_refused_with_the_range():
+    coef = paper_coefficients()
+    with pytest.raises(cal.CalibrationError, match=r"nu=0.6|must be below 0.5"):
+        cal.check_reachable(cal.Target("x", 100, 10, 50, 0.6), coef)
+    # Eq 15 with 1 <= k* <= 20 gives 0.053 <= nu <= 0.517
+    with pytest.raises(cal.CalibrationError, match=r"nu=0.04: out of reach.*0.053 <= nu <= 0.517"):
+        cal.check_reachable(cal.Target("x", 100, 10, 50, 0.04), coef)
+    with pytest.raises(cal.CalibrationError, match="UCS_MPa=20.*out of reach.*UCS >"):
+        cal.check_reachable(cal.Target("x", 20, 15, 70, 0.2), coef)
+    with pytest.raises(cal.CalibrationError, match="TS_MPa=-1"):
+        cal.check_reachable(cal.Target("x", 100, -1, 50, 0.2), coef)
+
+
+def test_a_correction_step_moves_each_property_toward_its_target():
+    coef = paper_coefficients()
+    target = ROCKS["granite"]
+    micro = cal.first_guess(target, coef)
+    achieved = {"UCS_MPa": 170.0, "TS_MPa": 12.0, "E_GPa": 70.0, "nu": 0.19}
+    new = cal.correct(micro, target, achieved, coef)
+    assert new["K_STAR"] > micro["K_STAR"]       # ν too low -> stiffer ratio
+    assert new["C_BOND"] > micro["C_BOND"]       # UCS too low -> more cohesion
+    assert new["T_BOND"] > micro["T_BOND"] and new["E_STAR"] > micro["E_STAR"]
+
+
+def test_metrics_of_the_paper():
+    assert cal.cov_pair_pct(192, 188.53) == pytest.approx(1.289, abs=0.002)
+    assert cal.aarep_pct([10, 20], [11, 18]) == pytest.approx(10.0)
+    assert cal.converged({"E_GPa": 1.9, "nu": -1.0, "TS_MPa": 0.5, "UCS_MPa": 2.9})
+    assert not cal.converged({"E_GPa": 1.9, "nu": -1.0, "TS_MPa": 0.5, "UCS_MPa": 3.1})
