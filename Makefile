@@ -17,7 +17,7 @@ PARAM_ENV = $(foreach p,$(PARAM_NAMES),FJM_$(p)='$($(p))') FJM_OUT='$(OUT)'
 # yade's banner lines go to stdout; keep the scene's own output
 QUIET_YADE := grep -v -E "^(Welcome to Yade|Using python version|TCP python prompt|XMLRPC info provider|Running script)" || true
 
-.PHONY: setup ucs dtt test check-params clean-cache cost-accuracy benchmark sensitivity wd-sweep regression
+.PHONY: setup ucs dtt test check-params clean-cache cost-accuracy benchmark sensitivity wd-sweep regression calibrate validate
 JOBS ?= 2
 
 ## setup: install YADE and Debian's python3 packages (idempotent, quick when already there)
@@ -71,3 +71,14 @@ wd-sweep: setup
 regression: setup
 	$(PY) -m analysis.campaign_runner campaigns/regression.table -j $(JOBS)
 	$(PY) -m analysis.regression
+
+## calibrate: micro-parameters for ROCK=<name in campaigns/rocks.csv>, or NAME= UCS= TS= E= NU=
+calibrate: setup
+	$(PY) -m analysis.calibrate_rock ROCK='$(ROCK)' NAME='$(NAME)' UCS='$(UCS)' TS='$(TS)' E='$(E)' NU='$(NU)' \
+	    PHI_B='$(PHI_B)' SEEDS='$(SEEDS)' MAX_ITER='$(MAX_ITER)' WD='$(WD)' JOBS='$(JOBS)'
+
+## validate: calibrate every rock of the table, then Tables 6-7, R2, AAREP and Fig 12
+validate: setup
+	for rock in granite sandstone transjurane coal hawkesbury; do \
+	  $(PY) -m analysis.calibrate_rock ROCK=$$rock JOBS='$(JOBS)' || exit 1; done
+	$(PY) -m analysis.validation

@@ -61,3 +61,31 @@ def test_metrics_of_the_paper():
     assert cal.aarep_pct([10, 20], [11, 18]) == pytest.approx(10.0)
     assert cal.converged({"E_GPa": 1.9, "nu": -1.0, "TS_MPa": 0.5, "UCS_MPa": 2.9})
     assert not cal.converged({"E_GPa": 1.9, "nu": -1.0, "TS_MPa": 0.5, "UCS_MPa": 3.1})
+
+
+def test_calibration_loop_runs_real_simulations_and_logs_each_iteration(tmp_path, cache_dir, monkeypatch):
+    from analysis import calibrate_rock as cr
+    monkeypatch.setenv("FJM_CACHE_DIR", cache_dir)
+    target = cal.Target("tiny", 60.0, 2.5, 15.0, 0.17)
+    result = cr.calibrate(target, paper_coefficients(), wd=8, seeds=(1,), max_iter=2, jobs=2,
+                          work=str(tmp_path / "work"), echo=lambda s: None)
+    assert 1 <= len(result["iterations"]) <= 2
+    assert result["simulations"] == 2 * len(result["iterations"])
+    for key in ("UCS_MPa", "TS_MPa", "E_GPa", "nu"):
+        assert set(result["achieved"][key]) == {"mean", "sd"} and math.isfinite(result["achieved"][key]["mean"])
+    first = result["iterations"][0]
+    assert first["micro"] == pytest.approx(cal.first_guess(target, paper_coefficients()))
+    if len(result["iterations"]) == 2:       # the correction moved E toward its target
+        e0 = abs(result["iterations"][0]["errors_pct"]["E_GPa"])
+        e1 = abs(result["iterations"][1]["errors_pct"]["E_GPa"])
+        assert e1 < e0 or e1 <= cal.TOLERANCE_PCT["E_GPa"]
+
+
+def test_command_line_refusals_before_any_simulation(capsys):
+    from analysis import calibrate_rock as cr
+    assert cr.main(["ROCK=basalt"]) == 2
+    assert "ROCK=basalt: not in" in capsys.readouterr().err
+    assert cr.main(["NAME=x", "UCS=100", "TS=5"]) == 2
+    assert "missing: E, NU" in capsys.readouterr().err
+    assert cr.main(["NAME=x", "UCS=100", "TS=5", "E=-3", "NU=0.2"]) == 2
+    assert "E_GPa=-3.0: must be a positive number" in capsys.readouterr().err

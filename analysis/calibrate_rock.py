@@ -1,0 +1,202 @@
+"""Calibrate a rock: lab UCS, TS, E, ν in; micro-parameters of a YADE specimen that reproduces
+them out, verified by real simulations on several seeds.
+
+    /usr/bin/python3 -m analysis.calibrate_rock ROCK=granite
+    /usr/bin/python3 -m analysis.calibrate_rock NAME=my-rock UCS=200 TS=9.3 E=69 NU=0.26
+
+Options (same KEY=VALUE form): PHI_B (35), SEEDS (3), MAX_ITER (6), WD (the rock table's, else
+45), JOBS (2), COEFFICIENTS (results/regression/coefficients.json).
+
+Procedure: first guess from the fitted relationships (analysis.calibration.first_guess), then
+verify with a UCS test and a DTT on each seed, and correct (analysis.calibration.correct) until
+E, ν, TS are within 2 % and UCS within 3 % of the targets (mean over the seeds) or MAX_ITER is
+reached.  Every iteration is logged.  Writes results/calibration/<name>.json and
+<name>_curves.png; the verification records stay under cache/calibration/<name>/.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from analysis import calibration as cal
+from analysis import records
+
+REPO = records.REPO
+ROCKS = os.path.join(REPO, "campaigns", "rocks.csv")
+SCENES = {"ucs": "yade_scripts/uniaxial_compression.py", "dtt": "yade_scripts/direct_tension.py"}
+PROPS = ("UCS_MPa", "TS_MPa", "E_GPa", "nu")
+
+
+def rock_table() -> dict:
+    with open(ROCKS) as f:
+        return {row["name"]: row for row in csv.DictReader(f)}
+
+
+def parse(argv) -> dict:
+    opts = {}
+    for arg in argv:
+        if "=" not in arg:
+            raise cal.CalibrationError(f"expected KEY=VALUE, got {arg!r}")
+        key, value = arg.split("=", 1)
+        if value != "":
+            opts[key.upper()] = value
+    return opts
+
+
+def target_from(opts: dict):
+    rocks = rock_table()
+    if "ROCK" in opts:
+        name = opts["ROCK"]
+        if name not in rocks:
+            raise cal.CalibrationError(f"ROCK={name}: not in {ROCKS}; known: {', '.join(rocks)} "
+                                       "(or give NAME=... UCS=... TS=... E=... NU=...)")
+        r = rocks[name]
+        return cal.Target(name, float(r["UCS_MPa"]), float(r["TS_MPa"]), float(r["E_GPa"]), float(r["nu"])), \
+            float(r["WD"]), r["source"]
+    missing = [k for k in ("NAME", "UCS", "TS", "E", "NU") if k not in opts]
+    if missing:
+        raise cal.CalibrationError(f"give ROCK=<{'|'.join(rocks)}> or all of NAME, UCS, TS, E, NU "
+                                   f"(missing: {', '.join(missing)})")
+    values = {}
+    for key in ("UCS", "TS", "E", "NU"):
+        try:
+            values[key] = float(opts[key])
+        except ValueError:
+            raise cal.CalibrationError(f"{key}={opts[key]!r} is not a number") from None
+    return cal.Target(opts["NAME"], values["UCS"], values["TS"], values["E"], values["NU"]), 45.0, "command line"
+
+
+def run_scene(kind, micro, wd, seed, folder) -> dict:
+    out = os.path.join(folder, f"{kind}_seed{seed}.json")
+    if os.path.exists(out):   # resumable: a finished verification is not run twice
+        return records.read(out)
+    env = dict(os.environ, FJM_OUT=out, FJM_WD=str(wd), FJM_SEED=str(seed),
+               **{f"FJM_{k}": repr(float(v)) for k, v in micro.items()})
+    proc = subprocess.run(["yade", "-n", "-x", SCENES[kind]], cwd=REPO, env=env, capture_output=True, text=True)
+    if proc.returncode != 0 or not os.path.exists(out):
+        raise RuntimeError(f"{kind} seed {seed} failed:\n{proc.stderr[-2000:]}")
+    return records.read(out)
+
+
+def verify(micro, wd, seeds, folder, jobs) -> tuple[dict, list]:
+    os.makedirs(folder, exist_ok=True)
+    tasks = [(kind, seed) for seed in seeds for kind in SCENES]
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        results = list(pool.map(lambda ks: run_scene(ks[0], micro, wd, ks[1], folder), tasks))
+    by = {}
+    for (kind, seed), rec in zip(tasks, results):
+        by.setdefault(kind, []).append(rec)
+    values = {"UCS_MPa": [r["UCS_MPa"] for r in by["ucs"]], "E_GPa": [r["E_GPa"] for r in by["ucs"]],
+              "nu": [r["nu"] for r in by["ucs"]], "TS_MPa": [r["TS_MPa"] for r in by["dtt"]]}
+    achieved = {k: {"mean": float(np.mean(v)), "sd": float(np.std(v, ddof=1)) if len(v) > 1 else 0.0,
+                    "values": [float(x) for x in v]} for k, v in values.items()}
+    return achieved, results
+
+
+def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds=(1, 2, 3), max_iter=6,
+              jobs=2, work=None, echo=print) -> dict:
+    start = time.time()
+    cal.check_reachable(target, coefficients, phi_b)   # before any simulation
+    work = work or os.path.join(REPO, "cache", "calibration", target.name)
+    micro = cal.first_guess(target, coefficients, phi_b)
+    iterations, simulations = [], 0
+    for it in range(max_iter):
+        echo(f"iteration {it}: " + ", ".join(f"{k}={v:.4g}" for k, v in micro.items()) + f" ({len(seeds)} seeds)")
+        achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"iter{it}"), jobs)
+        simulations += len(recs)
+        mean = {k: achieved[k]["mean"] for k in PROPS}
+        errors = cal.errors_pct(target, mean)
+        iterations.append({"micro": dict(micro), "achieved": achieved, "errors_pct": errors})
+        echo("  achieved " + ", ".join(f"{k} {mean[k]:.4g} ({errors[k]:+.2f} %)" for k in PROPS))
+        if cal.converged(errors):
+            break
+        micro = cal.correct(micro, target, mean, coefficients)
+    final = iterations[-1]
+    ok = cal.converged(final["errors_pct"])
+    return {
+        "rock": target.name, "target": target.as_dict(), "wd": wd, "seeds": list(seeds),
+        "micro_parameters": final["micro"],
+        "achieved": {k: {"mean": final["achieved"][k]["mean"], "sd": final["achieved"][k]["sd"]} for k in PROPS},
+        "errors_pct": final["errors_pct"],
+        "cov_pct": {k: cal.cov_pair_pct(target.as_dict()[k], final["achieved"][k]["mean"]) for k in PROPS},
+        "converged": ok,
+        "not_reached": [k for k in PROPS if abs(final["errors_pct"][k]) > cal.TOLERANCE_PCT[k]],
+        "tolerance_pct": cal.TOLERANCE_PCT,
+        "iterations": iterations, "simulations": simulations,
+        "wall_time_s": round(time.time() - start, 1),
+        "final_records": os.path.join(work, f"iter{len(iterations) - 1}"),
+    }
+
+
+def plot_curves(result: dict, path: str):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+    folder = result["final_records"]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+    for seed in result["seeds"]:
+        for kind, ax in (("ucs", a), ("dtt", b)):
+            curve = records.curve_path(os.path.join(folder, f"{kind}_seed{seed}.json"))
+            if os.path.exists(curve):
+                c = pd.read_csv(curve)
+                ax.plot(100 * c["axial_strain"], c["stress_Pa"] / 1e6, label=f"seed {seed}")
+    t = result["target"]
+    a.axhline(t["UCS_MPa"], color="k", ls=":", lw=0.8, label="lab UCS")
+    b.axhline(t["TS_MPa"], color="k", ls=":", lw=0.8, label="lab TS")
+    a.set_title(f"{result['rock']}: uniaxial compression")
+    b.set_title("direct tension")
+    for ax in (a, b):
+        ax.set_xlabel("axial strain (%)")
+        ax.set_ylabel("stress (MPa)")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    try:
+        opts = parse(argv if argv is not None else sys.argv[1:])
+        target, wd, source = target_from(opts)
+        cal.validate_target(target)
+        path = opts.get("COEFFICIENTS", os.path.join(REPO, "results", "regression", "coefficients.json"))
+        if not os.path.exists(path):
+            raise cal.CalibrationError(f"{path} is missing: run `make regression` first (the calibration inverts "
+                                       "the fitted relationships)")
+        coefficients = json.load(open(path))
+        result = calibrate(target, coefficients, phi_b=float(opts.get("PHI_B", 35)), wd=float(opts.get("WD", wd)),
+                           seeds=tuple(range(1, int(opts.get("SEEDS", 3)) + 1)), max_iter=int(opts.get("MAX_ITER", 6)),
+                           jobs=int(opts.get("JOBS", 2)), echo=lambda s: print(s, flush=True))
+    except cal.CalibrationError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    result["source"] = source
+    result["coefficients"] = os.path.relpath(path, REPO)
+    folder = os.path.join(REPO, "results", "calibration")
+    os.makedirs(folder, exist_ok=True)
+    out = os.path.join(folder, f"{target.name}.json")
+    tmp = out + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(result, f, indent=1)
+    os.replace(tmp, out)
+    plot_curves(result, os.path.join(folder, f"{target.name}_curves.png"))
+    print(f"\n{target.name}: {'converged' if result['converged'] else 'NOT converged: ' + ', '.join(result['not_reached'])} "
+          f"after {len(result['iterations'])} iteration(s), {result['simulations']} simulations, {result['wall_time_s']:.0f} s")
+    print(f"{'property':10s} {'target':>9s} {'achieved':>18s} {'error %':>8s}")
+    for k in PROPS:
+        a = result["achieved"][k]
+        print(f"{k:10s} {result['target'][k]:9.4g} {a['mean']:10.4g} ± {a['sd']:<6.2g} {result['errors_pct'][k]:8.2f}")
+    print("micro-parameters: " + ", ".join(f"{k}={v:.4g}" for k, v in result["micro_parameters"].items()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

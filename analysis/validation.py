@@ -1,0 +1,90 @@
+"""Validation tables (Section 5): Table 6 and Table 7 equivalents and a figure like Fig 12.
+
+Reads results/calibration/<rock>.json for every rock of campaigns/rocks.csv; writes, under
+results/calibration/: table6.csv (lab, ours, COV per property, and the paper's numerical values),
+table7.csv (our micro-parameters beside the paper's), fig12.png and validation.md with R² (Eq 21)
+and AAREP (Eq 22) per property over the four rocks of Table 6.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+import pandas as pd
+
+from analysis import calibration as cal
+from analysis import records
+from analysis.calibrate_rock import PROPS, rock_table
+from analysis.reporting import markdown_table
+
+PAPER_NAMES = {"granite": "avro_granite", "sandstone": "sandstone", "transjurane": "transjurane_sandstone", "coal": "coal"}
+
+
+def main(argv=None) -> int:
+    folder = os.path.join(records.REPO, "results", "calibration")
+    paper = json.load(open(os.path.join(records.REPO, "analysis", "paper_reference.json")))
+    p6 = {r[0]: dict(zip(paper["table6_rocks"]["columns"][1:], r[1:])) for r in paper["table6_rocks"]["numerical"]}
+    p7 = {r[0]: dict(zip(paper["table7_micro_parameters"]["columns"][1:], r[1:]))
+          for r in paper["table7_micro_parameters"]["rows"]}
+    rows6, rows7, missing = [], [], []
+    for name in rock_table():
+        path = os.path.join(folder, f"{name}.json")
+        if not os.path.exists(path):
+            missing.append(name)
+            continue
+        r = json.load(open(path))
+        row = {"rock": name, "simulations": r["simulations"], "converged": r["converged"]}
+        for k in PROPS:
+            row[f"lab_{k}"] = r["target"][k]
+            row[f"yade_{k}"] = r["achieved"][k]["mean"]
+            row[f"sd_{k}"] = r["achieved"][k]["sd"]
+            row[f"cov_{k}_pct"] = r["cov_pct"][k]
+            row[f"paper_{k}"] = p6.get(PAPER_NAMES.get(name, ""), {}).get(k.split("_")[0], None)
+        rows6.append(row)
+        m = r["micro_parameters"]
+        rows7.append({"rock": name, **{f"yade_{k}": v for k, v in m.items()},
+                      **{f"paper_{k}": v for k, v in p7.get(PAPER_NAMES.get(name, ""), {}).items()}})
+    if not rows6:
+        print("error: no calibration results; run `make calibrate ROCK=<name>` first", file=sys.stderr)
+        return 2
+    t6 = pd.DataFrame(rows6).set_index("rock")
+    t7 = pd.DataFrame(rows7).set_index("rock")
+    t6.to_csv(os.path.join(folder, "table6.csv"), float_format="%.5g")
+    t7.to_csv(os.path.join(folder, "table7.csv"), float_format="%.5g")
+    four = t6.loc[[n for n in t6.index if n in PAPER_NAMES]]
+    stats = {k: {"R2": cal.r2_eq21(four[f"lab_{k}"], four[f"yade_{k}"]) if len(four) > 1 else float("nan"),
+                 "AAREP_pct": cal.aarep_pct(four[f"lab_{k}"], four[f"yade_{k}"])} for k in PROPS}
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 4, figsize=(15, 3.8))
+    for ax, k in zip(axes, PROPS):
+        ax.plot(t6[f"lab_{k}"], t6[f"yade_{k}"], "o")
+        for rock, rr in t6.iterrows():
+            ax.annotate(rock, (rr[f"lab_{k}"], rr[f"yade_{k}"]), fontsize=7)
+        lim = [0, 1.1 * max(t6[f"lab_{k}"].max(), t6[f"yade_{k}"].max())]
+        ax.plot(lim, lim, "k-", lw=0.7)
+        ax.set_xlabel(f"lab {k}")
+        ax.set_ylabel(f"YADE {k}")
+    fig.tight_layout()
+    fig.savefig(os.path.join(folder, "fig12.png"), dpi=110)
+    plt.close(fig)
+    lines = ["# Validation: calibrated YADE specimens against lab values (Tables 6-7, Fig 12)", "",
+             "Made by `make validate`.", "", markdown_table(t6), "", markdown_table(t7), "",
+             "| property | R² (Eq 21) | AAREP % (Eq 22) | paper R² | paper AAREP % |", "|---|---|---|---|---|"]
+    for k in PROPS:
+        short = k.split("_")[0]
+        lines.append(f"| {k} | {stats[k]['R2']:.4f} | {stats[k]['AAREP_pct']:.3f} | "
+                     f"{paper['table6_rocks']['R2'][short]} | {paper['table6_rocks']['AAREP_pct'][short]} |")
+    if missing:
+        lines += ["", f"Not yet calibrated: {', '.join(missing)}."]
+    lines += ["", "![Fig 12](fig12.png)"]
+    with open(os.path.join(folder, "validation.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
