@@ -78,21 +78,9 @@ def main():
     scene_io.run_sampled(sample, CONTROL_STEPS)
     s = scene_io.columns(curve)
     ipeak = int(np.argmax(s["stress_Pa"]))
-    record = dict(inputs)
-    record.update({
-        "test": "direct_tension",
-        "TS_MPa": float(s["stress_Pa"][ipeak]) / 1e6,
-        "strain_at_peak": float(s["axial_strain"][ipeak]),
-        "stopped_by": "post_peak_drop" if s["stress_Pa"][-1] < inputs["STOP_FRACTION"] * s["stress_Pa"][ipeak]
-                      else "max_strain",
-        "grip_particles": [len(bottom), len(top)],
-        "steps": int(O.iter),
-        "dt_s": float(O.dt),
-        "final_cracks": {"shear": int(s["shear_cracks"][-1]), "tensile": int(s["tensile_cracks"][-1])},
-        "engines": scene_io.engines_run(),
-        **spec["info"],
-    })
-    record.update(scene_io.provenance(start))
+    record = scene_io.outcome("direct_tension", inputs, spec, s, ipeak, start,
+                              TS_MPa=float(s["stress_Pa"][ipeak]) / 1e6,
+                              grip_particles=[len(bottom), len(top)])
     scene_io.finish(out, record, curve)
 
 

@@ -102,6 +102,26 @@ def columns(curve: list[dict]) -> dict:
     return {k: np.array([row[k] for row in curve]) for k in curve[0]}
 
 
+def outcome(test: str, inputs: dict, spec: dict, s: dict, ipeak: int, start_time: float, **specific) -> dict:
+    """The record of a lab test: inputs, the test's own outputs, what every test reports, provenance."""
+    omega = yade.wrapper.Omega()
+    record = dict(inputs)
+    record["test"] = test
+    record.update(specific)
+    record.update({
+        "strain_at_peak": float(s["axial_strain"][ipeak]),
+        "stopped_by": "post_peak_drop" if s["stress_Pa"][-1] < inputs["STOP_FRACTION"] * s["stress_Pa"][ipeak]
+                      else "max_strain",
+        "steps": int(omega.iter),
+        "dt_s": float(omega.dt),
+        "final_cracks": {"shear": int(s["shear_cracks"][-1]), "tensile": int(s["tensile_cracks"][-1])},
+        "engines": engines_run(),
+        **spec["info"],
+    })
+    record.update(provenance(start_time))
+    return record
+
+
 def finish(out: str, record: dict, curve: list[dict]):
     records.write(out, record, curve)
     print("result: " + " ".join(f"{k}={record[k]:.4g}" for k in ("E_GPa", "nu", "UCS_MPa", "TS_MPa")

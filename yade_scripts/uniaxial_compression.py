@@ -120,25 +120,14 @@ def main():
     elastic = lab_measurements.elastic_constants(s["axial_strain"], s["stress_Pa"], s["local_strain_yy"],
                                                  s["local_strain_xx"], s["cracked_fraction"])
     ipeak = int(np.argmax(s["stress_Pa"]))
-    record = dict(inputs)
-    record.update({
-        "test": "uniaxial_compression",
-        "E_GPa": elastic["E"] / 1e9,
-        "nu": elastic["nu"],
-        "UCS_MPa": float(s["stress_Pa"][ipeak]) / 1e6,
-        "strain_at_peak": float(s["axial_strain"][ipeak]),
-        **lab_measurements.stability_indicators(s, (width, height0)),
-        "elastic_window_samples": elastic["window_samples"],
-        "elastic_window_stress_MPa": [x / 1e6 for x in elastic["window_stress_Pa"]],
-        "stopped_by": "post_peak_drop" if s["stress_Pa"][-1] < inputs["STOP_FRACTION"] * s["stress_Pa"][ipeak]
-                      else "max_strain",
-        "steps": int(O.iter),
-        "dt_s": float(O.dt),
-        "final_cracks": {"shear": int(s["shear_cracks"][-1]), "tensile": int(s["tensile_cracks"][-1])},
-        "engines": scene_io.engines_run(),
-        **spec["info"],
-    })
-    record.update(scene_io.provenance(start))
+    record = scene_io.outcome(
+        "uniaxial_compression", inputs, spec, s, ipeak, start,
+        E_GPa=elastic["E"] / 1e9,
+        nu=elastic["nu"],
+        UCS_MPa=float(s["stress_Pa"][ipeak]) / 1e6,
+        elastic_window_samples=elastic["window_samples"],
+        elastic_window_stress_MPa=[x / 1e6 for x in elastic["window_stress_Pa"]],
+        **lab_measurements.stability_indicators(s, (width, height0)))
     scene_io.finish(out, record, curve)
 
 
