@@ -17,7 +17,7 @@ PARAM_ENV = $(foreach p,$(PARAM_NAMES),FJM_$(p)='$($(p))') FJM_OUT='$(OUT)'
 # yade's banner lines go to stdout; keep the scene's own output
 QUIET_YADE := grep -v -E "^(Welcome to Yade|Using python version|TCP python prompt|XMLRPC info provider|Running script)" || true
 
-.PHONY: setup ucs dtt test check-params clean-cache cost-accuracy benchmark sensitivity wd-sweep regression calibrate validate
+.PHONY: setup ucs dtt test clean-cache cost-accuracy benchmark sensitivity wd-sweep regression calibrate validate
 JOBS ?= 2
 
 ## setup: install YADE and Debian's python3 packages (idempotent, quick when already there)
@@ -30,15 +30,14 @@ setup:
 	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y --no-install-recommends $(DEBIAN_PACKAGES); \
 	fi
 
-check-params: setup
-	@$(PY) -m analysis.parameters $(PARAM_ARGS)
-
 ## ucs: one uniaxial compression test (record: OUT, default results/ucs/ucs_wd<WD>_seed<SEED>.json)
-ucs: check-params
+ucs: setup
+	@$(PY) -m analysis.parameters ucs $(PARAM_ARGS)
 	@$(PARAM_ENV) $(YADE) yade_scripts/uniaxial_compression.py 2>&1 | $(QUIET_YADE)
 
 ## dtt: one direct tension test (record: OUT, default results/dtt/dtt_wd<WD>_seed<SEED>.json)
-dtt: check-params
+dtt: setup
+	@$(PY) -m analysis.parameters dtt $(PARAM_ARGS)
 	@$(PARAM_ENV) $(YADE) yade_scripts/direct_tension.py 2>&1 | $(QUIET_YADE)
 
 ## test: the test suite (tiny specimens, a few minutes)

@@ -82,7 +82,8 @@ def check(rows: list[dict], path: str = "table"):
         if row["!SCRIPT"] not in SCENES:
             raise CampaignError(f"{where}: !SCRIPT must be one of {', '.join(SCENES)}")
         try:
-            parameters.validate({c: row[c] for c in columns if c not in SPECIAL})
+            test = "ucs" if row["!SCRIPT"].endswith("uniaxial_compression.py") else "dtt"
+            parameters.validate({c: row[c] for c in columns if c not in SPECIAL}, test)
         except parameters.ParameterError as err:
             raise CampaignError(f"{where}: {err}") from None
 

@@ -8,7 +8,9 @@ most careful one).  Writes, under ``results/cost_accuracy/``:
                    deviation of E, ν, UCS, TS from the reference (%), the worst of the four,
                    whether it is on the Pareto front of (time, worst deviation);
 * ``error_vs_time.png``  worst deviation against wall time, one curve per knob, front marked;
-* ``chosen.json``  the cheapest setting whose four deviations all stay within TOLERANCE_PCT.
+* ``chosen.json``  for each test, the cheapest setting whose deviations stay within TOLERANCE_PCT:
+                   the UCS test's setting judged on E, ν and UCS, the DTT's on TS (the two tests
+                   can then use different loading defaults; see analysis.parameters.TEST_DEFAULTS).
 * ``report.md``    the table and the choice, in words.
 """
 from __future__ import annotations
@@ -57,7 +59,11 @@ def settings_table(runs: pd.DataFrame, reference: str = "reference") -> pd.DataF
         table["dev_" + prop + "_pct"] = 100.0 * (table[prop] - ref[prop]) / abs(ref[prop])
     devs = [c for c in table.columns if c.startswith("dev_")]
     table["worst_dev_pct"] = table[devs].abs().max(axis=1)
+    table["worst_ucs_dev_pct"] = table[["dev_E_GPa_pct", "dev_nu_pct", "dev_UCS_MPa_pct"]].abs().max(axis=1)
+    table["worst_dtt_dev_pct"] = table["dev_TS_MPa_pct"].abs()
     table["pareto"] = pareto_front(table["time_s"].to_numpy(), table["worst_dev_pct"].to_numpy())
+    table["pareto_ucs"] = pareto_front(table["time_ucs_s"].to_numpy(), table["worst_ucs_dev_pct"].to_numpy())
+    table["pareto_dtt"] = pareto_front(table["time_dtt_s"].to_numpy(), table["worst_dtt_dev_pct"].to_numpy())
     return table.sort_values("time_s")
 
 
@@ -72,12 +78,15 @@ def pareto_front(cost, error):
     return front
 
 
-def choose(table: pd.DataFrame, tolerance=TOLERANCE_PCT, reference: str = "reference"):
-    """The cheapest non-reference setting whose four deviations are all within the tolerance."""
-    ok = table[(table["worst_dev_pct"] <= tolerance) & (table.index != reference)]
+def choose(table: pd.DataFrame, tolerance=TOLERANCE_PCT, reference: str = "reference", test: str = None):
+    """The cheapest non-reference setting within the tolerance: on all four properties and the
+    summed time, or, for test 'ucs' (E, ν, UCS) or 'dtt' (TS), on that test's own."""
+    worst, time = {None: ("worst_dev_pct", "time_s"), "ucs": ("worst_ucs_dev_pct", "time_ucs_s"),
+                   "dtt": ("worst_dtt_dev_pct", "time_dtt_s")}[test]
+    ok = table[(table[worst] <= tolerance) & (table.index != reference)]
     if ok.empty:
         return None
-    return ok["time_s"].idxmin()
+    return ok[time].idxmin()
 
 
 def knob_of(row, defaults) -> str:
@@ -90,43 +99,50 @@ def plot(table: pd.DataFrame, path: str):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     defaults = parameters.defaults()
-    fig, ax = plt.subplots(figsize=(7.5, 5))
     table = table.assign(knob=[knob_of(r, defaults) for _, r in table.iterrows()])
-    base = table[table["knob"] == "defaults"]
-    for knob, group in table.groupby("knob"):
-        pts = pd.concat([group, base]).drop_duplicates().sort_values("time_s") if knob != "defaults" else group
-        ax.plot(pts["time_s"], pts["worst_dev_pct"].clip(lower=0.01), "o-", label=knob, alpha=0.8)
-    front = table[table["pareto"]].sort_values("time_s")
-    ax.plot(front["time_s"], front["worst_dev_pct"].clip(lower=0.01), "k--", lw=1, label="Pareto front")
-    for name, r in table.iterrows():
-        ax.annotate(name, (r["time_s"], max(r["worst_dev_pct"], 0.01)), fontsize=6, alpha=0.7)
-    ax.axhline(TOLERANCE_PCT, color="grey", lw=0.8, ls=":")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("wall time of one UCS test + one DTT at w/d 45 (s, one core)")
-    ax.set_ylabel("worst deviation of E, ν, UCS, TS from the reference (%)")
-    ax.legend(fontsize=7)
+    fig, axes = plt.subplots(1, 2, figsize=(14, 5.5))
+    panels = [("time_ucs_s", "worst_ucs_dev_pct", "pareto_ucs", "UCS test: worst deviation of E, ν, UCS (%)"),
+              ("time_dtt_s", "worst_dtt_dev_pct", "pareto_dtt", "DTT: deviation of TS (%)")]
+    for ax, (time, worst, front_col, label) in zip(axes, panels):
+        base = table[table["knob"] == "defaults"]
+        for knob, group in table.groupby("knob"):
+            pts = pd.concat([group, base]).drop_duplicates().sort_values(time) if knob != "defaults" else group
+            ax.plot(pts[time], pts[worst].clip(lower=0.01), "o-", label=knob, alpha=0.8)
+        front = table[table[front_col]].sort_values(time)
+        ax.plot(front[time], front[worst].clip(lower=0.01), "k--", lw=1.2, label="Pareto front")
+        for name, r in table.iterrows():
+            ax.annotate(name, (r[time], max(r[worst], 0.01)), fontsize=6, alpha=0.7)
+        ax.axhline(TOLERANCE_PCT, color="grey", lw=0.8, ls=":")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("wall time at w/d 45 (s, one core)")
+        ax.set_ylabel(label)
+    axes[0].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
-def report(table: pd.DataFrame, chosen, path: str):
-    cols = ["steps_ucs", "time_ucs_s", "time_dtt_s", "dev_E_GPa_pct", "dev_nu_pct", "dev_UCS_MPa_pct",
-            "dev_TS_MPa_pct", "worst_dev_pct", "pareto"]
+def report(table: pd.DataFrame, chosen: dict, path: str):
+    cols = ["steps_ucs", "time_ucs_s", "steps_dtt", "time_dtt_s", "dev_E_GPa_pct", "dev_nu_pct", "dev_UCS_MPa_pct",
+            "dev_TS_MPa_pct", "worst_ucs_dev_pct", "pareto_ucs", "pareto_dtt"]
+    ref = table.loc["reference"]
     lines = ["# Accuracy against time (base parameters, w/d 45)", "",
-             "Made by `make cost-accuracy` from `results/cost_accuracy/runs.csv`. Deviations are from",
-             "the `reference` setting (real density, platens at 0.01 m/s). Times are wall-clock on one",
-             "core of the 2-core machine with the other core running another job of the campaign.", "",
-             markdown_table(table[cols]),
-             ""]
-    if chosen is None:
-        lines.append(f"No setting stays within {TOLERANCE_PCT} % of the reference for all four properties.")
-    else:
-        r = table.loc[chosen]
-        lines.append(f"Chosen: **{chosen}**, the cheapest setting within {TOLERANCE_PCT} % of the reference for "
-                     f"E, ν, UCS and TS: UCS test {r['time_ucs_s']:.0f} s ({r['steps_ucs']} steps), "
-                     f"DTT {r['time_dtt_s']:.0f} s.")
+             "Made by `make cost-accuracy` from `results/cost_accuracy/runs.csv`. Deviations (%) are from",
+             f"the `reference` setting (real density, platens at 0.01 m/s): E {ref['E_GPa']:.3f} GPa, ν {ref['nu']:.4f}, "
+             f"UCS {ref['UCS_MPa']:.2f} MPa, TS {ref['TS_MPa']:.3f} MPa. Times are wall-clock on one core",
+             "of the 2-core machine while the other core ran another job of the campaign.", "",
+             markdown_table(table[cols]), ""]
+    for test, what in (("ucs", "E, ν and UCS"), ("dtt", "TS")):
+        name = chosen.get(test)
+        if name is None:
+            lines.append(f"- {test}: no setting stays within {TOLERANCE_PCT} % of the reference on {what}.")
+            continue
+        r = table.loc[name]
+        t = r["time_ucs_s"] if test == "ucs" else r["time_dtt_s"]
+        steps = r["steps_ucs"] if test == "ucs" else r["steps_dtt"]
+        lines.append(f"- {test}: **{name}** is the cheapest setting within {TOLERANCE_PCT} % on {what}: "
+                     f"{t:.0f} s, {steps} steps ({', '.join(f'{k}={r[k]:g}' for k in KNOBS)}).")
     with open(path, "w") as f:
         f.write("\n".join(lines) + "\n")
 
@@ -135,14 +151,16 @@ def main(argv=None) -> int:
     folder = os.path.join(records.REPO, "results", "cost_accuracy")
     runs = pd.read_csv(os.path.join(folder, "runs.csv"))
     table = settings_table(runs)
-    chosen = choose(table)
+    chosen = {test: choose(table, test=test) for test in ("ucs", "dtt")}
     table.to_csv(os.path.join(folder, "table.csv"))
     plot(table, os.path.join(folder, "error_vs_time.png"))
+    out = {"tolerance_pct": TOLERANCE_PCT}
+    for test, name in chosen.items():
+        out[test] = None if name is None else {"setting": name, **{k: float(table.loc[name, k]) for k in KNOBS}}
     with open(os.path.join(folder, "chosen.json"), "w") as f:
-        settings = None if chosen is None else {k: float(table.loc[chosen, k]) for k in KNOBS}
-        json.dump({"chosen": chosen, "tolerance_pct": TOLERANCE_PCT, "settings": settings}, f, indent=1)
+        json.dump(out, f, indent=1)
     report(table, chosen, os.path.join(folder, "report.md"))
-    print(table[["time_s", "worst_dev_pct", "pareto"]].round(2).to_string())
+    print(table[["time_ucs_s", "worst_ucs_dev_pct", "time_dtt_s", "worst_dtt_dev_pct"]].round(2).to_string())
     print(f"chosen: {chosen}")
     return 0
 

@@ -9,8 +9,8 @@ coefficient MU is not given by the paper and defaults to 0.5.
 number, or lies outside its physical range, raises ``ParameterError`` naming the parameter, its
 unit and its allowed range.
 
-Command line: ``/usr/bin/python3 -m analysis.parameters NAME=VALUE ...`` validates and exits 2 on
-the first bad value (the make targets call it before they start YADE).
+Command line: ``/usr/bin/python3 -m analysis.parameters [ucs|dtt] NAME=VALUE ...`` validates and
+exits 2 on the first bad value (the make targets call it before they start YADE).
 """
 from __future__ import annotations
 
@@ -105,8 +105,16 @@ ALL = MICRO + SPECIMEN + LOADING
 REAL_DENSITY = 2650.0  # kg/m3, a quartz-rich rock grain
 
 
-def defaults() -> dict:
-    return {name: SPECS[name].default for name in ALL}
+# Loading defaults of each lab test where they differ from the common ones above, chosen by the
+# accuracy/time study (``make cost-accuracy``, results/cost_accuracy/chosen.json).
+TEST_DEFAULTS = {"ucs": {}, "dtt": {}}
+TESTS = tuple(TEST_DEFAULTS)
+
+
+def defaults(test: str = None) -> dict:
+    values = {name: SPECS[name].default for name in ALL}
+    values.update(TEST_DEFAULTS.get(test, {}))
+    return values
 
 
 # Cundall's local damping can amplify a particle's force by (1 + DAMPING), which shortens the
@@ -115,12 +123,13 @@ def defaults() -> dict:
 STABILITY_LIMIT = 0.6
 
 
-def validate(values: dict) -> dict:
-    """Return the checked inputs (defaults filled in); raise ParameterError on the first bad one."""
+def validate(values: dict, test: str = None) -> dict:
+    """Return the checked inputs (the test's defaults filled in); raise ParameterError on the first
+    bad one."""
     unknown = [k for k in values if k not in SPECS]
     if unknown:
         raise ParameterError(f"unknown parameter(s) {', '.join(sorted(unknown))}; known: {', '.join(ALL)}")
-    checked = defaults()
+    checked = defaults(test)
     for name, raw in values.items():
         checked[name] = SPECS[name].check(raw)
     effective = checked["DT_SAFETY"] * math.sqrt(1.0 + checked["DAMPING"])
@@ -133,7 +142,9 @@ def validate(values: dict) -> dict:
 
 
 def _main(argv) -> int:
-    pairs = {}
+    pairs, test = {}, None
+    if argv and argv[0] in TESTS:
+        test, argv = argv[0], argv[1:]
     for arg in argv:
         if "=" not in arg:
             print(f"error: expected NAME=VALUE, got {arg!r}", file=sys.stderr)
@@ -143,7 +154,7 @@ def _main(argv) -> int:
             continue  # unset make variable: keep the default
         pairs[name] = raw
     try:
-        validate(pairs)
+        validate(pairs, test)
     except ParameterError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

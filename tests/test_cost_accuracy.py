@@ -29,6 +29,8 @@ def test_deviation_front_and_choice():
     assert table.loc["careful", "time_s"] == 301
     assert list(table[table["pareto"]].index) == ["cheap", "careful", "reference"]
     assert ca.choose(table) == "careful"
+    assert ca.choose(table, test="dtt") == "cheap"          # TS of 'cheap' is exact
+    assert ca.choose(table, test="ucs") == "careful"
 
 
 def test_no_setting_within_tolerance_gives_no_choice():

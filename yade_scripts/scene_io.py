@@ -23,7 +23,7 @@ REPO = records.REPO
 
 def read_inputs(test_name: str) -> tuple[dict, str]:
     """Checked inputs and the path of the record to write."""
-    defaults = parameters.defaults()
+    defaults = parameters.defaults(test_name)
     try:
         utils.readParamsFromTable(noTableOk=True, unknownOk=False, OUT="", **defaults)
     except Exception as err:  # an unknown column in a yade-batch table
@@ -38,7 +38,7 @@ def read_inputs(test_name: str) -> tuple[dict, str]:
                 raw[name] = value
         out = os.environ.get("FJM_OUT", "") or out
     try:
-        inputs = parameters.validate(raw)
+        inputs = parameters.validate(raw, test_name)
     except parameters.ParameterError as err:
         _refuse(str(err))
     if not out:
