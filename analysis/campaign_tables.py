@@ -51,10 +51,25 @@ COST_ACCURACY_SETTINGS = {
 }
 
 
+# Direct tension fails at ~30 times less strain than compression, so at the same platen speed it is
+# 30 times more dynamic: its convergence needs slower grips, cheap because a DTT is short.  The
+# slowest of these is the reference for TS ("dtt_reference_slow").
+COST_ACCURACY_DTT_SETTINGS = {
+    "v0.005_ds1": dict(DENSITY_SCALING=1, V_PLATEN=0.005),
+    "v0.0025_ds1": dict(DENSITY_SCALING=1, V_PLATEN=0.0025),
+    "reference_slow": dict(DENSITY_SCALING=1, V_PLATEN=0.00125),
+    "v0.002": dict(V_PLATEN=0.002),
+    "v0.001": dict(V_PLATEN=0.001),
+}
+
+
 def cost_accuracy() -> list[dict]:
     jobs = []
     for name, settings in COST_ACCURACY_SETTINGS.items():
         jobs += _both(name, "cost_accuracy", **settings)
+    for name, settings in COST_ACCURACY_DTT_SETTINGS.items():   # appended: earlier lines keep their numbers
+        job = f"dtt_{name}"
+        jobs.append({"description": job, "!SCRIPT": DTT, "OUT": f"results/cost_accuracy/records/{job}.json", **settings})
     return jobs
 
 

@@ -30,40 +30,46 @@ PROPERTIES = (("E_GPa", "ucs"), ("nu", "ucs"), ("UCS_MPa", "ucs"), ("TS_MPa", "d
 KNOBS = ("DENSITY_SCALING", "V_PLATEN", "DT_SAFETY", "DAMPING", "STOP_FRACTION", "KE_TARGET", "WD")
 
 
-def settings_table(runs: pd.DataFrame, reference: str = "reference") -> pd.DataFrame:
-    """One row per setting (job names 'ucs_<setting>' and 'dtt_<setting>')."""
+def settings_table(runs: pd.DataFrame, reference: str = "reference", dtt_reference: str = "reference_slow") -> pd.DataFrame:
+    """One row per setting (job names 'ucs_<setting>' and/or 'dtt_<setting>').
+
+    E, ν and UCS deviate from the UCS test of ``reference``; TS from the DTT of ``dtt_reference``
+    when the campaign has it (a slower DTT than the common reference), else of ``reference``.
+    """
     runs = runs.copy()
     runs["kind"] = runs["job"].str.split("_", n=1).str[0]
     runs["setting"] = runs["job"].str.split("_", n=1).str[1]
     rows = []
     for setting, group in runs.groupby("setting", sort=False):
         by = {r["kind"]: r for _, r in group.iterrows()}
-        if set(by) != {"ucs", "dtt"}:
-            continue
-        row = {"setting": setting}
-        for knob in KNOBS:
-            row[knob] = by["ucs"][knob]
-        row["steps_ucs"] = int(by["ucs"]["steps"])
-        row["steps_dtt"] = int(by["dtt"]["steps"])
-        row["time_ucs_s"] = float(by["ucs"]["wall_time_s"])
-        row["time_dtt_s"] = float(by["dtt"]["wall_time_s"])
+        any_run = by.get("ucs", by.get("dtt"))
+        row = {"setting": setting, **{knob: any_run[knob] for knob in KNOBS}}
+        for kind in ("ucs", "dtt"):
+            r = by.get(kind)
+            row[f"steps_{kind}"] = int(r["steps"]) if r is not None else np.nan
+            row[f"time_{kind}_s"] = float(r["wall_time_s"]) if r is not None else np.nan
         row["time_s"] = row["time_ucs_s"] + row["time_dtt_s"]
         for prop, kind in PROPERTIES:
-            row[prop] = float(by[kind][prop])
+            row[prop] = float(by[kind][prop]) if kind in by else np.nan
         rows.append(row)
     table = pd.DataFrame(rows).set_index("setting")
-    if reference not in table.index:
+    if reference not in table.index or table.loc[reference, ["E_GPa", "TS_MPa"]].isna().any():
         raise ValueError(f"no complete '{reference}' setting (UCS and DTT) in the runs")
-    ref = table.loc[reference]
-    for prop, _ in PROPERTIES:
-        table["dev_" + prop + "_pct"] = 100.0 * (table[prop] - ref[prop]) / abs(ref[prop])
+    ts_ref = dtt_reference if dtt_reference in table.index and np.isfinite(table.loc[dtt_reference, "TS_MPa"]) \
+        else reference
+    table.attrs["ts_reference"] = ts_ref
+    for prop, kind in PROPERTIES:
+        ref = table.loc[ts_ref if kind == "dtt" else reference, prop]
+        table["dev_" + prop + "_pct"] = 100.0 * (table[prop] - ref) / abs(ref)
     devs = [c for c in table.columns if c.startswith("dev_")]
-    table["worst_dev_pct"] = table[devs].abs().max(axis=1)
-    table["worst_ucs_dev_pct"] = table[["dev_E_GPa_pct", "dev_nu_pct", "dev_UCS_MPa_pct"]].abs().max(axis=1)
+    table["worst_dev_pct"] = table[devs].abs().max(axis=1, skipna=False)
+    table["worst_ucs_dev_pct"] = table[["dev_E_GPa_pct", "dev_nu_pct", "dev_UCS_MPa_pct"]].abs().max(axis=1, skipna=False)
     table["worst_dtt_dev_pct"] = table["dev_TS_MPa_pct"].abs()
-    table["pareto"] = pareto_front(table["time_s"].to_numpy(), table["worst_dev_pct"].to_numpy())
-    table["pareto_ucs"] = pareto_front(table["time_ucs_s"].to_numpy(), table["worst_ucs_dev_pct"].to_numpy())
-    table["pareto_dtt"] = pareto_front(table["time_dtt_s"].to_numpy(), table["worst_dtt_dev_pct"].to_numpy())
+    for flag, time, worst in (("pareto", "time_s", "worst_dev_pct"), ("pareto_ucs", "time_ucs_s", "worst_ucs_dev_pct"),
+                              ("pareto_dtt", "time_dtt_s", "worst_dtt_dev_pct")):
+        ok = table[time].notna() & table[worst].notna()
+        table[flag] = False
+        table.loc[ok, flag] = pareto_front(table.loc[ok, time].to_numpy(), table.loc[ok, worst].to_numpy())
     return table.sort_values("time_s")
 
 
@@ -83,7 +89,8 @@ def choose(table: pd.DataFrame, tolerance=TOLERANCE_PCT, reference: str = "refer
     summed time, or, for test 'ucs' (E, ν, UCS) or 'dtt' (TS), on that test's own."""
     worst, time = {None: ("worst_dev_pct", "time_s"), "ucs": ("worst_ucs_dev_pct", "time_ucs_s"),
                    "dtt": ("worst_dtt_dev_pct", "time_dtt_s")}[test]
-    ok = table[(table[worst] <= tolerance) & (table.index != reference)]
+    references = {reference, table.attrs.get("ts_reference", reference)}
+    ok = table[(table[worst] <= tolerance) & ~table.index.isin(references)]
     if ok.empty:
         return None
     return ok[time].idxmin()
@@ -104,13 +111,14 @@ def plot(table: pd.DataFrame, path: str):
     panels = [("time_ucs_s", "worst_ucs_dev_pct", "pareto_ucs", "UCS test: worst deviation of E, ν, UCS (%)"),
               ("time_dtt_s", "worst_dtt_dev_pct", "pareto_dtt", "DTT: deviation of TS (%)")]
     for ax, (time, worst, front_col, label) in zip(axes, panels):
-        base = table[table["knob"] == "defaults"]
-        for knob, group in table.groupby("knob"):
+        sub = table[table[time].notna() & table[worst].notna()]
+        base = sub[sub["knob"] == "defaults"]
+        for knob, group in sub.groupby("knob"):
             pts = pd.concat([group, base]).drop_duplicates().sort_values(time) if knob != "defaults" else group
             ax.plot(pts[time], pts[worst].clip(lower=0.01), "o-", label=knob, alpha=0.8)
-        front = table[table[front_col]].sort_values(time)
+        front = sub[sub[front_col]].sort_values(time)
         ax.plot(front[time], front[worst].clip(lower=0.01), "k--", lw=1.2, label="Pareto front")
-        for name, r in table.iterrows():
+        for name, r in sub.iterrows():
             ax.annotate(name, (r[time], max(r[worst], 0.01)), fontsize=6, alpha=0.7)
         ax.axhline(TOLERANCE_PCT, color="grey", lw=0.8, ls=":")
         ax.set_xscale("log")
@@ -127,11 +135,13 @@ def report(table: pd.DataFrame, chosen: dict, path: str):
     cols = ["steps_ucs", "time_ucs_s", "steps_dtt", "time_dtt_s", "dev_E_GPa_pct", "dev_nu_pct", "dev_UCS_MPa_pct",
             "dev_TS_MPa_pct", "worst_ucs_dev_pct", "pareto_ucs", "pareto_dtt"]
     ref = table.loc["reference"]
+    ts_ref = table.attrs.get("ts_reference", "reference")
     lines = ["# Accuracy against time (base parameters, w/d 45)", "",
-             "Made by `make cost-accuracy` from `results/cost_accuracy/runs.csv`. Deviations (%) are from",
-             f"the `reference` setting (real density, platens at 0.01 m/s): E {ref['E_GPa']:.3f} GPa, ν {ref['nu']:.4f}, "
-             f"UCS {ref['UCS_MPa']:.2f} MPa, TS {ref['TS_MPa']:.3f} MPa. Times are wall-clock on one core",
-             "of the 2-core machine while the other core ran another job of the campaign.", "",
+             "Made by `make cost-accuracy` from `results/cost_accuracy/runs.csv`. Deviations (%) of E, ν and UCS",
+             f"are from the `reference` UCS test (real density, platens at 0.01 m/s): E {ref['E_GPa']:.3f} GPa, "
+             f"ν {ref['nu']:.4f}, UCS {ref['UCS_MPa']:.2f} MPa; of TS from the `{ts_ref}` DTT: "
+             f"TS {table.loc[ts_ref, 'TS_MPa']:.3f} MPa. Times are wall-clock on one core of the 2-core machine "
+             "while the other core ran another job of the campaign.", "",
              markdown_table(table[cols]), ""]
     for test, what in (("ucs", "E, ν and UCS"), ("dtt", "TS")):
         name = chosen.get(test)
