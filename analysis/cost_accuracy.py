@@ -87,8 +87,9 @@ def pareto_front(cost, error):
 def choose(table: pd.DataFrame, tolerance=TOLERANCE_PCT, reference: str = "reference", test: str = None):
     """The cheapest non-reference setting within the tolerance: on all four properties and the
     summed time, or, for test 'ucs' (E, ν, UCS) or 'dtt' (TS), on that test's own."""
-    worst, time = {None: ("worst_dev_pct", "time_s"), "ucs": ("worst_ucs_dev_pct", "time_ucs_s"),
-                   "dtt": ("worst_dtt_dev_pct", "time_dtt_s")}[test]
+    # per test, cost is counted in steps (deterministic; wall time carries a few % of timing noise)
+    worst, time = {None: ("worst_dev_pct", "time_s"), "ucs": ("worst_ucs_dev_pct", "steps_ucs"),
+                   "dtt": ("worst_dtt_dev_pct", "steps_dtt")}[test]
     references = {reference, table.attrs.get("ts_reference", reference)}
     ok = table[(table[worst] <= tolerance) & ~table.index.isin(references)]
     if ok.empty:
@@ -143,6 +144,15 @@ def report(table: pd.DataFrame, chosen: dict, path: str):
              f"TS {table.loc[ts_ref, 'TS_MPa']:.3f} MPa. Times are wall-clock on one core of the 2-core machine "
              "while the other core ran another job of the campaign.", "",
              markdown_table(table[cols]), ""]
+    careful = table[(table["DENSITY_SCALING"] <= 10) & (table["V_PLATEN"] <= 0.02) & (table["KE_TARGET"] == 0)
+                    & (table["WD"] == 45) & table["UCS_MPa"].notna()]
+    lines += [f"Numerical scatter: over the {len(careful)} settings that are at least as careful as the defaults "
+              f"(density scaling ≤ 10, platens ≤ 0.02 m/s, fixed speed), UCS deviates from the reference by "
+              f"{careful['dev_UCS_MPa_pct'].min():+.2f} to {careful['dev_UCS_MPa_pct'].max():+.2f} % (standard deviation "
+              f"{careful['dev_UCS_MPa_pct'].std(ddof=1):.2f} %) without a trend, against "
+              f"{careful[['dev_E_GPa_pct', 'dev_nu_pct']].abs().max().max():.2f} % at most for E and ν: brittle failure "
+              "is sensitive to any perturbation of the integration (like a change of seed), so a single run pins UCS "
+              "to a few per cent, not 1 %; the calibration therefore averages several seeds.", ""]
     for test, what in (("ucs", "E, ν and UCS"), ("dtt", "TS")):
         name = chosen.get(test)
         if name is None:

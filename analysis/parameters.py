@@ -107,7 +107,13 @@ REAL_DENSITY = 2650.0  # kg/m3, a quartz-rich rock grain
 
 # Loading defaults of each lab test where they differ from the common ones above, chosen by the
 # accuracy/time study (``make cost-accuracy``, results/cost_accuracy/chosen.json).
-TEST_DEFAULTS = {"ucs": {}, "dtt": {}}
+# UCS: the common defaults, stopping once the stress has fallen 5 % below the peak (setting
+# "stop0.95": E, ν, UCS within 0.2 % of the reference at 70k steps, 260 s at w/d 45).
+# DTT: real density and grips at 0.0025 m/s (setting "v0.0025_ds1": TS within 0.4 % of the slowest
+# DTT); at the paper's 0.02 m/s the DTT, which fails at ~30 times less strain, is dynamic and TS
+# comes out 10-18 % high.
+TEST_DEFAULTS = {"ucs": {"STOP_FRACTION": 0.95},
+                 "dtt": {"DENSITY_SCALING": 1.0, "V_PLATEN": 0.0025}}
 TESTS = tuple(TEST_DEFAULTS)
 
 

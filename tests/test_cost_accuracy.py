@@ -41,3 +41,17 @@ def test_no_setting_within_tolerance_gives_no_choice():
 def test_missing_reference_is_an_error():
     with pytest.raises(ValueError, match="reference"):
         ca.settings_table(runs([("cheap", 50, 11, 0.2, 50, 2)]))
+
+
+def test_lab_test_defaults_are_the_ones_the_study_chose():
+    """results/cost_accuracy/chosen.json (made by `make cost-accuracy`) is what the scenes use."""
+    import json
+    import os
+    from analysis import parameters
+    from conftest import REPO
+    chosen = json.load(open(os.path.join(REPO, "results", "cost_accuracy", "chosen.json")))
+    for test in ("ucs", "dtt"):
+        assert chosen[test] is not None, f"the study found no setting for {test}"
+        d = parameters.defaults(test)
+        for knob in ("DENSITY_SCALING", "V_PLATEN", "DT_SAFETY", "DAMPING", "STOP_FRACTION", "KE_TARGET"):
+            assert d[knob] == pytest.approx(chosen[test][knob]), (test, knob)
