@@ -149,7 +149,7 @@ def report(table: pd.DataFrame, chosen: dict, path: str):
     lines += [f"Numerical scatter: over the {len(careful)} settings that are at least as careful as the defaults "
               f"(density scaling ≤ 10, platens ≤ 0.02 m/s, fixed speed), UCS deviates from the reference by "
               f"{careful['dev_UCS_MPa_pct'].min():+.2f} to {careful['dev_UCS_MPa_pct'].max():+.2f} % (standard deviation "
-              f"{careful['dev_UCS_MPa_pct'].std(ddof=1):.2f} %) without a trend, against "
+              f"{careful['dev_UCS_MPa_pct'].std(ddof=1):.2f} %), against "
               f"{careful[['dev_E_GPa_pct', 'dev_nu_pct']].abs().max().max():.2f} % at most for E and ν: brittle failure "
               "is sensitive to any perturbation of the integration (like a change of seed), so a single run pins UCS "
               "to a few per cent, not 1 %; the calibration therefore averages several seeds.", ""]
