@@ -1,7 +1,14 @@
 """Small helpers for the markdown reports (no extra dependencies)."""
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
+
+
+def cov_pct(values) -> float:
+    """Coefficient of variation as the paper uses it: sample standard deviation over the mean, %."""
+    v = np.asarray(values, float)
+    return float(100.0 * np.std(v, ddof=1) / abs(np.mean(v)))
 
 
 def markdown_table(df: pd.DataFrame, digits: int = 3) -> str:

@@ -17,18 +17,13 @@ import pandas as pd
 
 from analysis import records
 from analysis.campaign_tables import SENSITIVITY_BASE, SENSITIVITY_LEVELS
-from analysis.reporting import markdown_table
+from analysis.reporting import cov_pct, markdown_table
 
 PROPERTIES = {"E": "E_GPa", "nu": "nu", "UCS": "UCS_MPa", "TS": "TS_MPa"}
 PAPER_ROWS = {"K_STAR": "k_star", "E_STAR": "E_star", "T_BOND": "t", "C_BOND": "c", "PHI_B": "phi_b"}
 LABELS = {"K_STAR": "k*", "E_STAR": "E* (GPa)", "T_BOND": "t (MPa)", "C_BOND": "c (MPa)", "PHI_B": "φb (°)"}
 # Section 3.2: the property each parameter drives
 PAPER_CLAIMS = [("E", "E_STAR"), ("nu", "K_STAR"), ("TS", "T_BOND"), ("UCS", "C_BOND"), ("UCS", "PHI_B")]
-
-
-def cov_pct(values) -> float:
-    v = np.asarray(values, float)
-    return float(100.0 * np.std(v, ddof=1) / abs(np.mean(v)))
 
 
 def settings(runs: pd.DataFrame) -> pd.DataFrame:

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from analysis import records
-from analysis.reporting import markdown_table
+from analysis.reporting import cov_pct, markdown_table
 
 COV_LIMIT_PCT = 5.0
 PROPERTIES = {"UCS": "UCS_MPa", "E": "E_GPa", "nu": "nu"}
@@ -28,7 +28,7 @@ def per_ratio(runs: pd.DataFrame) -> pd.DataFrame:
             v = group[col].astype(float)
             row[f"{name}_mean"] = v.mean()
             row[f"{name}_sd"] = v.std(ddof=1)
-            row[f"{name}_cov_pct"] = 100 * v.std(ddof=1) / abs(v.mean())
+            row[f"{name}_cov_pct"] = cov_pct(v)
         rows.append(row)
     return pd.DataFrame(rows).set_index("WD").sort_index()
 
