@@ -31,13 +31,14 @@ def affine_strain(initial_xy, current_xy):
     return float(grad[0, 0]), float(grad[1, 1])
 
 
-def elastic_window(stress, cracked_fraction):
-    """Boolean mask of the samples used for E and ν (see the module doc)."""
+def elastic_window(stress, cracked_fraction, high=WINDOW_HIGH):
+    """Boolean mask of the samples used for E and ν (see the module doc); ``high`` caps the window
+    at that fraction of the peak (1 for an elastic-only probe, whose 'peak' is its last sample)."""
     stress = np.asarray(stress, float)
     cracked = np.asarray(cracked_fraction, float)
     ipeak = int(np.argmax(stress))
     mask = np.zeros(len(stress), bool)
-    mask[:ipeak + 1] = stress[:ipeak + 1] <= WINDOW_HIGH * stress[ipeak]
+    mask[:ipeak + 1] = stress[:ipeak + 1] <= high * stress[ipeak]
     first_cracked = np.nonzero(cracked > 0)[0]
     if len(first_cracked):
         mask[first_cracked[0]:] = False
@@ -55,9 +56,9 @@ def slope(x, y):
     return float(np.polyfit(x, y, 1)[0])
 
 
-def elastic_constants(axial_strain, stress, local_axial, local_lateral, cracked_fraction):
+def elastic_constants(axial_strain, stress, local_axial, local_lateral, cracked_fraction, high=WINDOW_HIGH):
     """E (Pa) and ν from a compression curve, with the window used."""
-    mask = elastic_window(stress, cracked_fraction)
+    mask = elastic_window(stress, cracked_fraction, high)
     e = slope(np.asarray(axial_strain)[mask], np.asarray(stress)[mask])
     nu = -slope(np.asarray(local_axial)[mask], np.asarray(local_lateral)[mask])
     return {"E": e, "nu": nu, "window_samples": int(mask.sum()),

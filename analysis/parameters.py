@@ -90,6 +90,8 @@ SPECS = {s.name: s for s in [
          meaning="stop once the post-peak stress has fallen to this fraction of the peak"),
     Spec("KE_TARGET", 0.0, "", 0.0, 1.0,
          meaning="adaptive loading: kinetic energy over platen work the platen speed is governed to (0: fixed speed)"),
+    Spec("ELASTIC_ONLY", 0, "", 0, 1, integer=True,
+         meaning="1: UCS scene measures E and nu only and stops at the first broken bond"),
     Spec("ALL_EFFECTS", 0, "", 0, 1, integer=True,
          meaning="1: switch on every effect (gravity, energy tracking, side walls, sampling every check) to measure their cost"),
     Spec("MAX_STRAIN", 0.03, "", 0.0, 1.0, low_open=True,
@@ -99,7 +101,7 @@ SPECS = {s.name: s for s in [
 # Inputs of each lab test, in the order they are listed in records.
 MICRO = ["E_STAR", "K_STAR", "T_BOND", "C_BOND", "PHI_B", "MU", "G0"]
 SPECIMEN = ["WD", "SEED", "POROSITY", "RMAX_RMIN", "WIDTH", "HEIGHT"]
-LOADING = ["V_PLATEN", "DENSITY_SCALING", "DT_SAFETY", "DAMPING", "STOP_FRACTION", "KE_TARGET", "MAX_STRAIN", "ALL_EFFECTS"]
+LOADING = ["V_PLATEN", "DENSITY_SCALING", "DT_SAFETY", "DAMPING", "STOP_FRACTION", "KE_TARGET", "MAX_STRAIN", "ELASTIC_ONLY", "ALL_EFFECTS"]
 ALL = MICRO + SPECIMEN + LOADING
 
 REAL_DENSITY = 2650.0  # kg/m3, a quartz-rich rock grain

@@ -87,3 +87,12 @@ def test_yade_batch_runs_a_parameter_table(tmp_path, cache_dir):
     import json
     a, b = json.load(open(out1)), json.load(open(out2))
     assert (a["T_BOND"], b["T_BOND"]) == (4, 8) and b["TS_MPa"] > 1.5 * a["TS_MPa"]
+
+
+def test_elastic_only_probe_measures_E_and_nu_without_breaking_the_specimen(scene):
+    full, probe = scene(UCS), scene(UCS, ELASTIC_ONLY=1)
+    assert probe["measures"] == ["E", "nu"] and probe["UCS_MPa"] is None
+    assert probe["stopped_by"] == "first_crack"
+    assert probe["E_GPa"] == pytest.approx(full["E_GPa"], rel=1e-3)
+    assert probe["nu"] == pytest.approx(full["nu"], rel=1e-3)
+    assert probe["steps"] < full["steps"] / 3

@@ -79,7 +79,7 @@ def main():
     s = scene_io.columns(curve)
     ipeak = int(np.argmax(s["stress_Pa"]))
     record = scene_io.outcome("direct_tension", inputs, spec, s, ipeak, start,
-                              TS_MPa=float(s["stress_Pa"][ipeak]) / 1e6,
+                              measures=["TS"], TS_MPa=float(s["stress_Pa"][ipeak]) / 1e6,
                               grip_particles=[len(bottom), len(top)])
     scene_io.finish(out, record, curve)
 

@@ -107,7 +107,6 @@ def outcome(test: str, inputs: dict, spec: dict, s: dict, ipeak: int, start_time
     omega = yade.wrapper.Omega()
     record = dict(inputs)
     record["test"] = test
-    record.update(specific)
     record.update({
         "strain_at_peak": float(s["axial_strain"][ipeak]),
         "stopped_by": "post_peak_drop" if s["stress_Pa"][-1] < inputs["STOP_FRACTION"] * s["stress_Pa"][ipeak]
@@ -118,6 +117,7 @@ def outcome(test: str, inputs: dict, spec: dict, s: dict, ipeak: int, start_time
         "engines": engines_run(),
         **spec["info"],
     })
+    record.update(specific)   # the test's own outputs (and overrides, e.g. why it stopped)
     record.update(provenance(start_time))
     return record
 

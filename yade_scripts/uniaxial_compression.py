@@ -4,7 +4,8 @@ Standalone:  yade -n -x yade_scripts/uniaxial_compression.py   (FJM_<NAME> env o
 Batch:       yade-batch table.txt yade_scripts/uniaxial_compression.py
 Records E (fit of the elastic window), ν (central-region strains), UCS (peak) and the curve.
 No gravity, no lateral walls; samples every STRAIN_STEP of axial strain; stops once the
-post-peak stress has fallen to STOP_FRACTION of the peak (or at MAX_STRAIN).
+post-peak stress has fallen to STOP_FRACTION of the peak (or at MAX_STRAIN); with ELASTIC_ONLY=1
+it measures E and ν only and stops at the first broken bond.
 
 Platen speed: reached smoothly over two elastic wave transits, then fixed at V_PLATEN, or, with KE_TARGET > 0, governed by how far the specimen is from
 quasi-static: the ratio of its kinetic energy to the work done by the platens so far.  The speed
@@ -111,6 +112,9 @@ def main():
                       "extent_x_m": extent[0], "extent_y_m": extent[1],
                       "platen_speed_m_s": v * state["speed"]})
         state["peak"] = max(state["peak"], stress)
+        if inputs["ELASTIC_ONLY"]:   # E and ν are known once the first bond breaks
+            return (counts["intact_bonds"] < n_bonds and len(curve) > lab_measurements.MIN_SAMPLES) \
+                or strain > inputs["MAX_STRAIN"]
         # failure, not a wobble of the elastic stage: the drop must come with broken bonds
         failed = stress < inputs["STOP_FRACTION"] * state["peak"] and counts["intact_bonds"] < n_bonds
         return failed or strain > inputs["MAX_STRAIN"]
@@ -118,13 +122,16 @@ def main():
     scene_io.run_sampled(control, CONTROL_STEPS)
     s = scene_io.columns(curve)
     elastic = lab_measurements.elastic_constants(s["axial_strain"], s["stress_Pa"], s["local_strain_yy"],
-                                                 s["local_strain_xx"], s["cracked_fraction"])
+                                                 s["local_strain_xx"], s["cracked_fraction"],
+                                                 high=1.0 if inputs["ELASTIC_ONLY"] else lab_measurements.WINDOW_HIGH)
     ipeak = int(np.argmax(s["stress_Pa"]))
     record = scene_io.outcome(
         "uniaxial_compression", inputs, spec, s, ipeak, start,
         E_GPa=elastic["E"] / 1e9,
         nu=elastic["nu"],
-        UCS_MPa=float(s["stress_Pa"][ipeak]) / 1e6,
+        measures=["E", "nu"] if inputs["ELASTIC_ONLY"] else ["E", "nu", "UCS"],
+        **({"stopped_by": "first_crack"} if inputs["ELASTIC_ONLY"] and s["cracked_fraction"][-1] > 0 else {}),
+        UCS_MPa=None if inputs["ELASTIC_ONLY"] else float(s["stress_Pa"][ipeak]) / 1e6,
         elastic_window_samples=elastic["window_samples"],
         elastic_window_stress_MPa=[x / 1e6 for x in elastic["window_stress_Pa"]],
         **lab_measurements.stability_indicators(s, (width, height0)))
