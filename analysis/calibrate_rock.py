@@ -4,14 +4,20 @@ them out, verified by real simulations on several seeds.
     /usr/bin/python3 -m analysis.calibrate_rock ROCK=granite
     /usr/bin/python3 -m analysis.calibrate_rock NAME=my-rock UCS=200 TS=9.3 E=69 NU=0.26
 
-Options (same KEY=VALUE form): PHI_B (35), SEEDS (3), MAX_ITER (6), WD (the rock table's, else
-45), JOBS (2), COEFFICIENTS (results/regression/coefficients.json).
+Options (same KEY=VALUE form): PHI_B (35), SEEDS (3), ELASTIC_ITER (3), MAX_ITER (6), WD (the
+rock table's, else 45), JOBS (2), COEFFICIENTS (results/regression/coefficients.json).
 
-Procedure: first guess from the fitted relationships (analysis.calibration.first_guess), then
-verify with a UCS test and a DTT on each seed, and correct (analysis.calibration.correct) until
-E, ν, TS are within 2 % and UCS within 3 % of the targets (mean over the seeds) or MAX_ITER is
-reached.  Every iteration is logged.  Writes results/calibration/<name>.json and
-<name>_curves.png; the verification records stay under cache/calibration/<name>/.
+Procedure: first guess from the fitted relationships (analysis.calibration.first_guess).  Then two
+stages, both on every seed:
+  elastic   E and ν do not depend on the bond strengths, so k* and E* are settled first with
+            elastic probes (the UCS scene with ELASTIC_ONLY=1, stopped at the first broken bond,
+            about a sixth of a full test); t and c follow them through Eqs 19-20
+            (analysis.calibration.correct_elastic), at most ELASTIC_ITER probes;
+  full      a UCS test and a DTT on each seed, corrected (analysis.calibration.correct) until
+            E, ν, TS are within 2 % and UCS within 3 % of the targets (mean over the seeds) or
+            MAX_ITER is reached.
+Every iteration is logged.  Writes results/calibration/<name>.json and <name>_curves.png; the
+verification records stay under cache/calibration/<name>/.
 """
 from __future__ import annotations
 
@@ -26,11 +32,15 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from analysis import calibration as cal
-from analysis import records
+from analysis import parameters, records
 
 REPO = records.REPO
 ROCKS = os.path.join(REPO, "campaigns", "rocks.csv")
-SCENES = {"ucs": "yade_scripts/uniaxial_compression.py", "dtt": "yade_scripts/direct_tension.py"}
+# kind of verification run -> (scene, its extra inputs)
+SCENES = {"ucs": ("yade_scripts/uniaxial_compression.py", {}),
+          "dtt": ("yade_scripts/direct_tension.py", {}),
+          "elastic": ("yade_scripts/uniaxial_compression.py", {"ELASTIC_ONLY": 1})}
+FULL = ("ucs", "dtt")
 PROPS = ("UCS_MPa", "TS_MPa", "E_GPa", "nu")
 
 
@@ -73,52 +83,97 @@ def target_from(opts: dict):
     return cal.Target(opts["NAME"], values["UCS"], values["TS"], values["E"], values["NU"]), 45.0, "command line"
 
 
+# driver options: name -> (default, lowest, highest), integers; PHI_B and WD are checked by the
+# parameter contract (analysis.parameters), PHI_B defaulting to its 35°, WD to the rock table's
+OPTIONS = {"SEEDS": (3, 1, 10), "MAX_ITER": (6, 1, 20), "ELASTIC_ITER": (3, 0, 10), "JOBS": (2, 1, 64)}
+
+
+def options(opts: dict, wd_default: float) -> dict:
+    """The driver options, checked (name and allowed range in the message) before any simulation."""
+    out = {}
+    for name, (default, lo, hi) in OPTIONS.items():
+        raw = opts.get(name, default)
+        try:
+            value = int(raw)
+        except ValueError:
+            value = None
+        if value is None or not lo <= value <= hi:
+            raise cal.CalibrationError(f"{name}={raw}: must be an integer in [{lo}, {hi}]")
+        out[name] = value
+    for name, default in (("PHI_B", parameters.SPECS["PHI_B"].default), ("WD", wd_default)):
+        try:
+            out[name] = parameters.SPECS[name].check(opts.get(name, default))
+        except parameters.ParameterError as err:
+            raise cal.CalibrationError(str(err)) from None
+    return out
+
+
 def run_scene(kind, micro, wd, seed, folder) -> dict:
     out = os.path.join(folder, f"{kind}_seed{seed}.json")
     if os.path.exists(out):   # resumable: a finished verification is not run twice
         return records.read(out)
+    scene, extra = SCENES[kind]
     env = dict(os.environ, FJM_OUT=out, FJM_WD=str(wd), FJM_SEED=str(seed),
-               **{f"FJM_{k}": repr(float(v)) for k, v in micro.items()})
-    proc = subprocess.run(["yade", "-n", "-x", SCENES[kind]], cwd=REPO, env=env, capture_output=True, text=True)
+               **{f"FJM_{k}": repr(float(v)) for k, v in micro.items()},
+               **{f"FJM_{k}": str(v) for k, v in extra.items()})
+    proc = subprocess.run(["yade", "-n", "-x", scene], cwd=REPO, env=env, capture_output=True, text=True)
     if proc.returncode != 0 or not os.path.exists(out):
         raise RuntimeError(f"{kind} seed {seed} failed:\n{proc.stderr[-2000:]}")
     return records.read(out)
 
 
-def verify(micro, wd, seeds, folder, jobs) -> tuple[dict, list]:
+def verify(micro, wd, seeds, folder, jobs, kinds=FULL) -> tuple[dict, list]:
+    """Run ``kinds`` on every seed; mean, sd and values of each property they measure."""
     os.makedirs(folder, exist_ok=True)
-    tasks = [(kind, seed) for seed in seeds for kind in SCENES]
+    tasks = [(kind, seed) for seed in seeds for kind in kinds]
     with ThreadPoolExecutor(max_workers=jobs) as pool:
         results = list(pool.map(lambda ks: run_scene(ks[0], micro, wd, ks[1], folder), tasks))
-    by = {}
+    values = {}
     for (kind, seed), rec in zip(tasks, results):
-        by.setdefault(kind, []).append(rec)
-    values = {"UCS_MPa": [r["UCS_MPa"] for r in by["ucs"]], "E_GPa": [r["E_GPa"] for r in by["ucs"]],
-              "nu": [r["nu"] for r in by["ucs"]], "TS_MPa": [r["TS_MPa"] for r in by["dtt"]]}
+        for key in (("TS_MPa",) if kind == "dtt" else ("UCS_MPa", "E_GPa", "nu") if kind == "ucs" else cal.ELASTIC):
+            values.setdefault(key, []).append(rec[key])
     achieved = {k: {"mean": float(np.mean(v)), "sd": float(np.std(v, ddof=1)) if len(v) > 1 else 0.0,
                     "values": [float(x) for x in v]} for k, v in values.items()}
     return achieved, results
 
 
+def _log(echo, micro, label, seeds):
+    echo(f"{label}: " + ", ".join(f"{k}={v:.4g}" for k, v in micro.items()) + f" ({len(seeds)} seeds)")
+
+
 def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds=(1, 2, 3), max_iter=6,
-              jobs=2, work=None, echo=print) -> dict:
+              jobs=2, work=None, echo=print, elastic_iter=3) -> dict:
     start = time.time()
     cal.check_reachable(target, coefficients, phi_b)   # before any simulation
     work = work or os.path.join(REPO, "cache", "calibration", target.name)
     micro = cal.first_guess(target, coefficients, phi_b)
-    iterations, simulations = [], 0
-    for it in range(max_iter):
-        echo(f"iteration {it}: " + ", ".join(f"{k}={v:.4g}" for k, v in micro.items()) + f" ({len(seeds)} seeds)")
+    iterations, runs = [], {kind: 0 for kind in SCENES}
+    for it in range(elastic_iter):             # stage 1: k* and E* from cheap elastic probes
+        _log(echo, micro, f"elastic probe {it}", seeds)
+        achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"elastic{it}"), jobs, kinds=("elastic",))
+        runs["elastic"] += len(recs)
+        mean = {k: achieved[k]["mean"] for k in cal.ELASTIC}
+        errors = {k: v for k, v in cal.errors_pct(target, dict(target.as_dict(), **mean)).items() if k in cal.ELASTIC}
+        iterations.append({"stage": "elastic", "micro": dict(micro), "achieved": achieved, "errors_pct": errors})
+        echo("  achieved " + ", ".join(f"{k} {mean[k]:.4g} ({errors[k]:+.2f} %)" for k in cal.ELASTIC))
+        if cal.converged_elastic(errors):
+            break
+        micro = cal.correct_elastic(micro, target, mean, coefficients)
+    full = []
+    for it in range(max_iter):                 # stage 2: full verification, all four properties
+        _log(echo, micro, f"iteration {it}", seeds)
         achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"iter{it}"), jobs)
-        simulations += len(recs)
+        for kind in FULL:
+            runs[kind] += len(seeds)
         mean = {k: achieved[k]["mean"] for k in PROPS}
         errors = cal.errors_pct(target, mean)
-        iterations.append({"micro": dict(micro), "achieved": achieved, "errors_pct": errors})
+        full.append({"stage": "full", "micro": dict(micro), "achieved": achieved, "errors_pct": errors})
+        iterations.append(full[-1])
         echo("  achieved " + ", ".join(f"{k} {mean[k]:.4g} ({errors[k]:+.2f} %)" for k in PROPS))
         if cal.converged(errors):
             break
         micro = cal.correct(micro, target, mean, coefficients)
-    final = iterations[-1]
+    final = full[-1]
     ok = cal.converged(final["errors_pct"])
     return {
         "rock": target.name, "target": target.as_dict(), "wd": wd, "seeds": list(seeds),
@@ -129,9 +184,10 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         "converged": ok,
         "not_reached": [k for k in PROPS if abs(final["errors_pct"][k]) > cal.TOLERANCE_PCT[k]],
         "tolerance_pct": cal.TOLERANCE_PCT,
-        "iterations": iterations, "simulations": simulations,
+        "iterations": iterations, "full_iterations": len(full),
+        "simulations": sum(runs.values()), "simulations_by_kind": runs,
         "wall_time_s": round(time.time() - start, 1),
-        "final_records": os.path.join(work, f"iter{len(iterations) - 1}"),
+        "final_records": os.path.join(work, f"iter{len(full) - 1}"),
     }
 
 
@@ -167,14 +223,15 @@ def main(argv=None) -> int:
         opts = parse(argv if argv is not None else sys.argv[1:])
         target, wd, source = target_from(opts)
         cal.validate_target(target)
+        o = options(opts, wd)
         path = opts.get("COEFFICIENTS", os.path.join(REPO, "results", "regression", "coefficients.json"))
         if not os.path.exists(path):
             raise cal.CalibrationError(f"{path} is missing: run `make regression` first (the calibration inverts "
                                        "the fitted relationships)")
         coefficients = json.load(open(path))
-        result = calibrate(target, coefficients, phi_b=float(opts.get("PHI_B", 35)), wd=float(opts.get("WD", wd)),
-                           seeds=tuple(range(1, int(opts.get("SEEDS", 3)) + 1)), max_iter=int(opts.get("MAX_ITER", 6)),
-                           jobs=int(opts.get("JOBS", 2)), echo=lambda s: print(s, flush=True))
+        result = calibrate(target, coefficients, phi_b=o["PHI_B"], wd=o["WD"], seeds=tuple(range(1, o["SEEDS"] + 1)),
+                           max_iter=o["MAX_ITER"], elastic_iter=o["ELASTIC_ITER"], jobs=o["JOBS"],
+                           echo=lambda s: print(s, flush=True))
     except cal.CalibrationError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -189,7 +246,8 @@ def main(argv=None) -> int:
     os.replace(tmp, out)
     plot_curves(result, os.path.join(folder, f"{target.name}_curves.png"))
     print(f"\n{target.name}: {'converged' if result['converged'] else 'NOT converged: ' + ', '.join(result['not_reached'])} "
-          f"after {len(result['iterations'])} iteration(s), {result['simulations']} simulations, {result['wall_time_s']:.0f} s")
+          f"after {result['full_iterations']} full iteration(s), {result['simulations']} simulations "
+          f"({result['simulations_by_kind']['elastic']} elastic probes), {result['wall_time_s']:.0f} s")
     print(f"{'property':10s} {'target':>9s} {'achieved':>18s} {'error %':>8s}")
     for k in PROPS:
         a = result["achieved"][k]

@@ -15,6 +15,7 @@ from analysis.regression import evaluate
 K_STAR_MAX = 20.0     # the paper: k* should stay below 20 for a realistic ν
 K_STAR_MIN = 1.0
 TOLERANCE_PCT = {"E_GPa": 2.0, "nu": 2.0, "TS_MPa": 2.0, "UCS_MPa": 3.0}
+ELASTIC = ("E_GPa", "nu")   # what an elastic probe measures
 
 
 class CalibrationError(ValueError):
@@ -86,10 +87,15 @@ def first_guess(target: Target, coefficients, phi_b=35.0, check=True) -> dict:
         check_reachable(target, coefficients, phi_b)
     k = k_star_for(target.nu, coefficients)
     e_star = target.E_GPa / evaluate(coefficients, "eq17_E", ln_k_star=math.log(k))
-    t = target.TS_MPa / evaluate(coefficients, "eq19_TS", ln_k_star=math.log(k))
-    a, b = ucs_terms(k, phi_b, e_star, t, coefficients)
+    return dict(K_STAR=k, E_STAR=e_star, **strength_guess(target, k, e_star, phi_b, coefficients), PHI_B=phi_b)
+
+
+def strength_guess(target: Target, k_star, e_star, phi_b, coefficients) -> dict:
+    """t from TS and k* (Eq 19), then c from UCS (Eq 20): the last two steps of the first guess."""
+    t = target.TS_MPa / evaluate(coefficients, "eq19_TS", ln_k_star=math.log(k_star))
+    a, b = ucs_terms(k_star, phi_b, e_star, t, coefficients)
     c = (target.UCS_MPa - b) / a if a > 0 else float("nan")
-    return {"K_STAR": k, "E_STAR": e_star, "T_BOND": t, "C_BOND": c, "PHI_B": phi_b}
+    return {"T_BOND": t, "C_BOND": c}
 
 
 def errors_pct(target: Target, achieved: dict) -> dict:
@@ -100,22 +106,40 @@ def converged(errors: dict, tolerance=TOLERANCE_PCT) -> bool:
     return all(abs(errors[k]) <= tolerance[k] for k in tolerance)
 
 
-def correct(micro: dict, target: Target, achieved: dict, coefficients) -> dict:
-    """Next micro-parameters from one verification.
+def converged_elastic(errors: dict, tolerance=TOLERANCE_PCT) -> bool:
+    return all(abs(errors[k]) <= tolerance[k] for k in ELASTIC)
 
-    ν: shift ln k* by the ν error over the fitted slope dν/dln k*; E and TS are proportional to E*
-    and t at fixed k* (Eqs 17, 19), so both are scaled by their ratios (and by the change the k*
-    step makes in E/E* and TS/t); UCS: c moved by the UCS error over the slope dUCS/dc of Eq 20 (the
-    paper's adjustment of c).
-    """
+
+def _elastic_step(micro: dict, target: Target, achieved: dict, coefficients) -> tuple[float, float]:
+    """ν: shift ln k* by the ν error over the fitted slope dν/dln k*; E is proportional to E* at
+    fixed k* (Eq 17): scale E* by the E ratio and by the change the k* step makes in E/E*."""
     a_nu, _ = _ln_fit(coefficients, "eq15_nu")
     k_old = micro["K_STAR"]
     k_new = min(K_STAR_MAX, max(K_STAR_MIN, k_old * math.exp((target.nu - achieved["nu"]) / a_nu)))
     ratio_e = evaluate(coefficients, "eq17_E", ln_k_star=math.log(k_old)) / \
         evaluate(coefficients, "eq17_E", ln_k_star=math.log(k_new))
+    return k_new, micro["E_STAR"] * target.E_GPa / achieved["E_GPa"] * ratio_e
+
+
+def correct_elastic(micro: dict, target: Target, achieved: dict, coefficients) -> dict:
+    """Next micro-parameters from an elastic probe (E and ν only): k* and E* corrected, t and c
+    re-derived from Eqs 19-20 for them (strengths were not measured, so their first guess stands)."""
+    k_new, e_star = _elastic_step(micro, target, achieved, coefficients)
+    return dict(K_STAR=k_new, E_STAR=e_star, **strength_guess(target, k_new, e_star, micro["PHI_B"], coefficients),
+                PHI_B=micro["PHI_B"])
+
+
+def correct(micro: dict, target: Target, achieved: dict, coefficients) -> dict:
+    """Next micro-parameters from one full verification (UCS test and DTT).
+
+    k* and E* as in ``correct_elastic``; TS is proportional to t at fixed k* (Eq 19): t is scaled
+    by the TS ratio and by the change the k* step makes in TS/t; UCS: c moved by the UCS error over
+    the slope dUCS/dc of Eq 20 (the paper's adjustment of c).
+    """
+    k_old = micro["K_STAR"]
+    k_new, e_star = _elastic_step(micro, target, achieved, coefficients)
     ratio_t = evaluate(coefficients, "eq19_TS", ln_k_star=math.log(k_old)) / \
         evaluate(coefficients, "eq19_TS", ln_k_star=math.log(k_new))
-    e_star = micro["E_STAR"] * target.E_GPa / achieved["E_GPa"] * ratio_e
     t = micro["T_BOND"] * target.TS_MPa / achieved["TS_MPa"] * ratio_t
     slope, _ = ucs_terms(k_new, micro["PHI_B"], e_star, t, coefficients)
     c = max(0.05 * micro["C_BOND"], micro["C_BOND"] + (target.UCS_MPa - achieved["UCS_MPa"]) / slope)

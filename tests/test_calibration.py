@@ -63,22 +63,37 @@ def test_metrics_of_the_paper():
     assert not cal.converged({"E_GPa": 1.9, "nu": -1.0, "TS_MPa": 0.5, "UCS_MPa": 3.1})
 
 
+def test_an_elastic_probe_corrects_k_star_and_e_star_and_rederives_the_strengths():
+    coef = paper_coefficients()
+    target = ROCKS["granite"]
+    micro = cal.first_guess(target, coef)
+    new = cal.correct_elastic(micro, target, {"E_GPa": 66.0, "nu": 0.21}, coef)
+    assert new["K_STAR"] < micro["K_STAR"]       # ν too high -> smaller k*
+    assert new["E_STAR"] > micro["E_STAR"]       # E too low -> stiffer bonds
+    # t and c are what the first guess would give for the corrected k*, E*
+    assert {k: new[k] for k in ("T_BOND", "C_BOND")} == pytest.approx(
+        cal.strength_guess(target, new["K_STAR"], new["E_STAR"], 35.0, coef))
+
+
 def test_calibration_loop_runs_real_simulations_and_logs_each_iteration(tmp_path, cache_dir, monkeypatch):
     from analysis import calibrate_rock as cr
     monkeypatch.setenv("FJM_CACHE_DIR", cache_dir)
     target = cal.Target("tiny", 60.0, 2.5, 15.0, 0.17)
-    result = cr.calibrate(target, paper_coefficients(), wd=8, seeds=(1,), max_iter=2, jobs=2,
+    result = cr.calibrate(target, paper_coefficients(), wd=8, seeds=(1,), max_iter=1, elastic_iter=2, jobs=2,
                           work=str(tmp_path / "work"), echo=lambda s: None)
-    assert 1 <= len(result["iterations"]) <= 2
-    assert result["simulations"] == 2 * len(result["iterations"])
+    stages = [it["stage"] for it in result["iterations"]]
+    assert stages[0] == "elastic" and stages[-1] == "full" and result["full_iterations"] == 1
+    assert result["simulations_by_kind"] == {"elastic": stages.count("elastic"), "ucs": 1, "dtt": 1}
+    assert result["simulations"] == stages.count("elastic") + 2
     for key in ("UCS_MPa", "TS_MPa", "E_GPa", "nu"):
         assert set(result["achieved"][key]) == {"mean", "sd"} and math.isfinite(result["achieved"][key]["mean"])
     first = result["iterations"][0]
     assert first["micro"] == pytest.approx(cal.first_guess(target, paper_coefficients()))
-    if len(result["iterations"]) == 2:       # the correction moved E toward its target
-        e0 = abs(result["iterations"][0]["errors_pct"]["E_GPa"])
-        e1 = abs(result["iterations"][1]["errors_pct"]["E_GPa"])
-        assert e1 < e0 or e1 <= cal.TOLERANCE_PCT["E_GPa"]
+    # the probe measured E and ν only; its correction moved E toward the target (or it was already there)
+    assert set(first["errors_pct"]) == {"E_GPa", "nu"}
+    e0 = abs(first["errors_pct"]["E_GPa"])
+    e1 = abs(result["iterations"][-1]["errors_pct"]["E_GPa"])
+    assert e1 < e0 or e1 <= cal.TOLERANCE_PCT["E_GPa"]
 
 
 def test_command_line_refusals_before_any_simulation(capsys):
@@ -89,3 +104,7 @@ def test_command_line_refusals_before_any_simulation(capsys):
     assert "missing: E, NU" in capsys.readouterr().err
     assert cr.main(["NAME=x", "UCS=100", "TS=5", "E=-3", "NU=0.2"]) == 2
     assert "E_GPa=-3.0: must be a positive number" in capsys.readouterr().err
+    assert cr.main(["ROCK=granite", "SEEDS=0"]) == 2
+    assert "SEEDS=0: must be an integer in [1, 10]" in capsys.readouterr().err
+    assert cr.main(["ROCK=granite", "PHI_B=95"]) == 2
+    assert "PHI_B=95 is out of range" in capsys.readouterr().err
