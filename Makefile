@@ -67,8 +67,10 @@ wd-sweep: setup
 	$(PY) -m analysis.wd_sweep
 
 ## regression: the 90-set campaign (resumable), fits of Eqs 15/17/19/20, coefficients.json, report
+##   FIT_ONLY=1 fits the records already there without running more jobs (a partial campaign is
+##   marked as such in coefficients.json and the report)
 regression: setup
-	$(PY) -m analysis.campaign_runner campaigns/regression.table -j $(JOBS)
+	if [ -z '$(FIT_ONLY)' ]; then $(PY) -m analysis.campaign_runner campaigns/regression.table -j $(JOBS); fi
 	$(PY) -m analysis.regression
 
 ## calibrate: micro-parameters for ROCK=<name in campaigns/rocks.csv>, or NAME= UCS= TS= E= NU=

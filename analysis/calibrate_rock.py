@@ -229,6 +229,11 @@ def main(argv=None) -> int:
             raise cal.CalibrationError(f"{path} is missing: run `make regression` first (the calibration inverts "
                                        "the fitted relationships)")
         coefficients = json.load(open(path))
+        state = coefficients.get("campaign", {})
+        if not state.get("complete", True):
+            print(f"warning: {os.path.relpath(path, REPO)} was fitted on {state['sets_fitted']} of "
+                  f"{state['sets_planned']} regression sets; the first guess is rougher, the verification "
+                  "loop still decides", flush=True)
         result = calibrate(target, coefficients, phi_b=o["PHI_B"], wd=o["WD"], seeds=tuple(range(1, o["SEEDS"] + 1)),
                            max_iter=o["MAX_ITER"], elastic_iter=o["ELASTIC_ITER"], jobs=o["JOBS"],
                            echo=lambda s: print(s, flush=True))

@@ -109,18 +109,21 @@ def run(table_path: str, jobs: int = 2, collect_to: str | None = None, echo=prin
     echo(f"campaign {campaign_name(table_path)}: {len(rows)} jobs, {skipped} already done, {len(todo)} to run")
     logs = _log_dir(table_path)
     os.makedirs(logs, exist_ok=True)
+    runs_csv = collect_to or default_runs_csv(table_path)
     if todo:
-        _run_batch(table_path, todo, jobs, logs, len(rows), skipped, echo)
+        # runs.csv is refreshed after every finished job: a campaign stopped at any point leaves a
+        # table that matches its records
+        _run_batch(table_path, todo, jobs, logs, len(rows), skipped, echo, on_done=lambda: collect(rows, runs_csv))
     failed = [r for r in todo if not os.path.exists(record_file(r))]
     for r in failed:
         echo(f"FAILED {r['description']}: log {os.path.join(logs, r['description'] + '.log')}")
     ran = len(todo) - len(failed)
-    table_csv = collect(rows, collect_to or default_runs_csv(table_path))
+    table_csv = collect(rows, runs_csv)
     echo(f"summary: {ran} ran, {skipped} skipped, {len(failed)} failed; table {table_csv}")
     return {"ran": ran, "skipped": skipped, "failed": [r["description"] for r in failed], "runs_csv": table_csv}
 
 
-def _run_batch(table_path, todo, jobs, logs, total, skipped, echo):
+def _run_batch(table_path, todo, jobs, logs, total, skipped, echo, on_done=lambda: None):
     lines = ",".join(str(r["_line"]) for r in todo)
     cmd = ["yade-batch", "-j", str(jobs), "--job-threads", "1", "--log", os.path.join(logs, "@.log"),
            "--lines", lines, os.path.abspath(table_path)]
@@ -133,6 +136,7 @@ def _run_batch(table_path, todo, jobs, logs, total, skipped, echo):
             elapsed = time.time() - start
             left = elapsed / done * (len(todo) - done)
             echo(f"progress: {skipped + done}/{total} jobs done, about {_duration(left)} left")
+            on_done()
     proc.wait()
 
 

@@ -90,6 +90,9 @@ class Relationship:
                 "loo_error_pct": self.loo_error_pct(d), "paper": PAPER.get(self.name)}
 
 
+RELATIONSHIPS = ("eq15_nu", "eq17_E", "eq19_TS", "eq20_UCS")
+
+
 def fit_all(table: pd.DataFrame) -> dict:
     d = design(table)
     result = {}
@@ -189,11 +192,21 @@ def paired(runs: pd.DataFrame) -> pd.DataFrame:
     return ucs.drop(columns=["TS_MPa"], errors="ignore").join(dtt, how="inner")
 
 
+def campaign_state(n_sets: int, planned: int) -> dict:
+    """What the fit rests on: a partial campaign is said so in the coefficients and the report."""
+    return {"sets_fitted": int(n_sets), "sets_planned": int(planned), "complete": int(n_sets) >= int(planned)}
+
+
 def report(coefficients: dict, n_sets: int) -> str:
+    state = coefficients["campaign"]
     lines = ["# Regressions of macro-properties on micro-parameters (Section 4)", "",
              f"Made by `make regression` from `results/regression/runs.csv` ({n_sets} parameter sets, "
              "a UCS test and a DTT each, w/d 45). Ours beside the paper's (PFC2D).", ""]
-    for name, fit in coefficients.items():
+    if not state["complete"]:
+        lines += [f"**Partial campaign: {state['sets_fitted']} of {state['sets_planned']} sets.** The "
+                  "coefficients will move when the rest are in (`make regression` resumes).", ""]
+    for name in RELATIONSHIPS:
+        fit = coefficients[name]
         lines += [f"## {name}: {fit['response']} on {', '.join(fit['terms'])}", "",
                   "| term | ours | SE | 95 % interval | paper |", "|---|---|---|---|---|"]
         for term, c in fit["coefficients"].items():
@@ -210,9 +223,15 @@ def report(coefficients: dict, n_sets: int) -> str:
 
 
 def main(argv=None) -> int:
+    from analysis import campaign_tables
     folder = os.path.join(records.REPO, "results", "regression")
     table = paired(pd.read_csv(os.path.join(folder, "runs.csv")))
+    if len(table) < 12:
+        print(f"error: {len(table)} complete parameter sets in results/regression/runs.csv; at least 12 are "
+              "needed for the fits (run `make regression`)", file=sys.stderr)
+        return 2
     coefficients = fit_all(table)
+    coefficients["campaign"] = campaign_state(len(table), campaign_tables.REGRESSION_SETS)
     tmp = os.path.join(folder, "coefficients.json.tmp")
     with open(tmp, "w") as f:
         json.dump(coefficients, f, indent=1, sort_keys=True)
@@ -220,7 +239,8 @@ def main(argv=None) -> int:
     _plots(table, coefficients, folder)
     with open(os.path.join(folder, "report.md"), "w") as f:
         f.write(report(coefficients, len(table)))
-    for name, fit in coefficients.items():
+    for name in RELATIONSHIPS:
+        fit = coefficients[name]
         print(f"{name}: R2 {fit['R2']:.4f}, LOO error {fit['loo_error_pct']:.2f} %")
     return 0
 

@@ -62,3 +62,14 @@ def test_chang_misra_closed_forms():
     assert rg.chang_misra_nu(1.0) == 0 and rg.chang_misra_nu(1e9) == pytest.approx(0.25)
     # (2k*+3)/(4k*+1) is 1 at k* = 1
     assert rg.chang_misra_E_over_E_star(1.0, 1.0, 3.0, 1.0, 2.0) == pytest.approx(1.0)
+
+
+def test_a_partial_campaign_is_said_so_in_the_coefficients_and_the_report():
+    table = synthetic(n=30)
+    fits = rg.fit_all(table)
+    fits["campaign"] = rg.campaign_state(len(table), 90)
+    assert fits["campaign"] == {"sets_fitted": 30, "sets_planned": 90, "complete": False}
+    text = rg.report(fits, len(table))
+    assert "Partial campaign: 30 of 90 sets" in text
+    fits["campaign"] = rg.campaign_state(90, 90)
+    assert "Partial" not in rg.report(fits, 90)
