@@ -21,10 +21,17 @@ from analysis.reporting import markdown_table
 PAPER_NAMES = {"granite": "avro_granite", "sandstone": "sandstone", "transjurane": "transjurane_sandstone", "coal": "coal"}
 
 
-def main(argv=None) -> int:
-    folder = os.path.join(records.REPO, "results", "calibration")
-    paper = json.load(open(os.path.join(records.REPO, "analysis", "paper_reference.json")))
+def paper_numerical(paper: dict) -> dict:
+    """The paper's numerical (PFC2D) properties per rock: Table 6, and Table 8 for Hawkesbury."""
     p6 = {r[0]: dict(zip(paper["table6_rocks"]["columns"][1:], r[1:])) for r in paper["table6_rocks"]["numerical"]}
+    p6["hawkesbury"] = dict(paper["table8_hawkesbury_sandstone_wd_67_5"]["numerical"])
+    return p6
+
+
+def main(argv=None, folder=None) -> int:
+    folder = folder or os.path.join(records.REPO, "results", "calibration")
+    paper = json.load(open(os.path.join(records.REPO, "analysis", "paper_reference.json")))
+    p6 = paper_numerical(paper)
     p7 = {r[0]: dict(zip(paper["table7_micro_parameters"]["columns"][1:], r[1:]))
           for r in paper["table7_micro_parameters"]["rows"]}
     rows6, rows7, missing = [], [], []
@@ -40,7 +47,7 @@ def main(argv=None) -> int:
             row[f"yade_{k}"] = r["achieved"][k]["mean"]
             row[f"sd_{k}"] = r["achieved"][k]["sd"]
             row[f"cov_{k}_pct"] = r["cov_pct"][k]
-            row[f"paper_{k}"] = p6.get(PAPER_NAMES.get(name, ""), {}).get(k.split("_")[0], None)
+            row[f"paper_{k}"] = p6.get(PAPER_NAMES.get(name, name), {}).get(k)
         rows6.append(row)
         m = r["micro_parameters"]
         rows7.append({"rock": name, **{f"yade_{k}": v for k, v in m.items()},

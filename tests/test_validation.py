@@ -1,0 +1,32 @@
+"""Validation tables: our calibrated properties beside the lab's and the paper's numerical ones."""
+import json
+
+import pandas as pd
+import pytest
+
+from analysis import validation
+from analysis.calibrate_rock import PROPS
+
+
+def fake_result(name, target, achieved):
+    return {"rock": name, "simulations": 8, "converged": True, "target": target,
+            "achieved": {k: {"mean": v, "sd": 0.01 * v} for k, v in achieved.items()},
+            "cov_pct": {k: 0.0 for k in PROPS},
+            "micro_parameters": {"K_STAR": 2.5, "E_STAR": 70.0, "T_BOND": 20.0, "C_BOND": 80.0, "PHI_B": 35.0}}
+
+
+def test_tables_put_the_papers_numerical_values_beside_ours(tmp_path):
+    lab = {"UCS_MPa": 192.0, "TS_MPa": 13.0, "E_GPa": 72.0, "nu": 0.2}
+    ours = {"UCS_MPa": 190.0, "TS_MPa": 13.1, "E_GPa": 71.0, "nu": 0.201}
+    (tmp_path / "granite.json").write_text(json.dumps(fake_result("granite", lab, ours)))
+    lab_h = {"UCS_MPa": 50.8, "TS_MPa": 4.0, "E_GPa": 11.0, "nu": 0.2}
+    (tmp_path / "hawkesbury.json").write_text(json.dumps(fake_result("hawkesbury", lab_h, lab_h)))
+    assert validation.main([], folder=str(tmp_path)) == 0
+    t6 = pd.read_csv(tmp_path / "table6.csv", index_col="rock")
+    assert t6.loc["granite", "paper_UCS_MPa"] == pytest.approx(188.53)     # the paper's Table 6
+    assert t6.loc["hawkesbury", "paper_UCS_MPa"] == pytest.approx(58.6)    # the paper's Table 8
+    assert t6.loc["granite", "yade_E_GPa"] == pytest.approx(71.0)
+    t7 = pd.read_csv(tmp_path / "table7.csv", index_col="rock")
+    assert t7.loc["granite", "paper_k_star"] == pytest.approx(2.582)
+    text = (tmp_path / "validation.md").read_text()
+    assert "Not yet calibrated: sandstone, transjurane, coal" in text
