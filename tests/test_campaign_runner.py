@@ -103,3 +103,13 @@ def test_smoke_sensitivity_and_wd_sweep_campaigns(tmp_path):
     assert t5.loc["C_BOND", "TS"] < 5           # c leaves TS alone
     wd = ws.per_ratio(runs[runs["job"].str.contains("_wd")])
     assert list(wd.index) == [6, 8] and (wd["runs"] == 2).all()
+
+
+@pytest.mark.parametrize("name", ["cost_accuracy", "sensitivity", "wd_sweep", "regression"])
+def test_committed_campaign_tables_are_what_their_specs_generate(tmp_path, name):
+    from analysis import campaign_tables as ct
+    make, comment = ct.CAMPAIGNS[name]
+    fresh = tmp_path / f"{name}.table"
+    cr.write_table(str(fresh), make(), comment=comment)
+    committed = os.path.join(cr.REPO, "campaigns", f"{name}.table")
+    assert fresh.read_text() == open(committed).read()
