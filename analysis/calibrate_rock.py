@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import subprocess
 import sys
@@ -110,12 +111,13 @@ def options(opts: dict, wd_default: float) -> dict:
 
 def run_scene(kind, micro, wd, seed, folder) -> dict:
     out = os.path.join(folder, f"{kind}_seed{seed}.json")
-    if os.path.exists(out):   # resumable: a finished verification is not run twice
-        return records.read(out)
     scene, extra = SCENES[kind]
-    env = dict(os.environ, FJM_OUT=out, FJM_WD=str(wd), FJM_SEED=str(seed),
-               **{f"FJM_{k}": repr(float(v)) for k, v in micro.items()},
-               **{f"FJM_{k}": str(v) for k, v in extra.items()})
+    inputs = dict(micro, WD=wd, SEED=seed, **extra)
+    if os.path.exists(out):   # resumable: a finished verification of these very inputs is not run twice
+        old = records.read(out)
+        if all(math.isclose(float(old.get(k, math.nan)), float(v), rel_tol=1e-9) for k, v in inputs.items()):
+            return old
+    env = dict(os.environ, FJM_OUT=out, **{f"FJM_{k}": repr(float(v)) for k, v in inputs.items()})
     proc = subprocess.run(["yade", "-n", "-x", scene], cwd=REPO, env=env, capture_output=True, text=True)
     if proc.returncode != 0 or not os.path.exists(out):
         raise RuntimeError(f"{kind} seed {seed} failed:\n{proc.stderr[-2000:]}")

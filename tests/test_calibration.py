@@ -108,3 +108,16 @@ def test_command_line_refusals_before_any_simulation(capsys):
     assert "SEEDS=0: must be an integer in [1, 10]" in capsys.readouterr().err
     assert cr.main(["ROCK=granite", "PHI_B=95"]) == 2
     assert "PHI_B=95 is out of range" in capsys.readouterr().err
+
+
+def test_a_verification_record_is_reused_only_for_the_same_inputs(tmp_path, cache_dir, monkeypatch):
+    from analysis import calibrate_rock as cr
+    monkeypatch.setenv("FJM_CACHE_DIR", cache_dir)
+    micro = {"K_STAR": 2.0, "E_STAR": 20.0, "T_BOND": 4.0, "C_BOND": 40.0, "PHI_B": 35.0}
+    first = cr.run_scene("elastic", micro, 8, 1, str(tmp_path))
+    path = tmp_path / "elastic_seed1.json"
+    stamp = path.stat().st_mtime_ns
+    assert cr.run_scene("elastic", micro, 8, 1, str(tmp_path)) == first and path.stat().st_mtime_ns == stamp
+    stiffer = cr.run_scene("elastic", dict(micro, E_STAR=40.0), 8, 1, str(tmp_path))
+    assert stiffer["E_STAR"] == 40.0
+    assert stiffer["E_GPa"] == pytest.approx(2 * first["E_GPa"], rel=0.01)   # E proportional to E*
