@@ -56,9 +56,10 @@ cost-accuracy: setup
 benchmark: setup
 	WD='$(WD)' $(PY) -m analysis.benchmark_loading
 
-## sensitivity: one-at-a-time campaign at w/d 45 (resumable), Table 5, Fig 8 and the report
+## sensitivity: one-at-a-time campaign at w/d 45 (resumable), Table 5, Fig 8, the rate effect and the report
 sensitivity: setup
 	$(PY) -m analysis.campaign_runner campaigns/sensitivity.table -j $(JOBS)
+	$(PY) -m analysis.campaign_runner campaigns/sensitivity_fixed_speed.table -j $(JOBS)
 	$(PY) -m analysis.sensitivity
 
 ## wd-sweep: 11 ratios x 10 seeds of UCS tests (resumable), Fig 7, COV table and report

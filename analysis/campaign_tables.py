@@ -103,6 +103,23 @@ def sensitivity(wd: float = 45, levels_of: dict = None, campaign: str = "sensiti
     return jobs
 
 
+# The same sweeps with every platen and grip at the fixed base speed (RATE_SCALED=0), for the jobs
+# whose speed the rate scaling changes: UCS tests along E* and c, DTTs along E* and t.  They show
+# how much of a trend is the loading rate (the report sets both side by side).
+def sensitivity_fixed_speed(wd: float = 45, levels_of: dict = None,
+                            campaign: str = "sensitivity_fixed_speed") -> list[dict]:
+    levels_of = levels_of or SENSITIVITY_LEVELS
+    jobs = []
+    for scene, tag, swept in ((UCS, "ucs", ("E_STAR", "C_BOND")), (DTT, "dtt", ("E_STAR", "T_BOND"))):
+        for name in swept:
+            for level in levels_of[name]:
+                if level != SENSITIVITY_BASE[name]:
+                    job = f"{tag}_{name}={level:g}"
+                    jobs.append({"description": job, "!SCRIPT": scene, "OUT": f"results/{campaign}/records/{job}.json",
+                                 "WD": wd, **dict(SENSITIVITY_BASE, **{name: level}), "RATE_SCALED": 0})
+    return jobs
+
+
 # w/d sweep (Section 3.1.4): 11 ratios from 5 to 60, 10 seeds each, UCS tests at the base.
 WD_SWEEP_RATIOS = [5, 10, 15, 20, 25, 30, 35, 40, 45, 50, 60]
 WD_SWEEP_SEEDS = list(range(1, 11))
@@ -155,6 +172,8 @@ def regression(wd: float = 45) -> list[dict]:
 CAMPAIGNS = {
     "cost_accuracy": (cost_accuracy, "Accuracy against time at the base parameters, w/d 45 (issue: cost-accuracy)"),
     "sensitivity": (sensitivity, "One-at-a-time sensitivity around Table 4, w/d 45: a UCS test and a DTT per setting"),
+    "sensitivity_fixed_speed": (sensitivity_fixed_speed, "The sensitivity sweeps whose loading speed the rate scaling "
+                                "changes, at the fixed base speed (RATE_SCALED=0), w/d 45"),
     "regression": (regression, "Regression campaign: 90 scrambled-Sobol sets, a UCS test and a DTT each, w/d 45"),
     "wd_sweep": (wd_sweep, "w/d sweep: 11 ratios from 5 to 60, 10 seeds each, UCS at the Table 4 base"),
 }

@@ -116,13 +116,6 @@ def disk_mass(radius, density):
     return density * math.pi * np.asarray(radius, float) ** 2 * THICKNESS
 
 
-def loading_ramp_time(height, micro: MicroParameters, density, transits=2.0):
-    """Time over which platens or grips reach their speed: a few elastic wave transits of the
-    specimen.  Started at full speed, they would send a stress wave of ρ c v (0.4 MPa at 0.02 m/s
-    and ten times the real density) that breaks weak bonds before the test begins."""
-    return transits * height / math.sqrt(micro.E_star / density)
-
-
 def stress_from_force(force, width):
     """Macro stress of a 2D specimen: force over the cross-section w T."""
     return force / (width * THICKNESS)

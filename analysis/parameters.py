@@ -81,7 +81,11 @@ SPECS = {s.name: s for s in [
     Spec("WIDTH", 0.054, "m", 0.0, 10.0, low_open=True, meaning="specimen width"),
     Spec("HEIGHT", 0.108, "m", 0.0, 10.0, low_open=True, meaning="specimen height"),
     # loading cost controls (what the accuracy/time study tunes)
-    Spec("V_PLATEN", 0.02, "m/s", 0.0, 100.0, low_open=True, meaning="velocity of each platen or grip"),
+    Spec("V_PLATEN", 0.02, "m/s", 0.0, 100.0, low_open=True,
+         meaning="velocity of each platen or grip at the Table 4 base (see RATE_SCALED)"),
+    Spec("RATE_SCALED", 1, "", 0, 1, integer=True,
+         meaning="1: scale the speed with the bond strength and E* so that every set fails after as many "
+                 "elastic wave transits as the base does (analysis.loading); 0: V_PLATEN for every set"),
     Spec("DENSITY_SCALING", 10.0, "", 1.0, 1e8, meaning="factor on the real density 2650 kg/m3"),
     Spec("DT_SAFETY", 0.4, "", 0.0, 1.0, low_open=True,
          meaning="time step as a fraction of the critical one (above 1 is unstable)"),
@@ -101,7 +105,7 @@ SPECS = {s.name: s for s in [
 # Inputs of each lab test, in the order they are listed in records.
 MICRO = ["E_STAR", "K_STAR", "T_BOND", "C_BOND", "PHI_B", "MU", "G0"]
 SPECIMEN = ["WD", "SEED", "POROSITY", "RMAX_RMIN", "WIDTH", "HEIGHT"]
-LOADING = ["V_PLATEN", "DENSITY_SCALING", "DT_SAFETY", "DAMPING", "STOP_FRACTION", "KE_TARGET", "MAX_STRAIN", "ELASTIC_ONLY", "ALL_EFFECTS"]
+LOADING = ["V_PLATEN", "RATE_SCALED", "DENSITY_SCALING", "DT_SAFETY", "DAMPING", "STOP_FRACTION", "KE_TARGET", "MAX_STRAIN", "ELASTIC_ONLY", "ALL_EFFECTS"]
 ALL = MICRO + SPECIMEN + LOADING
 
 REAL_DENSITY = 2650.0  # kg/m3, a quartz-rich rock grain

@@ -64,3 +64,11 @@ def write(record_path: str, record: dict, curve: list[dict]):
 def read(record_path: str) -> dict:
     with open(record_path) as f:
         return json.load(f)
+
+
+def write_text(path: str, text: str):
+    """Write a report atomically (a reader never sees half of it)."""
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)

@@ -5,6 +5,11 @@ the COV (sample standard deviation over the mean, in %) of E, ν, UCS and TS ove
 row of Table 5.  Writes, under ``results/sensitivity/``: ``table5.csv``, ``fig8.png`` (each
 property normalised by its maximum against each parameter, five panels) and ``report.md`` (our
 Table 5 beside the paper's, and a verdict on each claim of Section 3.2).
+
+Loading rate: the sweeps run with the rate-scaled speed (analysis.loading).  The companion campaign
+``sensitivity_fixed_speed`` repeats the runs whose speed that changes (UCS along E* and c, DTT along
+E* and t) at the fixed base speed; ``rate_effect.csv`` / ``rate_effect.png`` and a section of the
+report set both side by side.  Records made before RATE_SCALED existed were run at the fixed speed.
 """
 from __future__ import annotations
 
@@ -93,6 +98,71 @@ def claims(ours: pd.DataFrame, paper: pd.DataFrame) -> list[str]:
     return lines
 
 
+# sweeps whose loading speed the rate scaling changes, and the properties it changes there
+RATE_SWEEPS = {"E_STAR": ("UCS", "TS"), "C_BOND": ("UCS",), "T_BOND": ("TS",)}
+
+
+def rate_effect(scaled: pd.DataFrame, fixed_runs: pd.DataFrame) -> pd.DataFrame:
+    """One row per (parameter, level, property): the value at the scaled and at the fixed speed.
+    At the base both speeds are the same, so the base run serves both."""
+    keys = list(SENSITIVITY_BASE)
+    rows = []
+    for parameter, props in RATE_SWEEPS.items():
+        s = sweep(scaled, parameter)
+        for prop in props:
+            test = "uniaxial_compression" if prop == "UCS" else "direct_tension"
+            col = PROPERTIES[prop]
+            f = fixed_runs[fixed_runs["test"] == test]
+            for _, row in s.iterrows():
+                level = float(row[parameter])
+                if np.isclose(level, SENSITIVITY_BASE[parameter]):
+                    at_fixed = row[col]
+                else:
+                    match = f[np.logical_and.reduce([np.isclose(f[k].astype(float), float(row[k])) for k in keys])]
+                    at_fixed = float(match[col].iloc[0]) if len(match) else float("nan")
+                rows.append({"parameter": parameter, "level": level, "property": prop, "rate_scaled": row[col],
+                             "fixed_speed": at_fixed, "fixed_over_scaled_pct": 100 * (at_fixed / row[col] - 1)})
+    return pd.DataFrame(rows)
+
+
+def plot_rate_effect(effect: pd.DataFrame, path: str):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    groups = list(effect.groupby(["parameter", "property"], sort=False))
+    fig, axes = plt.subplots(1, len(groups), figsize=(4 * len(groups), 3.6))
+    for ax, ((parameter, prop), g) in zip(np.atleast_1d(axes), groups):
+        ax.plot(g["level"], g["rate_scaled"], "o-", label="rate-scaled speed")
+        ax.plot(g["level"], g["fixed_speed"], "s--", label="fixed base speed")
+        ax.set_xlabel(LABELS[parameter])
+        ax.set_ylabel(f"{prop} ({PROPERTIES[prop].split('_')[1]})")
+        ax.grid(alpha=0.3)
+    np.atleast_1d(axes)[0].legend(fontsize=8)
+    fig.suptitle("Loading rate: each sweep at the rate-scaled and at the fixed platen speed (w/d 45)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def rate_lines(effect: pd.DataFrame) -> list[str]:
+    lines = ["## Loading rate", "",
+             "The runs above load every set after as many elastic wave transits as the base "
+             "(`analysis/loading.py`). At the paper's fixed speed instead, a stiffer or weaker set is "
+             "loaded more dynamically. The same sweeps at the fixed base speed "
+             "(`campaigns/sensitivity_fixed_speed.table`):", ""]
+    table = effect.copy()
+    table["parameter"] = table["parameter"].map(LABELS)
+    lines += [markdown_table(table.set_index(["parameter", "property", "level"])), ""]
+    for (parameter, prop), g in effect.groupby(["parameter", "property"], sort=False):
+        if g["fixed_speed"].isna().any():
+            lines.append(f"- {prop} along {LABELS[parameter]}: fixed-speed runs not all in yet.")
+            continue
+        lines.append(f"- {prop} along {LABELS[parameter]}: COV {cov_pct(g['rate_scaled']):.2f} % rate-scaled, "
+                     f"{cov_pct(g['fixed_speed']):.2f} % at the fixed speed; fixed minus scaled from "
+                     f"{g['fixed_over_scaled_pct'].min():+.1f} % to {g['fixed_over_scaled_pct'].max():+.1f} %.")
+    return lines + ["", "![rate effect](rate_effect.png)", ""]
+
+
 def paper_table5() -> pd.DataFrame:
     ref = json.load(open(os.path.join(records.REPO, "analysis", "paper_reference.json")))["table5_cov_pct"]
     rows = {param: dict(zip(ref["columns"], ref[key])) for param, key in PAPER_ROWS.items()}
@@ -140,8 +210,13 @@ def main(argv=None) -> int:
              "only the k* range, so COVs of the other rows depend on our ranges.", "",
              markdown_table(side), "", "![Fig 8](fig8.png)", "", "## The paper's claims (Section 3.2)", ""]
     lines += claims(ours, paper)
-    with open(os.path.join(folder, "report.md"), "w") as f:
-        f.write("\n".join(lines) + "\n")
+    fixed_csv = os.path.join(records.REPO, "results", "sensitivity_fixed_speed", "runs.csv")
+    if os.path.exists(fixed_csv):
+        effect = rate_effect(table, pd.read_csv(fixed_csv))
+        effect.to_csv(os.path.join(folder, "rate_effect.csv"), index=False, float_format="%.5g")
+        plot_rate_effect(effect, os.path.join(folder, "rate_effect.png"))
+        lines += [""] + rate_lines(effect)
+    records.write_text(os.path.join(folder, "report.md"), "\n".join(lines) + "\n")
     print(markdown_table(side))
     return 0
 

@@ -105,7 +105,7 @@ def test_smoke_sensitivity_and_wd_sweep_campaigns(tmp_path):
     assert list(wd.index) == [6, 8] and (wd["runs"] == 2).all()
 
 
-@pytest.mark.parametrize("name", ["cost_accuracy", "sensitivity", "wd_sweep", "regression"])
+@pytest.mark.parametrize("name", ["cost_accuracy", "sensitivity", "sensitivity_fixed_speed", "wd_sweep", "regression"])
 def test_committed_campaign_tables_are_what_their_specs_generate(tmp_path, name):
     from analysis import campaign_tables as ct
     make, comment = ct.CAMPAIGNS[name]

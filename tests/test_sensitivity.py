@@ -56,3 +56,23 @@ def test_wd_sweep_finds_the_smallest_converged_ratio():
     wd = ws.smallest_converged(table)
     assert wd is not None and wd <= 20
     assert (table.loc[table.index >= wd, ["UCS_cov_pct", "E_cov_pct", "nu_cov_pct"]] <= 5).all().all()
+
+
+def test_rate_effect_pairs_each_level_with_its_fixed_speed_run():
+    scaled = sa.settings(fake_runs())
+    fixed = []
+    for job in ct.sensitivity_fixed_speed():
+        p = {k: job[k] for k in ct.SENSITIVITY_BASE}
+        dynamic = 1 + 0.01 * p["E_STAR"] / p["C_BOND"]        # a made-up rate effect, stiff/weak: higher
+        if job["!SCRIPT"] == ct.UCS:
+            ucs = p["C_BOND"] * (1.2 + 0.8 * np.tan(np.radians(p["PHI_B"]))) + p["T_BOND"]
+            fixed.append(dict(test="uniaxial_compression", UCS_MPa=ucs * dynamic, **p))
+        else:
+            fixed.append(dict(test="direct_tension", TS_MPa=0.57 * p["T_BOND"] * dynamic, **p))
+    effect = sa.rate_effect(scaled, pd.DataFrame(fixed))
+    assert len(effect) == 4 * 5          # UCS and TS along E*, UCS along c, TS along t; 5 levels each
+    base = effect[(effect["parameter"] == "C_BOND") & (effect["level"] == 40)]
+    assert base["fixed_over_scaled_pct"].iloc[0] == pytest.approx(0.0)   # base: the same run
+    e50 = effect[(effect["parameter"] == "E_STAR") & (effect["level"] == 50) & (effect["property"] == "UCS")]
+    assert e50["fixed_over_scaled_pct"].iloc[0] == pytest.approx(100 * 0.01 * 50 / 40)
+    assert "COV" in "\n".join(sa.rate_lines(effect))

@@ -4,9 +4,9 @@ and pulled apart.
 Standalone:  yade -n -x yade_scripts/direct_tension.py   (FJM_<NAME> env overrides)
 Batch:       yade-batch table.txt yade_scripts/direct_tension.py
 Records TS (peak tensile stress) and the curve.  No walls, no gravity; the grip bands are
-GRIP_DEPTH median diameters deep and move rigidly, reaching ±V_PLATEN over two elastic wave
-transits; samples every STRAIN_STEP of
-strain; stops once the post-peak stress has fallen to STOP_FRACTION of the peak.
+GRIP_DEPTH median diameters deep and move rigidly, reaching their speed over two elastic wave
+transits (V_PLATEN scaled with t and E*, analysis.loading); samples every STRAIN_STEP of strain
+(finer for weak bonds); stops once the post-peak stress has fallen to STOP_FRACTION of the peak.
 """
 import os
 import sys
@@ -19,7 +19,8 @@ import numpy as np
 import yade
 from yade.minieigenHP import Vector3
 
-from analysis.flatjoint import loading_ramp_time, stress_from_force
+from analysis import loading
+from analysis.flatjoint import stress_from_force
 from analysis.parameters import REAL_DENSITY
 from yade_scripts import bonded_specimen, scene_io, specimen_genesis
 
@@ -34,14 +35,14 @@ def main():
     start = time.time()
     inputs, out = scene_io.read_inputs("dtt")
     spec = bonded_specimen.build(inputs, specimen_genesis.packing(inputs), platens=False)
-    v = inputs["V_PLATEN"]
+    v = loading.platen_speed("dtt", inputs)
     depth = GRIP_DEPTH * inputs["WIDTH"] / inputs["WD"]
     y = spec["positions"][:, 1]
     top = [int(i) for i in spec["ids"][y > spec["ymax"] - depth]]
     bottom = [int(i) for i in spec["ids"][y < spec["ymin"] + depth]]
     for i in top + bottom:
         O.bodies[i].state.blockedDOFs = "xyzXYZ"         # rigid grip: prescribed motion
-    ramp = loading_ramp_time(spec["ymax"] - spec["ymin"], spec["micro"], REAL_DENSITY * inputs["DENSITY_SCALING"])
+    ramp = loading.ramp_time(spec["ymax"] - spec["ymin"], spec["micro"].E_star, REAL_DENSITY * inputs["DENSITY_SCALING"])
 
     def set_grip_speed():
         velocity = v * min(1.0, O.time / ramp)
@@ -80,7 +81,7 @@ def main():
     ipeak = int(np.argmax(s["stress_Pa"]))
     record = scene_io.outcome("direct_tension", inputs, spec, s, ipeak, start,
                               measures=["TS"], TS_MPa=float(s["stress_Pa"][ipeak]) / 1e6,
-                              grip_particles=[len(bottom), len(top)])
+                              grip_particles=[len(bottom), len(top)], platen_speed_m_s=v)
     scene_io.finish(out, record, curve)
 
 

@@ -3,14 +3,17 @@
 Standalone:  yade -n -x yade_scripts/uniaxial_compression.py   (FJM_<NAME> env overrides)
 Batch:       yade-batch table.txt yade_scripts/uniaxial_compression.py
 Records E (fit of the elastic window), ν (central-region strains), UCS (peak) and the curve.
-No gravity, no lateral walls; samples every STRAIN_STEP of axial strain; stops once the
+No gravity, no lateral walls; samples every STRAIN_STEP of axial strain (finer for bonds so weak
+that they fail sooner); stops once the
 post-peak stress has fallen to STOP_FRACTION of the peak (or at MAX_STRAIN); with ELASTIC_ONLY=1
 it measures E and ν only and stops at the first broken bond.
 
-Platen speed: reached smoothly over two elastic wave transits, then fixed at V_PLATEN, or, with KE_TARGET > 0, governed by how far the specimen is from
+Platen speed: reached smoothly over two elastic wave transits, then fixed at V_PLATEN scaled so
+that the specimen fails after as many wave transits as at the Table 4 base (analysis.loading;
+RATE_SCALED=0: V_PLATEN as it is), or, with KE_TARGET > 0, governed by how far the specimen is from
 quasi-static: the ratio of its kinetic energy to the work done by the platens so far.  The speed
 is raised while the ratio stays below KE_TARGET and cut as soon as it exceeds it, never above
-V_PLATEN: fast in the elastic stage, slow where cracking releases energy.
+that speed: fast in the elastic stage, slow where cracking releases energy.
 """
 import os
 import sys
@@ -24,13 +27,14 @@ import yade
 from yade import utils
 from yade.minieigenHP import Vector3
 
-from analysis import lab_measurements, parameters
-from analysis.flatjoint import loading_ramp_time, stress_from_force
+from analysis import lab_measurements, loading, parameters
+from analysis.flatjoint import stress_from_force
 from analysis.parameters import REAL_DENSITY
 from yade_scripts import bonded_specimen, scene_io, specimen_genesis
 
 O = yade.wrapper.Omega()
-STRAIN_STEP = 2e-5   # axial strain between two samples of the curve
+STRAIN_STEP = 2e-5   # axial strain between two samples of the curve ...
+SAMPLES_TO_FAILURE = 20   # ... and at least this many samples before the bonds' shear strain c/E*
 CONTROL_STEPS = 10   # steps between two checks of strain and speed
 SLOWEST = 1e-3       # the adaptive speed never falls below this fraction of V_PLATEN
 
@@ -54,7 +58,7 @@ def main():
     start = time.time()
     inputs, out = scene_io.read_inputs("ucs")
     spec = bonded_specimen.build(inputs, specimen_genesis.packing(inputs), platens=True)
-    v = inputs["V_PLATEN"]
+    v = loading.platen_speed("ucs", inputs)
     wall_mat = O.materials.append(bonded_specimen.platen_material(spec["micro"]))
     bottom = O.bodies.append(utils.wall(spec["ymin"], axis=1, sense=1, material=wall_mat))
     top = O.bodies.append(utils.wall(spec["ymax"], axis=1, sense=-1, material=wall_mat))
@@ -71,7 +75,8 @@ def main():
     state = {"peak": 0.0, "next": 0.0, "work": 0.0, "approach": 0.0,
              "speed": 0.1 if adaptive else 1.0}
 
-    ramp = loading_ramp_time(height0, spec["micro"], REAL_DENSITY * inputs["DENSITY_SCALING"])
+    strain_step = min(STRAIN_STEP, spec["micro"].c / spec["micro"].E_star / SAMPLES_TO_FAILURE)
+    ramp = loading.ramp_time(height0, spec["micro"].E_star, REAL_DENSITY * inputs["DENSITY_SCALING"])
 
     def set_speed(fraction):
         state["speed"] = fraction
@@ -95,7 +100,7 @@ def main():
         strain = approach / height0
         if strain < state["next"] and not inputs["ALL_EFFECTS"]:
             return False
-        state["next"] = strain + STRAIN_STEP
+        state["next"] = strain + strain_step
         return sample(strain, stress_from_force(force, width))
 
     def sample(strain, stress):
@@ -132,6 +137,7 @@ def main():
         measures=["E", "nu"] if inputs["ELASTIC_ONLY"] else ["E", "nu", "UCS"],
         **({"stopped_by": "first_crack"} if inputs["ELASTIC_ONLY"] and s["cracked_fraction"][-1] > 0 else {}),
         UCS_MPa=None if inputs["ELASTIC_ONLY"] else float(s["stress_Pa"][ipeak]) / 1e6,
+        platen_speed_m_s=v,
         elastic_window_samples=elastic["window_samples"],
         elastic_window_stress_MPa=[x / 1e6 for x in elastic["window_stress_Pa"]],
         **lab_measurements.stability_indicators(s, (width, height0)))

@@ -1,0 +1,47 @@
+"""How fast a lab test loads its specimen: the platen (grip) speed rule and the start-up ramp.
+
+Quasi-static means many elastic wave transits before failure.  With both platens at speed v, a
+specimen of height H that fails at axial strain ε_f is loaded for T_f = ε_f H / (2 v), and a wave
+crosses it in T_w = H / c_w with c_w = sqrt(E*/ρ) (ρ the scaled density), so the number of
+transits to failure is
+
+    N = T_f / T_w = ε_f c_w / (2 v).
+
+At a fixed speed N varies with the micro-parameters: ε_f ∝ S / E* (S = c for compression, t for
+tension; UCS/c, TS/t and E/E* are order-one ratios) and c_w ∝ sqrt(E*), so N ∝ S / (sqrt(E*) v).
+A stiff, weak parameter set is then loaded far more dynamically than a soft, strong one, and a
+regression would read the rate effect as a dependence on E*/c or t/c.  The paper drops V from its
+dimensional analysis because "only quasi-static loading conditions were considered"; keeping N
+fixed is what makes that true here.  With RATE_SCALED = 1 (default) the speed holds N at its value
+for the Table 4 base, where the accuracy/time study chose V_PLATEN:
+
+    v = V_PLATEN · (S / S_base) · sqrt(E*_base / E*),   S_base = 40 MPa (c) or 4 MPa (t), E*_base = 20 GPa.
+
+At the base parameters v = V_PLATEN; with RATE_SCALED = 0 the speed is V_PLATEN for every set.
+The dependence of ε_f on k*, φb and t/c is left out (it only makes N larger, i.e. slower, for
+k* > 2 and t/c > 0.1, and at most ~15 % smaller for φb = 15°).
+"""
+from __future__ import annotations
+
+import math
+
+# Table 4 base, where the accuracy/time study fixed V_PLATEN (MPa, GPa as in analysis.parameters)
+BASE_STRENGTH_MPA = {"ucs": 40.0, "dtt": 4.0}
+BASE_E_STAR_GPA = 20.0
+STRENGTH_OF = {"ucs": "C_BOND", "dtt": "T_BOND"}
+
+
+def platen_speed(test: str, inputs: dict) -> float:
+    """Speed of each platen or grip (m/s) for ``test`` ('ucs' or 'dtt') with these inputs."""
+    v = float(inputs["V_PLATEN"])
+    if not int(inputs.get("RATE_SCALED", 1)):
+        return v
+    strength = float(inputs[STRENGTH_OF[test]]) / BASE_STRENGTH_MPA[test]
+    return v * strength * math.sqrt(BASE_E_STAR_GPA / float(inputs["E_STAR"]))
+
+
+def ramp_time(height: float, e_star_pa: float, density: float, transits: float = 2.0) -> float:
+    """Time over which platens or grips reach their speed: a few elastic wave transits of the
+    specimen.  Started at full speed, they would send a stress wave of ρ c v (0.4 MPa at 0.02 m/s
+    and ten times the real density) that breaks weak bonds before the test begins."""
+    return transits * height / math.sqrt(e_star_pa / density)

@@ -1,0 +1,29 @@
+"""The loading-speed rule: every parameter set fails after as many wave transits as the base."""
+import math
+
+import pytest
+
+from analysis import loading, parameters
+
+
+def transits_to_failure(test, inputs):
+    """N = ε_f c_w / (2 v) with the rule's own estimate ε_f ∝ S/E*, c_w ∝ sqrt(E*)."""
+    s = inputs["C_BOND"] if test == "ucs" else inputs["T_BOND"]
+    return (s / inputs["E_STAR"]) * math.sqrt(inputs["E_STAR"]) / loading.platen_speed(test, inputs)
+
+
+@pytest.mark.parametrize("test", ["ucs", "dtt"])
+def test_speed_is_v_platen_at_the_base_and_keeps_transits_to_failure_elsewhere(test):
+    base = parameters.defaults(test)
+    assert loading.platen_speed(test, base) == pytest.approx(base["V_PLATEN"])
+    n_base = transits_to_failure(test, base)
+    for change in ({"E_STAR": 90.0}, {"E_STAR": 5.0, "C_BOND": 120.0, "T_BOND": 30.0}, {"C_BOND": 15.0, "T_BOND": 0.8}):
+        assert transits_to_failure(test, dict(base, **change)) == pytest.approx(n_base)
+
+
+def test_stiffer_or_weaker_sets_are_loaded_more_slowly():
+    base = parameters.defaults("ucs")
+    assert loading.platen_speed("ucs", dict(base, E_STAR=80.0)) == pytest.approx(0.5 * base["V_PLATEN"])
+    assert loading.platen_speed("ucs", dict(base, C_BOND=20.0)) == pytest.approx(0.5 * base["V_PLATEN"])
+    assert loading.platen_speed("dtt", dict(parameters.defaults("dtt"), T_BOND=8.0)) == pytest.approx(0.005)
+    assert loading.platen_speed("ucs", dict(base, C_BOND=20.0, RATE_SCALED=0)) == base["V_PLATEN"]
