@@ -152,7 +152,9 @@ def rate_lines(effect: pd.DataFrame) -> list[str]:
              "(`campaigns/sensitivity_fixed_speed.table`):", ""]
     table = effect.copy()
     table["parameter"] = table["parameter"].map(LABELS)
-    lines += [markdown_table(table.set_index(["parameter", "property", "level"])), ""]
+    table = table.rename(columns={"rate_scaled": "rate-scaled", "fixed_speed": "fixed speed",
+                                  "fixed_over_scaled_pct": "fixed/scaled − 1 (%)"})
+    lines += [markdown_table(table.set_index("parameter")), ""]
     for (parameter, prop), g in effect.groupby(["parameter", "property"], sort=False):
         if g["fixed_speed"].isna().any():
             lines.append(f"- {prop} along {LABELS[parameter]}: fixed-speed runs not all in yet.")
@@ -160,6 +162,15 @@ def rate_lines(effect: pd.DataFrame) -> list[str]:
         lines.append(f"- {prop} along {LABELS[parameter]}: COV {cov_pct(g['rate_scaled']):.2f} % rate-scaled, "
                      f"{cov_pct(g['fixed_speed']):.2f} % at the fixed speed; fixed minus scaled from "
                      f"{g['fixed_over_scaled_pct'].min():+.1f} % to {g['fixed_over_scaled_pct'].max():+.1f} %.")
+    e = effect[(effect["parameter"] == "E_STAR") & (effect["property"] == "UCS")].sort_values("level")
+    if len(e) > 1 and not e["fixed_speed"].isna().any():
+        rise = {k: 100 * (e[k].iloc[-1] / e[k].iloc[0] - 1) for k in ("fixed_speed", "rate_scaled")}
+        share = 1 - rise["rate_scaled"] / rise["fixed_speed"] if rise["fixed_speed"] > 0 else float("nan")
+        lines += ["", f"From E* = {e['level'].iloc[0]:g} to {e['level'].iloc[-1]:g} GPa, UCS rises by "
+                  f"{rise['fixed_speed']:.1f} % at the fixed speed but by {rise['rate_scaled']:.1f} % when every set "
+                  f"is loaded equally quasi-statically: {100 * share:.0f} % of the fixed-speed rise is a loading-rate "
+                  "effect. The paper's Eq 20 has a positive E*/c term (UCS/c grows by 0.1419 per GPa/MPa); at a fixed "
+                  "platen speed part of that term may be the same rate effect."]
     return lines + ["", "![rate effect](rate_effect.png)", ""]
 
 

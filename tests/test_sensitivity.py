@@ -75,4 +75,5 @@ def test_rate_effect_pairs_each_level_with_its_fixed_speed_run():
     assert base["fixed_over_scaled_pct"].iloc[0] == pytest.approx(0.0)   # base: the same run
     e50 = effect[(effect["parameter"] == "E_STAR") & (effect["level"] == 50) & (effect["property"] == "UCS")]
     assert e50["fixed_over_scaled_pct"].iloc[0] == pytest.approx(100 * 0.01 * 50 / 40)
-    assert "COV" in "\n".join(sa.rate_lines(effect))
+    text = "\n".join(sa.rate_lines(effect))
+    assert "COV" in text and "is a loading-rate effect" in text
