@@ -187,7 +187,10 @@ def write_table(path: str, jobs: list[dict], comment: str = ""):
             f.write(f"# {line}\n")
         f.write(" ".join(columns) + "\n")
         for job in jobs:
-            cells = [_cell(job.get(c, parameters.SPECS[c].default if c in parameters.SPECS else "")) for c in columns]
+            # a cell the job leaves out takes its own test's default (the DTT's speed is not the UCS's)
+            test = "ucs" if job["!SCRIPT"].endswith("uniaxial_compression.py") else "dtt"
+            own = parameters.defaults(test)
+            cells = [_cell(job.get(c, own.get(c, ""))) for c in columns]
             cells[columns.index("OUT")] = f"'{job['OUT']}'"   # a path: quoted so yade reads it as text
             f.write(" ".join(cells) + "\n")
 

@@ -63,13 +63,20 @@ COST_ACCURACY_DTT_SETTINGS = {
 }
 
 
+# The loading every setting departs from: the defaults before the study chose its own (the same for
+# both tests then), written out so that the table does not move with today's defaults.
+COST_ACCURACY_BASELINE = dict(DENSITY_SCALING=10, V_PLATEN=0.02, DT_SAFETY=0.4, DAMPING=0.5, STOP_FRACTION=0.8,
+                              KE_TARGET=0)
+
+
 def cost_accuracy() -> list[dict]:
     jobs = []
     for name, settings in COST_ACCURACY_SETTINGS.items():
-        jobs += _both(name, "cost_accuracy", **settings)
+        jobs += _both(name, "cost_accuracy", **dict(COST_ACCURACY_BASELINE, **settings))
     for name, settings in COST_ACCURACY_DTT_SETTINGS.items():   # appended: earlier lines keep their numbers
         job = f"dtt_{name}"
-        jobs.append({"description": job, "!SCRIPT": DTT, "OUT": f"results/cost_accuracy/records/{job}.json", **settings})
+        jobs.append({"description": job, "!SCRIPT": DTT, "OUT": f"results/cost_accuracy/records/{job}.json",
+                     **dict(COST_ACCURACY_BASELINE, **settings)})
     return jobs
 
 
@@ -103,20 +110,32 @@ def sensitivity(wd: float = 45, levels_of: dict = None, campaign: str = "sensiti
     return jobs
 
 
-# The same sweeps with every platen and grip at the fixed base speed (RATE_SCALED=0), for the jobs
-# whose speed the rate scaling changes: UCS tests along E* and c, DTTs along E* and t.  They show
-# how much of a trend is the loading rate (the report sets both side by side).
+# The sensitivity jobs whose loading speed the rate scaling changes, run at the fixed base speed
+# (RATE_SCALED=0): they show how much of a trend is the loading rate (the report sets both side by
+# side).  Plus slow references (V_PLATEN 0.01, fixed) where the two rules disagree most for UCS.
+RATE_SWEPT = {"ucs": ("E_STAR", "C_BOND", "T_BOND"), "dtt": ("E_STAR", "T_BOND")}
+RATE_REFERENCES = {"ucs_C_BOND=60_slow": dict(C_BOND=60), "ucs_C_BOND=80_slow": dict(C_BOND=80)}
+
+
 def sensitivity_fixed_speed(wd: float = 45, levels_of: dict = None,
                             campaign: str = "sensitivity_fixed_speed") -> list[dict]:
+    from analysis import loading, parameters
     levels_of = levels_of or SENSITIVITY_LEVELS
     jobs = []
-    for scene, tag, swept in ((UCS, "ucs", ("E_STAR", "C_BOND")), (DTT, "dtt", ("E_STAR", "T_BOND"))):
+    for (tag, swept), scene in zip(RATE_SWEPT.items(), (UCS, DTT)):
         for name in swept:
             for level in levels_of[name]:
-                if level != SENSITIVITY_BASE[name]:
-                    job = f"{tag}_{name}={level:g}"
-                    jobs.append({"description": job, "!SCRIPT": scene, "OUT": f"results/{campaign}/records/{job}.json",
-                                 "WD": wd, **dict(SENSITIVITY_BASE, **{name: level}), "RATE_SCALED": 0})
+                micro = dict(SENSITIVITY_BASE, **{name: level})
+                inputs = dict(parameters.defaults(tag), **micro)
+                if level == SENSITIVITY_BASE[name] or \
+                        loading.platen_speed(tag, inputs) == loading.platen_speed(tag, dict(inputs, RATE_SCALED=0)):
+                    continue
+                job = f"{tag}_{name}={level:g}"
+                jobs.append({"description": job, "!SCRIPT": scene, "OUT": f"results/{campaign}/records/{job}.json",
+                             "WD": wd, **micro, "RATE_SCALED": 0})
+    for job, change in RATE_REFERENCES.items():
+        jobs.append({"description": job, "!SCRIPT": UCS, "OUT": f"results/{campaign}/records/{job}.json",
+                     "WD": wd, **dict(SENSITIVITY_BASE, **change), "RATE_SCALED": 0, "V_PLATEN": 0.01})
     return jobs
 
 

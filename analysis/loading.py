@@ -7,28 +7,43 @@ transits to failure is
 
     N = T_f / T_w = ε_f c_w / (2 v).
 
-At a fixed speed N varies with the micro-parameters: ε_f ∝ S / E* (S = c for compression, t for
-tension; UCS/c, TS/t and E/E* are order-one ratios) and c_w ∝ sqrt(E*), so N ∝ S / (sqrt(E*) v).
-A stiff, weak parameter set is then loaded far more dynamically than a soft, strong one, and a
-regression would read the rate effect as a dependence on E*/c or t/c.  The paper drops V from its
-dimensional analysis because "only quasi-static loading conditions were considered"; keeping N
-fixed is what makes that true here.  With RATE_SCALED = 1 (default) the speed holds N at its value
-for the Table 4 base, where the accuracy/time study chose V_PLATEN:
+At a fixed speed N varies with the micro-parameters: ε_f ∝ S / E* (S a bond strength; UCS/c,
+TS/t and E/E* are order-one ratios) and c_w ∝ sqrt(E*), so N ∝ S / (sqrt(E*) v).  A stiff, weak
+parameter set is then loaded far more dynamically than a soft, strong one, and a regression would
+read the rate effect as a dependence on E*/c or t/c.  The paper drops V from its dimensional
+analysis because "only quasi-static loading conditions were considered"; holding N fixed is what
+makes that true here.  With RATE_SCALED = 1 (default) the speed keeps N at least at its value for
+the Table 4 base, where the accuracy/time study chose V_PLATEN:
 
-    v = V_PLATEN · (S / S_base) · sqrt(E*_base / E*),   S_base = 40 MPa (c) or 4 MPa (t), E*_base = 20 GPa.
+    v = V_PLATEN · s · sqrt(E*_base / E*)
+    direct tension:        s = t / t_base
+    uniaxial compression:  s = min(c / c_base, t / t_base)
 
-At the base parameters v = V_PLATEN; with RATE_SCALED = 0 the speed is V_PLATEN for every set.
-The dependence of ε_f on k*, φb and t/c is left out (it only makes N larger, i.e. slower, for
-k* > 2 and t/c > 0.1, and at most ~15 % smaller for φb = 15°).
+with t_base = 4 MPa, c_base = 40 MPa, E*_base = 20 GPa; at the base v = V_PLATEN.  In compression
+the damage that decides the peak starts with tensile bond breaks, at a stress set by t, so the
+loading must be slow on the scale of whichever strength is reached first: scaled by c alone, a
+strong-cohesion set (c 80 MPa, t 4 MPa, 0.04 m/s) came out 8.0 % above a run at 0.01 m/s, while at
+min(...) (0.02 m/s) it was within 0.6 % (c 60 MPa: +3.4 % against −4.6 %, inside the ~3 % scatter
+of one specimen).  With RATE_SCALED = 0 the speed is V_PLATEN for every set.  The dependence of
+ε_f on k*, φb and t/c is left out (it makes N larger, i.e. slower, for k* > 2, and at most ~15 %
+smaller for φb = 15°).
 """
 from __future__ import annotations
 
 import math
 
 # Table 4 base, where the accuracy/time study fixed V_PLATEN (MPa, GPa as in analysis.parameters)
-BASE_STRENGTH_MPA = {"ucs": 40.0, "dtt": 4.0}
+BASE_C_MPA = 40.0
+BASE_T_MPA = 4.0
 BASE_E_STAR_GPA = 20.0
-STRENGTH_OF = {"ucs": "C_BOND", "dtt": "T_BOND"}
+
+
+def strength_scale(test: str, inputs: dict) -> float:
+    """s of the module docstring: the bond strength that governs failure, over its base value."""
+    t = float(inputs["T_BOND"]) / BASE_T_MPA
+    if test == "dtt":
+        return t
+    return min(float(inputs["C_BOND"]) / BASE_C_MPA, t)
 
 
 def platen_speed(test: str, inputs: dict) -> float:
@@ -36,8 +51,7 @@ def platen_speed(test: str, inputs: dict) -> float:
     v = float(inputs["V_PLATEN"])
     if not int(inputs.get("RATE_SCALED", 1)):
         return v
-    strength = float(inputs[STRENGTH_OF[test]]) / BASE_STRENGTH_MPA[test]
-    return v * strength * math.sqrt(BASE_E_STAR_GPA / float(inputs["E_STAR"]))
+    return v * strength_scale(test, inputs) * math.sqrt(BASE_E_STAR_GPA / float(inputs["E_STAR"]))
 
 
 def ramp_time(height: float, e_star_pa: float, density: float, transits: float = 2.0) -> float:

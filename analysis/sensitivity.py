@@ -99,12 +99,13 @@ def claims(ours: pd.DataFrame, paper: pd.DataFrame) -> list[str]:
 
 
 # sweeps whose loading speed the rate scaling changes, and the properties it changes there
-RATE_SWEEPS = {"E_STAR": ("UCS", "TS"), "C_BOND": ("UCS",), "T_BOND": ("TS",)}
+RATE_SWEEPS = {"E_STAR": ("UCS", "TS"), "C_BOND": ("UCS",), "T_BOND": ("UCS", "TS")}
 
 
 def rate_effect(scaled: pd.DataFrame, fixed_runs: pd.DataFrame) -> pd.DataFrame:
     """One row per (parameter, level, property): the value at the scaled and at the fixed speed.
-    At the base both speeds are the same, so the base run serves both."""
+    Where both speeds are the same (the base, and levels the rule leaves alone) one run serves both."""
+    from analysis import loading, parameters
     keys = list(SENSITIVITY_BASE)
     rows = []
     for parameter, props in RATE_SWEEPS.items():
@@ -115,7 +116,9 @@ def rate_effect(scaled: pd.DataFrame, fixed_runs: pd.DataFrame) -> pd.DataFrame:
             f = fixed_runs[fixed_runs["test"] == test]
             for _, row in s.iterrows():
                 level = float(row[parameter])
-                if np.isclose(level, SENSITIVITY_BASE[parameter]):
+                inputs = dict(parameters.defaults("ucs" if prop == "UCS" else "dtt"), **{k: float(row[k]) for k in keys})
+                same = loading.platen_speed("ucs" if prop == "UCS" else "dtt", inputs) == float(inputs["V_PLATEN"])
+                if same:
                     at_fixed = row[col]
                 else:
                     match = f[np.logical_and.reduce([np.isclose(f[k].astype(float), float(row[k])) for k in keys])]
@@ -144,7 +147,7 @@ def plot_rate_effect(effect: pd.DataFrame, path: str):
     plt.close(fig)
 
 
-def rate_lines(effect: pd.DataFrame) -> list[str]:
+def rate_lines(effect: pd.DataFrame, slow: pd.DataFrame = None) -> list[str]:
     lines = ["## Loading rate", "",
              "The runs above load every set after as many elastic wave transits as the base "
              "(`analysis/loading.py`). At the paper's fixed speed instead, a stiffer or weaker set is "
@@ -162,6 +165,16 @@ def rate_lines(effect: pd.DataFrame) -> list[str]:
         lines.append(f"- {prop} along {LABELS[parameter]}: COV {cov_pct(g['rate_scaled']):.2f} % rate-scaled, "
                      f"{cov_pct(g['fixed_speed']):.2f} % at the fixed speed; fixed minus scaled from "
                      f"{g['fixed_over_scaled_pct'].min():+.1f} % to {g['fixed_over_scaled_pct'].max():+.1f} %.")
+    if slow is not None and len(slow):
+        lines += ["", "Slow references (fixed 0.01 m/s, half the base speed) for strong cohesion, where compression "
+                  "is paced by t: the rate-scaled runs (0.02 m/s here) against them:", ""]
+        for _, r in slow.iterrows():
+            match = effect[(effect["parameter"] == "C_BOND") & np.isclose(effect["level"], float(r["C_BOND"]))
+                           & (effect["property"] == "UCS")]
+            if len(match):
+                scaled = float(match["rate_scaled"].iloc[0])
+                lines.append(f"- c = {float(r['C_BOND']):g} MPa: UCS {scaled:.2f} MPa rate-scaled, {r['UCS_MPa']:.2f} MPa "
+                             f"slow ({100 * (scaled / r['UCS_MPa'] - 1):+.1f} %).")
     e = effect[(effect["parameter"] == "E_STAR") & (effect["property"] == "UCS")].sort_values("level")
     if len(e) > 1 and not e["fixed_speed"].isna().any():
         rise = {k: 100 * (e[k].iloc[-1] / e[k].iloc[0] - 1) for k in ("fixed_speed", "rate_scaled")}
@@ -223,10 +236,12 @@ def main(argv=None) -> int:
     lines += claims(ours, paper)
     fixed_csv = os.path.join(records.REPO, "results", "sensitivity_fixed_speed", "runs.csv")
     if os.path.exists(fixed_csv):
-        effect = rate_effect(table, pd.read_csv(fixed_csv))
+        fixed = pd.read_csv(fixed_csv)
+        is_slow = fixed["job"].str.endswith("_slow")
+        effect = rate_effect(table, fixed[~is_slow])
         effect.to_csv(os.path.join(folder, "rate_effect.csv"), index=False, float_format="%.5g")
         plot_rate_effect(effect, os.path.join(folder, "rate_effect.png"))
-        lines += [""] + rate_lines(effect)
+        lines += [""] + rate_lines(effect, fixed[is_slow])
     records.write_text(os.path.join(folder, "report.md"), "\n".join(lines) + "\n")
     print(markdown_table(side))
     return 0

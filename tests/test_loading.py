@@ -8,7 +8,7 @@ from analysis import loading, parameters
 
 def transits_to_failure(test, inputs):
     """N = ε_f c_w / (2 v) with the rule's own estimate ε_f ∝ S/E*, c_w ∝ sqrt(E*)."""
-    s = inputs["C_BOND"] if test == "ucs" else inputs["T_BOND"]
+    s = min(inputs["C_BOND"] / 40, inputs["T_BOND"] / 4) if test == "ucs" else inputs["T_BOND"] / 4
     return (s / inputs["E_STAR"]) * math.sqrt(inputs["E_STAR"]) / loading.platen_speed(test, inputs)
 
 
@@ -17,7 +17,8 @@ def test_speed_is_v_platen_at_the_base_and_keeps_transits_to_failure_elsewhere(t
     base = parameters.defaults(test)
     assert loading.platen_speed(test, base) == pytest.approx(base["V_PLATEN"])
     n_base = transits_to_failure(test, base)
-    for change in ({"E_STAR": 90.0}, {"E_STAR": 5.0, "C_BOND": 120.0, "T_BOND": 30.0}, {"C_BOND": 15.0, "T_BOND": 0.8}):
+    for change in ({"E_STAR": 90.0}, {"E_STAR": 5.0, "C_BOND": 120.0, "T_BOND": 30.0}, {"C_BOND": 15.0, "T_BOND": 0.8},
+                   {"C_BOND": 80.0}):
         assert transits_to_failure(test, dict(base, **change)) == pytest.approx(n_base)
 
 
@@ -27,3 +28,6 @@ def test_stiffer_or_weaker_sets_are_loaded_more_slowly():
     assert loading.platen_speed("ucs", dict(base, C_BOND=20.0)) == pytest.approx(0.5 * base["V_PLATEN"])
     assert loading.platen_speed("dtt", dict(parameters.defaults("dtt"), T_BOND=8.0)) == pytest.approx(0.005)
     assert loading.platen_speed("ucs", dict(base, C_BOND=20.0, RATE_SCALED=0)) == base["V_PLATEN"]
+    # compression: the weaker of c and t (relative to the base) sets the pace
+    assert loading.platen_speed("ucs", dict(base, C_BOND=80.0)) == pytest.approx(base["V_PLATEN"])
+    assert loading.platen_speed("ucs", dict(base, T_BOND=2.0)) == pytest.approx(0.5 * base["V_PLATEN"])

@@ -62,6 +62,8 @@ def test_rate_effect_pairs_each_level_with_its_fixed_speed_run():
     scaled = sa.settings(fake_runs())
     fixed = []
     for job in ct.sensitivity_fixed_speed():
+        if job["description"].endswith("_slow"):
+            continue
         p = {k: job[k] for k in ct.SENSITIVITY_BASE}
         dynamic = 1 + 0.01 * p["E_STAR"] / p["C_BOND"]        # a made-up rate effect, stiff/weak: higher
         if job["!SCRIPT"] == ct.UCS:
@@ -70,7 +72,7 @@ def test_rate_effect_pairs_each_level_with_its_fixed_speed_run():
         else:
             fixed.append(dict(test="direct_tension", TS_MPa=0.57 * p["T_BOND"] * dynamic, **p))
     effect = sa.rate_effect(scaled, pd.DataFrame(fixed))
-    assert len(effect) == 4 * 5          # UCS and TS along E*, UCS along c, TS along t; 5 levels each
+    assert len(effect) == 5 * 5          # UCS and TS along E* and t, UCS along c; 5 levels each
     base = effect[(effect["parameter"] == "C_BOND") & (effect["level"] == 40)]
     assert base["fixed_over_scaled_pct"].iloc[0] == pytest.approx(0.0)   # base: the same run
     e50 = effect[(effect["parameter"] == "E_STAR") & (effect["level"] == 50) & (effect["property"] == "UCS")]
