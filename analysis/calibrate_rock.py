@@ -41,6 +41,8 @@ ROCKS = os.path.join(REPO, "campaigns", "rocks.csv")
 SCENES = {"ucs": ("yade_scripts/uniaxial_compression.py", {}),
           "dtt": ("yade_scripts/direct_tension.py", {}),
           "elastic": ("yade_scripts/uniaxial_compression.py", {"ELASTIC_ONLY": 1})}
+# what each kind of run measures
+MEASURES = {"ucs": ("UCS_MPa", "E_GPa", "nu"), "dtt": ("TS_MPa",), "elastic": cal.ELASTIC}
 FULL = ("ucs", "dtt")
 PROPS = ("UCS_MPa", "TS_MPa", "E_GPa", "nu")
 
@@ -132,7 +134,7 @@ def verify(micro, wd, seeds, folder, jobs, kinds=FULL) -> tuple[dict, list]:
         results = list(pool.map(lambda ks: run_scene(ks[0], micro, wd, ks[1], folder), tasks))
     values = {}
     for (kind, seed), rec in zip(tasks, results):
-        for key in (("TS_MPa",) if kind == "dtt" else ("UCS_MPa", "E_GPa", "nu") if kind == "ucs" else cal.ELASTIC):
+        for key in MEASURES[kind]:
             values.setdefault(key, []).append(rec[key])
     achieved = {k: {"mean": float(np.mean(v)), "sd": float(np.std(v, ddof=1)) if len(v) > 1 else 0.0,
                     "values": [float(x) for x in v]} for k, v in values.items()}

@@ -37,6 +37,11 @@ class CampaignError(ValueError):
     """The campaign table is malformed; nothing was run."""
 
 
+def test_of(script: str) -> str:
+    """The parameter-contract test ('ucs' or 'dtt') a scene runs."""
+    return "ucs" if script.endswith("uniaxial_compression.py") else "dtt"
+
+
 def campaign_name(table_path: str) -> str:
     return os.path.splitext(os.path.basename(table_path))[0]
 
@@ -82,8 +87,7 @@ def check(rows: list[dict], path: str = "table"):
         if row["!SCRIPT"] not in SCENES:
             raise CampaignError(f"{where}: !SCRIPT must be one of {', '.join(SCENES)}")
         try:
-            test = "ucs" if row["!SCRIPT"].endswith("uniaxial_compression.py") else "dtt"
-            parameters.validate({c: row[c] for c in columns if c not in SPECIAL}, test)
+            parameters.validate({c: row[c] for c in columns if c not in SPECIAL}, test_of(row["!SCRIPT"]))
         except parameters.ParameterError as err:
             raise CampaignError(f"{where}: {err}") from None
 
@@ -188,8 +192,7 @@ def write_table(path: str, jobs: list[dict], comment: str = ""):
         f.write(" ".join(columns) + "\n")
         for job in jobs:
             # a cell the job leaves out takes its own test's default (the DTT's speed is not the UCS's)
-            test = "ucs" if job["!SCRIPT"].endswith("uniaxial_compression.py") else "dtt"
-            own = parameters.defaults(test)
+            own = parameters.defaults(test_of(job["!SCRIPT"]))
             cells = [_cell(job.get(c, own.get(c, ""))) for c in columns]
             cells[columns.index("OUT")] = f"'{job['OUT']}'"   # a path: quoted so yade reads it as text
             f.write(" ".join(cells) + "\n")
