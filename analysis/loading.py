@@ -59,3 +59,13 @@ def ramp_time(height: float, e_star_pa: float, density: float, transits: float =
     specimen.  Started at full speed, they would send a stress wave of ρ c v (0.4 MPa at 0.02 m/s
     and ten times the real density) that breaks weak bonds before the test begins."""
     return transits * height / math.sqrt(e_star_pa / density)
+
+
+SAMPLES_TO_FAILURE = 20   # samples of a curve at least before the bonds' failure strain
+
+
+def sampling_strain_step(largest: float, bond_strength: float, e_star: float) -> float:
+    """Strain between two samples of a test curve: ``largest`` (set by the base's failure strain),
+    or finer for weak bonds, so that at least SAMPLES_TO_FAILURE samples come before the bonds'
+    failure strain S/E* (S = t in tension, c in compression; any consistent units)."""
+    return min(largest, bond_strength / e_star / SAMPLES_TO_FAILURE)

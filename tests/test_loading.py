@@ -31,3 +31,10 @@ def test_stiffer_or_weaker_sets_are_loaded_more_slowly():
     # compression: the weaker of c and t (relative to the base) sets the pace
     assert loading.platen_speed("ucs", dict(base, C_BOND=80.0)) == pytest.approx(base["V_PLATEN"])
     assert loading.platen_speed("ucs", dict(base, T_BOND=2.0)) == pytest.approx(0.5 * base["V_PLATEN"])
+
+
+def test_sampling_step_is_finer_for_weak_bonds_only():
+    # base compression: c/E* = 40 MPa / 20 GPa = 2e-3, /20 = 1e-4 > 2e-5: the largest step holds
+    assert loading.sampling_strain_step(2e-5, 40e6, 20e9) == 2e-5
+    # hard case t = c = 0.1 MPa: failure strain 5e-6, so 20 samples need 2.5e-7
+    assert loading.sampling_strain_step(2e-5, 0.1e6, 20e9) == pytest.approx(2.5e-7)

@@ -25,8 +25,7 @@ from analysis.parameters import REAL_DENSITY
 from yade_scripts import bonded_specimen, scene_io, specimen_genesis
 
 O = yade.wrapper.Omega()
-STRAIN_STEP = 2e-6   # strain between two samples (tensile failure comes at ~1e-4) ...
-SAMPLES_TO_FAILURE = 20   # ... and at least this many samples before the bonds' failure strain t/E*
+STRAIN_STEP = 2e-6   # largest strain between two samples (tensile failure comes at ~1e-4)
 CONTROL_STEPS = 10
 GRIP_DEPTH = 2.0     # grip bands, in median particle diameters from each end
 
@@ -55,7 +54,7 @@ def main():
     curve = []
     state = {"peak": 0.0, "next": 0.0}
     micro = spec["micro"]
-    strain_step = min(STRAIN_STEP, micro.t / micro.E_star / SAMPLES_TO_FAILURE)
+    strain_step = loading.sampling_strain_step(STRAIN_STEP, micro.t, micro.E_star)
 
     def sample():
         if O.time < ramp + CONTROL_STEPS * O.dt:

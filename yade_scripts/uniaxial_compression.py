@@ -33,8 +33,7 @@ from analysis.parameters import REAL_DENSITY
 from yade_scripts import bonded_specimen, scene_io, specimen_genesis
 
 O = yade.wrapper.Omega()
-STRAIN_STEP = 2e-5   # axial strain between two samples of the curve ...
-SAMPLES_TO_FAILURE = 20   # ... and at least this many samples before the bonds' shear strain c/E*
+STRAIN_STEP = 2e-5   # largest axial strain between two samples of the curve
 CONTROL_STEPS = 10   # steps between two checks of strain and speed
 SLOWEST = 1e-3       # the adaptive speed never falls below this fraction of V_PLATEN
 
@@ -75,7 +74,7 @@ def main():
     state = {"peak": 0.0, "next": 0.0, "work": 0.0, "approach": 0.0,
              "speed": 0.1 if adaptive else 1.0}
 
-    strain_step = min(STRAIN_STEP, spec["micro"].c / spec["micro"].E_star / SAMPLES_TO_FAILURE)
+    strain_step = loading.sampling_strain_step(STRAIN_STEP, spec["micro"].c, spec["micro"].E_star)
     ramp = loading.ramp_time(height0, spec["micro"].E_star, REAL_DENSITY * inputs["DENSITY_SCALING"])
 
     def set_speed(fraction):
