@@ -10,8 +10,11 @@ Forms, as in the paper:
   Eq 17  E/E*   = a ln k* + b
   Eq 19  TS/t   = a ln k* + b
   Eq 20  UCS/c  = a1 k* + a2 tan φb + a3 E*/c + a4 t/c + a0
-For Eq 20 the k* term is tested (F-test of the nested model, and AIC); the form the data support
-is kept.  Every relationship reports coefficients with standard errors and 95 % intervals, R² and
+Every term of Eq 20 is tested (F-test of the nested fit without it, and AIC), starting with the
+k* term the paper doubts; terms that do not earn their place are dropped one at a time (backward
+elimination) and the form the data support is kept.  For Eqs 15, 17 and 19 the test is whether
+the groups the paper leaves out (tan φb, E*/c, t/c) would add anything; their form stays the
+paper's, because the calibration inverts them one after the other on k* alone.  Every relationship reports coefficients with standard errors and 95 % intervals, R² and
 the leave-one-out prediction error of the property itself, in percent.
 """
 from __future__ import annotations
@@ -91,6 +94,51 @@ class Relationship:
 
 
 RELATIONSHIPS = ("eq15_nu", "eq17_E", "eq19_TS", "eq20_UCS")
+EQ20_TERMS = ["k_star", "tan_phi_b", "E_star_over_c", "t_over_c"]
+# the dimensionless groups the paper leaves out of Eqs 15, 17 and 19
+OTHER_GROUPS = ["tan_phi_b", "E_star_over_c", "t_over_c"]
+ALPHA = 0.05
+
+
+def drop_one_tests(d: pd.DataFrame, rel: Relationship) -> dict:
+    """For each term of a fitted relationship: F-test and AIC of the same fit without it."""
+    out = {}
+    for term in rel.terms:
+        reduced = Relationship(rel.name, rel.response, [t for t in rel.terms if t != term]).fit(d)
+        f_value, p_value, _ = rel.model.compare_f_test(reduced.model)
+        out[term] = {"F": float(f_value), "p": float(p_value), "aic_with": float(rel.model.aic),
+                     "aic_without": float(reduced.model.aic)}
+    return out
+
+
+def earns_its_place(test: dict) -> bool:
+    """A term stays if it is significant (F-test, 5 %) and lowers the AIC."""
+    return test["p"] < ALPHA and test["aic_with"] < test["aic_without"]
+
+
+def backward_elimination(d: pd.DataFrame, name: str, response: str, terms: list) -> tuple[Relationship, list]:
+    """Start from the paper's form; drop, one at a time, the least significant term that does not
+    earn its place.  Returns the kept fit and the steps (term dropped, its test)."""
+    rel = Relationship(name, response, list(terms)).fit(d)
+    steps = []
+    while rel.terms:
+        tests = drop_one_tests(d, rel)
+        worst = max(tests, key=lambda t: tests[t]["p"])
+        if earns_its_place(tests[worst]):
+            break
+        steps.append({"dropped": worst, **tests[worst]})
+        rel = Relationship(name, response, [t for t in rel.terms if t != worst]).fit(d)
+    return rel, steps
+
+
+def other_groups_test(d: pd.DataFrame, rel: Relationship) -> dict:
+    """Does the response depend on the groups the paper's form leaves out?  F-test of the form
+    against the form plus OTHER_GROUPS, with the R² and leave-one-out error either would give."""
+    wider = Relationship(rel.name, rel.response, rel.terms + OTHER_GROUPS).fit(d)
+    f_value, p_value, _ = wider.model.compare_f_test(rel.model)
+    return {"groups": OTHER_GROUPS, "F": float(f_value), "p": float(p_value), "supported": bool(p_value < ALPHA),
+            "R2_with": float(wider.model.rsquared), "loo_error_pct_with": wider.loo_error_pct(d),
+            "coefficients_with": {t: float(wider.model.params[t]) for t in OTHER_GROUPS}}
 
 
 def fit_all(table: pd.DataFrame) -> dict:
@@ -99,15 +147,19 @@ def fit_all(table: pd.DataFrame) -> dict:
     for rel in (Relationship("eq15_nu", "nu", ["ln_k_star"]),
                 Relationship("eq17_E", "E_over_E_star", ["ln_k_star"]),
                 Relationship("eq19_TS", "TS_over_t", ["ln_k_star"])):
-        result[rel.name] = rel.fit(d).summary(d)
-    full = Relationship("eq20_UCS", "UCS_over_c", ["k_star", "tan_phi_b", "E_star_over_c", "t_over_c"]).fit(d)
-    reduced = Relationship("eq20_UCS", "UCS_over_c", ["tan_phi_b", "E_star_over_c", "t_over_c"]).fit(d)
-    f_value, p_value, _ = full.model.compare_f_test(reduced.model)
-    keep_k = p_value < 0.05 and full.model.aic < reduced.model.aic
-    chosen = full if keep_k else reduced
+        rel.fit(d)
+        summary = rel.summary(d)
+        # the form is kept as the paper's: the calibration inverts them in turn on k* alone
+        summary["other_groups_test"] = other_groups_test(d, rel)
+        result[rel.name] = summary
+    full = Relationship("eq20_UCS", "UCS_over_c", EQ20_TERMS).fit(d)
+    chosen, steps = backward_elimination(d, "eq20_UCS", "UCS_over_c", EQ20_TERMS)
     summary = chosen.summary(d)
-    summary["k_star_test"] = {"F": float(f_value), "p": float(p_value), "aic_with_k_star": float(full.model.aic),
-                              "aic_without_k_star": float(reduced.model.aic), "k_star_kept": bool(keep_k)}
+    summary["paper_form_tests"] = drop_one_tests(d, full)
+    summary["eliminated"] = steps
+    k_test = summary["paper_form_tests"]["k_star"]
+    summary["k_star_test"] = {"F": k_test["F"], "p": k_test["p"], "aic_with_k_star": k_test["aic_with"],
+                              "aic_without_k_star": k_test["aic_without"], "k_star_kept": "k_star" in chosen.terms}
     result["eq20_UCS"] = summary
     return result
 
@@ -214,10 +266,22 @@ def report(coefficients: dict, n_sets: int) -> str:
             lines.append(f"| {term} | {c['value']:.4g} | {c['se']:.2g} | [{c['ci95'][0]:.4g}, {c['ci95'][1]:.4g}] | {paper} |")
         lines += ["", f"R² = {fit['R2']:.4f} (paper {(fit['paper'] or {}).get('R2', '—')}), n = {fit['n']}, "
                   f"leave-one-out error of the property: {fit['loo_error_pct']:.2f} %.", ""]
-        if "k_star_test" in fit:
-            t = fit["k_star_test"]
-            lines += [f"k* term: F = {t['F']:.3g}, p = {t['p']:.3g}; AIC {t['aic_with_k_star']:.1f} with, "
-                      f"{t['aic_without_k_star']:.1f} without: k* {'kept' if t['k_star_kept'] else 'dropped'}.", ""]
+        if "other_groups_test" in fit:
+            t = fit["other_groups_test"]
+            verdict = ("they do add to it" if t["supported"] else "they add nothing significant")
+            lines += [f"Groups the paper leaves out ({', '.join(t['groups'])}), added to this form: F = {t['F']:.3g}, "
+                      f"p = {t['p']:.3g}: {verdict} (R² {t['R2_with']:.4f} with them, leave-one-out error "
+                      f"{t['loo_error_pct_with']:.2f} %). The form stays the paper's: the calibration inverts "
+                      "Eqs 15, 17, 19 in turn on k* alone, and its verification loop corrects what that misses.", ""]
+        if "paper_form_tests" in fit:
+            lines += ["Does each term of the paper's form earn its place? (F-test and AIC of the fit without it)", "",
+                      "| term | F | p | AIC with | AIC without |", "|---|---|---|---|---|"]
+            for term, t in fit["paper_form_tests"].items():
+                lines.append(f"| {term} | {t['F']:.3g} | {t['p']:.3g} | {t['aic_with']:.1f} | {t['aic_without']:.1f} |")
+            dropped = [s_["dropped"] for s_ in fit["eliminated"]]
+            lines += ["", ("Dropped, one at a time (p ≥ 0.05 or no lower AIC): " + ", ".join(dropped) + "."
+                           if dropped else "Every term earns its place: the paper's form is kept.")
+                      + f" Kept: {', '.join(fit['terms'])}.", ""]
     lines += ["![ν](fig9_nu.png) ![E](fig10_E.png) ![TS](fig11_TS.png) ![UCS](eq20_UCS.png)"]
     return "\n".join(lines) + "\n"
 

@@ -73,3 +73,24 @@ def test_a_partial_campaign_is_said_so_in_the_coefficients_and_the_report():
     assert "Partial campaign: 30 of 90 sets" in text
     fits["campaign"] = rg.campaign_state(90, 90)
     assert "Partial" not in rg.report(fits, 90)
+
+
+def test_drops_any_eq20_term_the_data_do_not_support_and_keeps_the_rest():
+    table = synthetic()
+    # UCS without its E*/c part: only that term should go
+    table["UCS_MPa"] -= 0.1419 * table["E_STAR"]      # c · 0.1419 E*/c
+    fits = rg.fit_all(table)
+    assert fits["eq20_UCS"]["terms"] == ["k_star", "tan_phi_b", "t_over_c"]
+    assert [s["dropped"] for s in fits["eq20_UCS"]["eliminated"]] == ["E_star_over_c"]
+    assert fits["eq20_UCS"]["paper_form_tests"]["t_over_c"]["p"] < 1e-6
+
+
+def test_says_when_a_group_left_out_of_eq19_matters():
+    plain = rg.fit_all(synthetic())["eq19_TS"]["other_groups_test"]
+    assert not plain["supported"]
+    table = synthetic()
+    table["TS_MPa"] *= 1 + 0.3 * table["T_BOND"] / table["C_BOND"]   # TS/t rising with t/c
+    test = rg.fit_all(table)["eq19_TS"]["other_groups_test"]
+    assert test["supported"] and test["coefficients_with"]["t_over_c"] > 0
+    assert test["loo_error_pct_with"] < rg.fit_all(table)["eq19_TS"]["loo_error_pct"]
+    assert "they do add to it" in rg.report(dict(rg.fit_all(table), campaign=rg.campaign_state(90, 90)), 90)
