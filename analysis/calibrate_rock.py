@@ -126,12 +126,22 @@ def run_scene(kind, micro, wd, seed, folder) -> dict:
     return records.read(out)
 
 
-def verify(micro, wd, seeds, folder, jobs, kinds=FULL) -> tuple[dict, list]:
-    """Run ``kinds`` on every seed; mean, sd and values of each property they measure."""
+def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None) -> tuple[dict, list]:
+    """Run ``kinds`` on every seed; mean, sd and values of each property they measure.  Each run
+    is announced to ``echo`` as it finishes (what it measured, how long it took)."""
     os.makedirs(folder, exist_ok=True)
     tasks = [(kind, seed) for seed in seeds for kind in kinds]
+
+    def one(task):
+        kind, seed = task
+        start = time.time()
+        rec = run_scene(kind, micro, wd, seed, folder)
+        if echo:
+            measured = ", ".join(f"{k} {rec[k]:.4g}" for k in MEASURES[kind])
+            echo(f"    {kind} seed {seed}: {measured} ({time.time() - start:.0f} s)")
+        return rec
     with ThreadPoolExecutor(max_workers=jobs) as pool:
-        results = list(pool.map(lambda ks: run_scene(ks[0], micro, wd, ks[1], folder), tasks))
+        results = list(pool.map(one, tasks))
     values = {}
     for (kind, seed), rec in zip(tasks, results):
         for key in MEASURES[kind]:
@@ -154,7 +164,8 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
     iterations, runs = [], {kind: 0 for kind in SCENES}
     for it in range(elastic_iter):             # stage 1: k* and E* from cheap elastic probes
         _log(echo, micro, f"elastic probe {it}", seeds)
-        achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"elastic{it}"), jobs, kinds=("elastic",))
+        achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"elastic{it}"), jobs, kinds=("elastic",),
+                               echo=echo)
         runs["elastic"] += len(recs)
         mean = {k: achieved[k]["mean"] for k in cal.ELASTIC}
         errors = {k: v for k, v in cal.errors_pct(target, dict(target.as_dict(), **mean)).items() if k in cal.ELASTIC}
@@ -166,7 +177,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
     full = []
     for it in range(max_iter):                 # stage 2: full verification, all four properties
         _log(echo, micro, f"iteration {it}", seeds)
-        achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"iter{it}"), jobs)
+        achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"iter{it}"), jobs, echo=echo)
         for kind in FULL:
             runs[kind] += len(seeds)
         mean = {k: achieved[k]["mean"] for k in PROPS}

@@ -79,8 +79,9 @@ def test_calibration_loop_runs_real_simulations_and_logs_each_iteration(tmp_path
     from analysis import calibrate_rock as cr
     monkeypatch.setenv("FJM_CACHE_DIR", cache_dir)
     target = cal.Target("tiny", 60.0, 2.5, 15.0, 0.17)
+    said = []
     result = cr.calibrate(target, paper_coefficients(), wd=8, seeds=(1,), max_iter=1, elastic_iter=2, jobs=2,
-                          work=str(tmp_path / "work"), echo=lambda s: None)
+                          work=str(tmp_path / "work"), echo=said.append)
     stages = [it["stage"] for it in result["iterations"]]
     assert stages[0] == "elastic" and stages[-1] == "full" and result["full_iterations"] == 1
     assert result["simulations_by_kind"] == {"elastic": stages.count("elastic"), "ucs": 1, "dtt": 1}
@@ -94,6 +95,10 @@ def test_calibration_loop_runs_real_simulations_and_logs_each_iteration(tmp_path
     e0 = abs(first["errors_pct"]["E_GPa"])
     e1 = abs(result["iterations"][-1]["errors_pct"]["E_GPa"])
     assert e1 < e0 or e1 <= cal.TOLERANCE_PCT["E_GPa"]
+    # progress: one line per finished run, with what it measured
+    runs = [line for line in said if line.strip().startswith(("elastic seed", "ucs seed", "dtt seed"))]
+    assert len(runs) == result["simulations"]
+    assert any("dtt seed 1: TS_MPa" in line for line in runs)
 
 
 def test_command_line_refusals_before_any_simulation(capsys):
