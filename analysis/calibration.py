@@ -98,6 +98,16 @@ def strength_guess(target: Target, k_star, e_star, phi_b, coefficients) -> dict:
     return {"T_BOND": t, "C_BOND": c}
 
 
+def outside_domain(micro: dict, coefficients) -> list[str]:
+    """Micro-parameters outside the range the regressions were fitted on (an extrapolation: the
+    first guess is rougher there, the verification loop still decides)."""
+    out = []
+    for name, (lo, hi) in coefficients.get("domain", {}).items():
+        if name in micro and not lo <= micro[name] <= hi:
+            out.append(f"{name}={micro[name]:.4g} outside the fitted [{lo:.4g}, {hi:.4g}]")
+    return out
+
+
 def errors_pct(target: Target, achieved: dict) -> dict:
     return {k: 100.0 * (achieved[k] - v) / v for k, v in target.as_dict().items()}
 

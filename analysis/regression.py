@@ -161,7 +161,18 @@ def fit_all(table: pd.DataFrame) -> dict:
     summary["k_star_test"] = {"F": k_test["F"], "p": k_test["p"], "aic_with_k_star": k_test["aic_with"],
                               "aic_without_k_star": k_test["aic_without"], "k_star_kept": "k_star" in chosen.terms}
     result["eq20_UCS"] = summary
+    result["domain"] = domain(table)
     return result
+
+
+DOMAIN_INPUTS = ("K_STAR", "E_STAR", "T_BOND", "C_BOND", "PHI_B")
+
+
+def domain(table: pd.DataFrame) -> dict:
+    """Smallest and largest value of each micro-parameter among the fitted sets: outside it, a
+    first guess is an extrapolation of the fits."""
+    return {name: [float(table[name].astype(float).min()), float(table[name].astype(float).max())]
+            for name in DOMAIN_INPUTS}
 
 
 def evaluate(coefficients: dict, name: str, **regressors) -> float:
@@ -282,6 +293,9 @@ def report(coefficients: dict, n_sets: int) -> str:
             lines += ["", ("Dropped, one at a time (p ≥ 0.05 or no lower AIC): " + ", ".join(dropped) + "."
                            if dropped else "Every term earns its place: the paper's form is kept.")
                       + f" Kept: {', '.join(fit['terms'])}.", ""]
+    if "domain" in coefficients:
+        lines += ["Fitted on " + ", ".join(f"{k} {lo:.3g}–{hi:.3g}" for k, (lo, hi) in coefficients["domain"].items())
+                  + " (GPa, MPa, degrees); a calibration whose first guess falls outside says so.", ""]
     lines += ["![ν](fig9_nu.png) ![E](fig10_E.png) ![TS](fig11_TS.png) ![UCS](eq20_UCS.png)"]
     return "\n".join(lines) + "\n"
 

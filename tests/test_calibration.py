@@ -126,3 +126,12 @@ def test_a_verification_record_is_reused_only_for_the_same_inputs(tmp_path, cach
     stiffer = cr.run_scene("elastic", dict(micro, E_STAR=40.0), 8, 1, str(tmp_path))
     assert stiffer["E_STAR"] == 40.0
     assert stiffer["E_GPa"] == pytest.approx(2 * first["E_GPa"], rel=0.01)   # E proportional to E*
+
+
+def test_a_first_guess_outside_the_fitted_ranges_is_flagged():
+    coef = dict(paper_coefficients(), domain={"K_STAR": [1.2, 8.0], "C_BOND": [15.0, 120.0]})
+    inside = {"K_STAR": 2.5, "C_BOND": 100.0}
+    assert cal.outside_domain(inside, coef) == []
+    flagged = cal.outside_domain({"K_STAR": 12.0, "C_BOND": 100.0}, coef)
+    assert flagged == ["K_STAR=12 outside the fitted [1.2, 8]"]
+    assert cal.outside_domain(inside, paper_coefficients()) == []   # no domain recorded: nothing to say

@@ -34,7 +34,7 @@ def test_recovers_the_papers_coefficients_within_their_intervals():
             assert lo - 0.02 * abs(value) <= value <= hi + 0.02 * abs(value), (name, term)
     assert fits["eq15_nu"]["R2"] > 0.98
     assert fits["eq20_UCS"]["k_star_test"]["k_star_kept"]
-    assert all(f["loo_error_pct"] < 3 for f in fits.values())
+    assert all(fits[name]["loo_error_pct"] < 3 for name in rg.RELATIONSHIPS)
 
 
 def test_drops_a_k_star_term_the_data_do_not_support():
@@ -94,3 +94,10 @@ def test_says_when_a_group_left_out_of_eq19_matters():
     assert test["supported"] and test["coefficients_with"]["t_over_c"] > 0
     assert test["loo_error_pct_with"] < rg.fit_all(table)["eq19_TS"]["loo_error_pct"]
     assert "they do add to it" in rg.report(dict(rg.fit_all(table), campaign=rg.campaign_state(90, 90)), 90)
+
+
+def test_coefficients_carry_the_range_they_were_fitted_on():
+    table = synthetic()
+    dom = rg.fit_all(table)["domain"]
+    assert dom["K_STAR"] == [table["K_STAR"].min(), table["K_STAR"].max()]
+    assert set(dom) == {"K_STAR", "E_STAR", "T_BOND", "C_BOND", "PHI_B"}
