@@ -67,7 +67,7 @@ wd-sweep: setup
 	$(PY) -m analysis.campaign_runner campaigns/wd_sweep.table -j $(JOBS)
 	$(PY) -m analysis.wd_sweep
 
-## regression: the 90-set campaign (resumable), fits of Eqs 15/17/19/20, coefficients.json, report
+## regression: the 100-set campaign (90 Sobol + 10 weak-rock; resumable), fits of Eqs 15/17/19/20, coefficients.json, report
 ##   FIT_ONLY=1 fits the records already there without running more jobs (a partial campaign is
 ##   marked as such in coefficients.json and the report)
 regression: setup

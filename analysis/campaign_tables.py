@@ -161,20 +161,28 @@ def wd_sweep(ratios=WD_SWEEP_RATIOS, seeds=WD_SWEEP_SEEDS, campaign: str = "wd_s
 # every prefix of a Sobol sequence is itself space-filling (centred L2 discrepancy of the first
 # 16 / 32 / 90 of 90 points: Sobol 0.025 / 0.0077 / 0.0020, LHS 0.070 / 0.024 / 0.0040), so a fit
 # on the sets finished so far already spans the ranges.
-REGRESSION_SETS = 90
 REGRESSION_SEED = 2018
 REGRESSION_RANGES = {"K_STAR": (1.2, 8.0, "log"), "E_STAR": (5.0, 90.0, "lin"), "C_BOND": (15.0, 120.0, "lin"),
                      "T_OVER_C": (0.05, 0.5, "lin"), "PHI_B": (15.0, 55.0, "lin")}
+MAIN_SETS = 90
+# Weak rocks: UCS/c is 1.5-3, so UCS 15-25 MPa (coal's 22.3) needs c of 5-15 MPa, below the main
+# design's 15 (a provisional fit put coal's first guess at c 11.8 MPa).  A supplement of its own
+# Sobol sequence covers c 5-15 MPa, the other ranges unchanged; at 10 sets over 10 MPa its density
+# in c matches the main design's 90 over 105 MPa, so the union is close to uniform over 5-120 MPa.
+SUPPLEMENT_SETS = 10
+SUPPLEMENT_SEED = 2019
+SUPPLEMENT_RANGES = dict(REGRESSION_RANGES, C_BOND=(5.0, 15.0, "lin"))
+REGRESSION_SETS = MAIN_SETS + SUPPLEMENT_SETS
 
 
-def regression_sets(n=REGRESSION_SETS, seed=REGRESSION_SEED) -> list[dict]:
+def regression_sets(n=MAIN_SETS, seed=REGRESSION_SEED, ranges=REGRESSION_RANGES) -> list[dict]:
     from scipy.stats import qmc
     m = max(1, int(np.ceil(np.log2(n))))
-    unit = qmc.Sobol(d=len(REGRESSION_RANGES), scramble=True, seed=seed).random_base2(m)[:n]
+    unit = qmc.Sobol(d=len(ranges), scramble=True, seed=seed).random_base2(m)[:n]
     sets = []
     for row in unit:
         p = {}
-        for u, (name, (lo, hi, scale)) in zip(row, REGRESSION_RANGES.items()):
+        for u, (name, (lo, hi, scale)) in zip(row, ranges.items()):
             p[name] = float(np.exp(np.log(lo) + u * (np.log(hi) - np.log(lo)))) if scale == "log" else lo + u * (hi - lo)
         p["T_BOND"] = p.pop("T_OVER_C") * p["C_BOND"]
         sets.append({k: round(v, 4) for k, v in p.items()})
@@ -182,8 +190,10 @@ def regression_sets(n=REGRESSION_SETS, seed=REGRESSION_SEED) -> list[dict]:
 
 
 def regression(wd: float = 45) -> list[dict]:
+    """The main design (set000-set089), then the weak-rock supplement (set090-set099)."""
+    sets = regression_sets() + regression_sets(SUPPLEMENT_SETS, SUPPLEMENT_SEED, SUPPLEMENT_RANGES)
     jobs = []
-    for i, micro in enumerate(regression_sets()):
+    for i, micro in enumerate(sets):
         jobs += _both(f"set{i:03d}", "regression", WD=wd, **micro)
     return jobs
 
@@ -193,7 +203,8 @@ CAMPAIGNS = {
     "sensitivity": (sensitivity, "One-at-a-time sensitivity around Table 4, w/d 45: a UCS test and a DTT per setting"),
     "sensitivity_fixed_speed": (sensitivity_fixed_speed, "The sensitivity sweeps whose loading speed the rate scaling "
                                 "changes, at the fixed base speed (RATE_SCALED=0), w/d 45"),
-    "regression": (regression, "Regression campaign: 90 scrambled-Sobol sets, a UCS test and a DTT each, w/d 45"),
+    "regression": (regression, "Regression campaign: 90 scrambled-Sobol sets and a 10-set weak-rock "
+                   "supplement (c 5-15 MPa), a UCS test and a DTT each, w/d 45"),
     "wd_sweep": (wd_sweep, "w/d sweep: 11 ratios from 5 to 60, 10 seeds each, UCS at the Table 4 base"),
 }
 
