@@ -10,7 +10,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from analysis.regression import evaluate
+from scipy.optimize import brentq
+
+from analysis.regression import evaluate, k_star_regressors
 
 K_STAR_MAX = 20.0     # the paper: k* should stay below 20 for a realistic ν
 K_STAR_MIN = 1.0
@@ -34,14 +36,29 @@ class Target:
         return {"UCS_MPa": self.UCS_MPa, "TS_MPa": self.TS_MPa, "E_GPa": self.E_GPa, "nu": self.nu}
 
 
-def _ln_fit(coefficients, name):
-    c = coefficients[name]["coefficients"]
-    return c["ln_k_star"]["value"], c["const"]["value"]
+def at_k_star(coefficients, name: str, k_star: float) -> float:
+    """Eq 15, 17 or 19 (straight or curved in ln k*, whichever the fit kept) at k*."""
+    return float(evaluate(coefficients, name, **k_star_regressors(k_star)))
+
+
+def k_star_bounds(coefficients) -> tuple[float, float]:
+    """The k* interval the inversion of Eq 15 works on: K_STAR_MIN to K_STAR_MAX, cut at the
+    turning point of a curved fit (ν = b + a1 ln k* + a2 ln² k* turns at ln k* = −a1 / 2a2) so
+    that ν is monotonic there; of the two branches, the one holding the paper's base k* = 2."""
+    coef = coefficients["eq15_nu"]["coefficients"]
+    a1 = coef["ln_k_star"]["value"]
+    a2 = coef.get("ln_k_star_sq", {}).get("value", 0.0)
+    lo, hi = K_STAR_MIN, K_STAR_MAX
+    if a2 != 0.0:
+        turn = math.exp(-a1 / (2.0 * a2))
+        if lo < turn < hi:
+            lo, hi = (lo, turn) if turn > 2.0 else (turn, hi)
+    return lo, hi
 
 
 def nu_range(coefficients):
-    a, b = _ln_fit(coefficients, "eq15_nu")
-    values = sorted([a * math.log(K_STAR_MIN) + b, a * math.log(K_STAR_MAX) + b])
+    lo, hi = k_star_bounds(coefficients)
+    values = sorted([at_k_star(coefficients, "eq15_nu", lo), at_k_star(coefficients, "eq15_nu", hi)])
     return values[0], values[1]
 
 
@@ -54,8 +71,9 @@ def validate_target(target: Target):
 
 
 def k_star_for(nu, coefficients):
-    a, b = _ln_fit(coefficients, "eq15_nu")
-    return math.exp((nu - b) / a)
+    """k* whose Eq 15 gives ν (ν inside nu_range; a root on the monotonic interval)."""
+    lo, hi = k_star_bounds(coefficients)
+    return brentq(lambda k: at_k_star(coefficients, "eq15_nu", k) - nu, lo, hi, xtol=1e-10)
 
 
 def ucs_terms(k_star, phi_b, e_star, t, coefficients):
@@ -72,7 +90,8 @@ def check_reachable(target: Target, coefficients, phi_b=35.0):
     validate_target(target)
     lo, hi = nu_range(coefficients)
     if not lo <= target.nu <= hi:
-        raise CalibrationError(f"nu={target.nu}: out of reach; with {K_STAR_MIN:g} <= k* <= {K_STAR_MAX:g} the "
+        k_lo, k_hi = k_star_bounds(coefficients)
+        raise CalibrationError(f"nu={target.nu}: out of reach; with {k_lo:.3g} <= k* <= {k_hi:.3g} the "
                                f"model gives {lo:.3f} <= nu <= {hi:.3f}")
     guess = first_guess(target, coefficients, phi_b, check=False)
     a, b = ucs_terms(guess["K_STAR"], phi_b, guess["E_STAR"], guess["T_BOND"], coefficients)
@@ -86,13 +105,13 @@ def first_guess(target: Target, coefficients, phi_b=35.0, check=True) -> dict:
     if check:
         check_reachable(target, coefficients, phi_b)
     k = k_star_for(target.nu, coefficients)
-    e_star = target.E_GPa / evaluate(coefficients, "eq17_E", ln_k_star=math.log(k))
+    e_star = target.E_GPa / at_k_star(coefficients, "eq17_E", k)
     return dict(K_STAR=k, E_STAR=e_star, **strength_guess(target, k, e_star, phi_b, coefficients), PHI_B=phi_b)
 
 
 def strength_guess(target: Target, k_star, e_star, phi_b, coefficients) -> dict:
     """t from TS and k* (Eq 19), then c from UCS (Eq 20): the last two steps of the first guess."""
-    t = target.TS_MPa / evaluate(coefficients, "eq19_TS", ln_k_star=math.log(k_star))
+    t = target.TS_MPa / at_k_star(coefficients, "eq19_TS", k_star)
     a, b = ucs_terms(k_star, phi_b, e_star, t, coefficients)
     c = (target.UCS_MPa - b) / a if a > 0 else float("nan")
     return {"T_BOND": t, "C_BOND": c}
@@ -121,13 +140,14 @@ def converged_elastic(errors: dict, tolerance=TOLERANCE_PCT) -> bool:
 
 
 def _elastic_step(micro: dict, target: Target, achieved: dict, coefficients) -> tuple[float, float]:
-    """ν: shift ln k* by the ν error over the fitted slope dν/dln k*; E is proportional to E* at
-    fixed k* (Eq 17): scale E* by the E ratio and by the change the k* step makes in E/E*."""
-    a_nu, _ = _ln_fit(coefficients, "eq15_nu")
+    """ν: move k* so that Eq 15 changes by the ν error (for the straight form: ln k* shifted by
+    the error over dν/dln k*), within the reachable range; E is proportional to E* at fixed k*
+    (Eq 17): scale E* by the E ratio and by the change the k* step makes in E/E*."""
     k_old = micro["K_STAR"]
-    k_new = min(K_STAR_MAX, max(K_STAR_MIN, k_old * math.exp((target.nu - achieved["nu"]) / a_nu)))
-    ratio_e = evaluate(coefficients, "eq17_E", ln_k_star=math.log(k_old)) / \
-        evaluate(coefficients, "eq17_E", ln_k_star=math.log(k_new))
+    lo, hi = nu_range(coefficients)
+    wanted = at_k_star(coefficients, "eq15_nu", k_old) + target.nu - achieved["nu"]
+    k_new = k_star_for(min(hi, max(lo, wanted)), coefficients)
+    ratio_e = at_k_star(coefficients, "eq17_E", k_old) / at_k_star(coefficients, "eq17_E", k_new)
     return k_new, micro["E_STAR"] * target.E_GPa / achieved["E_GPa"] * ratio_e
 
 
@@ -148,8 +168,7 @@ def correct(micro: dict, target: Target, achieved: dict, coefficients) -> dict:
     """
     k_old = micro["K_STAR"]
     k_new, e_star = _elastic_step(micro, target, achieved, coefficients)
-    ratio_t = evaluate(coefficients, "eq19_TS", ln_k_star=math.log(k_old)) / \
-        evaluate(coefficients, "eq19_TS", ln_k_star=math.log(k_new))
+    ratio_t = at_k_star(coefficients, "eq19_TS", k_old) / at_k_star(coefficients, "eq19_TS", k_new)
     t = micro["T_BOND"] * target.TS_MPa / achieved["TS_MPa"] * ratio_t
     slope, _ = ucs_terms(k_new, micro["PHI_B"], e_star, t, coefficients)
     c = max(0.05 * micro["C_BOND"], micro["C_BOND"] + (target.UCS_MPa - achieved["UCS_MPa"]) / slope)

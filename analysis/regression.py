@@ -9,13 +9,15 @@ Forms, as in the paper:
   Eq 15  ν      = a ln k* + b
   Eq 17  E/E*   = a ln k* + b
   Eq 19  TS/t   = a ln k* + b
+  (each also fitted with a curvature term a2 (ln k*)², kept only if it earns its place)
   Eq 20  UCS/c  = a1 k* + a2 tan φb + a3 E*/c + a4 t/c + a0
 Every term of Eq 20 is tested (F-test of the nested fit without it, and AIC), starting with the
 k* term the paper doubts; terms that do not earn their place are dropped one at a time (backward
-elimination) and the form the data support is kept.  For Eqs 15, 17 and 19 the test is whether
-the groups the paper leaves out (tan φb, E*/c, t/c) would add anything; their form stays the
-paper's, because the calibration inverts them one after the other on k* alone.  Every relationship reports coefficients with standard errors and 95 % intervals, R² and
-the leave-one-out prediction error of the property itself, in percent.
+elimination) and the form the data support is kept.  Eqs 15, 17 and 19 are tested for curvature
+in ln k* (kept if it earns its place) and for the groups the paper leaves out (tan φb, E*/c, t/c),
+which are reported but never added: the calibration inverts these three one after the other on
+k* alone.  Every relationship reports coefficients with standard errors and 95 % intervals, R²
+and the leave-one-out prediction error of the property itself, in percent.
 """
 from __future__ import annotations
 
@@ -44,6 +46,7 @@ def design(table: pd.DataFrame) -> pd.DataFrame:
     d = pd.DataFrame(index=table.index)
     d["k_star"] = table["K_STAR"].astype(float)
     d["ln_k_star"] = np.log(d["k_star"])
+    d["ln_k_star_sq"] = d["ln_k_star"] ** 2     # curvature, tested against the paper's forms
     d["tan_phi_b"] = np.tan(np.radians(table["PHI_B"].astype(float)))
     # the paper's E*/c is E* in GPa over c in MPa (with it, Eq 20 gives its Table 2 UCS of 75 MPa)
     d["E_star_over_c"] = table["E_STAR"].astype(float) / table["C_BOND"].astype(float)
@@ -141,17 +144,26 @@ def other_groups_test(d: pd.DataFrame, rel: Relationship) -> dict:
             "coefficients_with": {t: float(wider.model.params[t]) for t in OTHER_GROUPS}}
 
 
+def curvature_test(d: pd.DataFrame, rel: Relationship) -> dict:
+    """Is the paper's a ln k* + b straight enough?  F-test and AIC of adding (ln k*)²."""
+    curved = Relationship(rel.name, rel.response, rel.terms + ["ln_k_star_sq"]).fit(d)
+    test = drop_one_tests(d, curved)["ln_k_star_sq"]
+    return dict(test, kept=earns_its_place(test), loo_error_pct_straight=rel.loo_error_pct(d),
+                loo_error_pct_curved=curved.loo_error_pct(d))
+
+
 def fit_all(table: pd.DataFrame) -> dict:
     d = design(table)
     result = {}
-    for rel in (Relationship("eq15_nu", "nu", ["ln_k_star"]),
-                Relationship("eq17_E", "E_over_E_star", ["ln_k_star"]),
-                Relationship("eq19_TS", "TS_over_t", ["ln_k_star"])):
-        rel.fit(d)
+    for name, response in (("eq15_nu", "nu"), ("eq17_E", "E_over_E_star"), ("eq19_TS", "TS_over_t")):
+        straight = Relationship(name, response, ["ln_k_star"]).fit(d)
+        curvature = curvature_test(d, straight)
+        rel = Relationship(name, response, ["ln_k_star", "ln_k_star_sq"]).fit(d) if curvature["kept"] else straight
         summary = rel.summary(d)
-        # the form is kept as the paper's: the calibration inverts them in turn on k* alone
+        summary["curvature_test"] = curvature
+        # no other group joins: the calibration inverts Eqs 15, 17, 19 in turn on k* alone
         summary["other_groups_test"] = other_groups_test(d, rel)
-        result[rel.name] = summary
+        result[name] = summary
     full = Relationship("eq20_UCS", "UCS_over_c", EQ20_TERMS).fit(d)
     chosen, steps = backward_elimination(d, "eq20_UCS", "UCS_over_c", EQ20_TERMS)
     summary = chosen.summary(d)
@@ -181,6 +193,12 @@ def evaluate(coefficients: dict, name: str, **regressors) -> float:
     return coef["const"]["value"] + sum(coef[t]["value"] * regressors[t] for t in coefficients[name]["terms"])
 
 
+def k_star_regressors(k_star) -> dict:
+    """The regressors of Eqs 15, 17, 19 (either form) at a given k*."""
+    ln_k = np.log(k_star)
+    return {"k_star": k_star, "ln_k_star": ln_k, "ln_k_star_sq": ln_k ** 2}
+
+
 def chang_misra_nu(k_star):
     """Eq 16: ν = (k* − 1)/(4k* + 1)."""
     k = np.asarray(k_star, float)
@@ -206,7 +224,7 @@ def _plots(table, coefficients, folder):
     for name, col, label, fname in specs:
         fig, (ax, res) = plt.subplots(1, 2, figsize=(10, 4))
         ax.plot(d["k_star"], d[col], "o", ms=4, label="YADE runs")
-        ours = evaluate(coefficients, name, ln_k_star=np.log(k))
+        ours = evaluate(coefficients, name, **k_star_regressors(k))
         ax.plot(k, ours, "-", label=f"fit (R² {coefficients[name]['R2']:.3f})")
         a, b = paper[name]
         ax.plot(k, a * np.log(k) + b, "--", label="paper (PFC2D)")
@@ -221,7 +239,7 @@ def _plots(table, coefficients, folder):
         ax.set_xlabel("k*")
         ax.set_ylabel(label)
         ax.legend(fontsize=8)
-        fitted = evaluate(coefficients, name, ln_k_star=d["ln_k_star"])
+        fitted = evaluate(coefficients, name, **k_star_regressors(d["k_star"]))
         res.plot(fitted, d[col] - fitted, "o", ms=4)
         res.axhline(0, color="k", lw=0.7)
         res.set_xlabel(f"fitted {label}")
@@ -277,12 +295,19 @@ def report(coefficients: dict, n_sets: int) -> str:
             lines.append(f"| {term} | {c['value']:.4g} | {c['se']:.2g} | [{c['ci95'][0]:.4g}, {c['ci95'][1]:.4g}] | {paper} |")
         lines += ["", f"R² = {fit['R2']:.4f} (paper {(fit['paper'] or {}).get('R2', '—')}), n = {fit['n']}, "
                   f"leave-one-out error of the property: {fit['loo_error_pct']:.2f} %.", ""]
+        if "curvature_test" in fit:
+            t = fit["curvature_test"]
+            lines += [f"Curvature: adding (ln k*)² gives F = {t['F']:.3g}, p = {t['p']:.3g}, AIC {t['aic_with']:.1f} "
+                      f"against {t['aic_without']:.1f}; leave-one-out error {t['loo_error_pct_curved']:.2f} % curved, "
+                      f"{t['loo_error_pct_straight']:.2f} % straight: "
+                      + ("**kept** (the data do not support the paper's straight line in ln k*)." if t["kept"]
+                         else "not kept (the paper's form fits)."), ""]
         if "other_groups_test" in fit:
             t = fit["other_groups_test"]
             verdict = ("they do add to it" if t["supported"] else "they add nothing significant")
             lines += [f"Groups the paper leaves out ({', '.join(t['groups'])}), added to this form: F = {t['F']:.3g}, "
                       f"p = {t['p']:.3g}: {verdict} (R² {t['R2_with']:.4f} with them, leave-one-out error "
-                      f"{t['loo_error_pct_with']:.2f} %). The form stays the paper's: the calibration inverts "
+                      f"{t['loo_error_pct_with']:.2f} %). They are not added: the calibration inverts "
                       "Eqs 15, 17, 19 in turn on k* alone, and its verification loop corrects what that misses.", ""]
         if "paper_form_tests" in fit:
             lines += ["Does each term of the paper's form earn its place? (F-test and AIC of the fit without it)", "",

@@ -135,3 +135,20 @@ def test_a_first_guess_outside_the_fitted_ranges_is_flagged():
     flagged = cal.outside_domain({"K_STAR": 12.0, "C_BOND": 100.0}, coef)
     assert flagged == ["K_STAR=12 outside the fitted [1.2, 8]"]
     assert cal.outside_domain(inside, paper_coefficients()) == []   # no domain recorded: nothing to say
+
+
+def test_a_curved_eq15_is_inverted_on_its_monotonic_branch():
+    coef = paper_coefficients()
+    coef["eq15_nu"] = {"terms": ["ln_k_star", "ln_k_star_sq"],
+                       "coefficients": {"const": {"value": 0.05}, "ln_k_star": {"value": 0.19},
+                                        "ln_k_star_sq": {"value": -0.04}}}
+    lo, hi = cal.k_star_bounds(coef)
+    assert lo == 1.0 and hi == pytest.approx(math.exp(0.19 / 0.08))   # ν turns over at k* 10.75 (ν 0.276)
+    k = cal.k_star_for(0.25, coef)
+    assert 0.05 + 0.19 * math.log(k) - 0.04 * math.log(k) ** 2 == pytest.approx(0.25, abs=1e-9)
+    with pytest.raises(cal.CalibrationError, match=r"nu=0.28: out of reach; with 1 <= k\* <= 10.8 the model gives 0.050 <= nu <= 0.276"):
+        cal.check_reachable(cal.Target("x", 100, 8, 30, 0.28), coef)
+    # an elastic correction moves ν by the error through the curve: ν 0.02 too high -> Eq 15 lower by 0.02
+    target = cal.Target("x", 100, 8, 30, 0.22)
+    new = cal.correct_elastic(cal.first_guess(target, coef), target, {"E_GPa": 30.0, "nu": 0.24}, coef)
+    assert cal.at_k_star(coef, "eq15_nu", new["K_STAR"]) == pytest.approx(0.20, abs=1e-9)

@@ -101,3 +101,15 @@ def test_coefficients_carry_the_range_they_were_fitted_on():
     dom = rg.fit_all(table)["domain"]
     assert dom["K_STAR"] == [table["K_STAR"].min(), table["K_STAR"].max()]
     assert set(dom) == {"K_STAR", "E_STAR", "T_BOND", "C_BOND", "PHI_B"}
+
+
+def test_keeps_curvature_in_ln_k_star_only_when_the_data_bend():
+    straight = rg.fit_all(synthetic())["eq15_nu"]
+    assert not straight["curvature_test"]["kept"] and straight["terms"] == ["ln_k_star"]
+    table = synthetic()
+    ln_k = np.log(table["K_STAR"])
+    table["nu"] = 0.05 + 0.19 * ln_k - 0.03 * ln_k ** 2       # bends, as our YADE runs do
+    curved = rg.fit_all(table)["eq15_nu"]
+    assert curved["curvature_test"]["kept"] and curved["terms"] == ["ln_k_star", "ln_k_star_sq"]
+    assert curved["coefficients"]["ln_k_star_sq"]["value"] == pytest.approx(-0.03, rel=0.1)
+    assert curved["curvature_test"]["loo_error_pct_curved"] < curved["curvature_test"]["loo_error_pct_straight"]
