@@ -262,6 +262,7 @@ def main(argv=None) -> int:
         return 2
     result["source"] = source
     result["coefficients"] = os.path.relpath(path, REPO)
+    result["coefficients_campaign"] = coefficients.get("campaign")   # what the first guess rested on
     folder = os.path.join(REPO, "results", "calibration")
     os.makedirs(folder, exist_ok=True)
     out = os.path.join(folder, f"{target.name}.json")
