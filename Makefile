@@ -79,8 +79,8 @@ calibrate: setup
 	$(PY) -m analysis.calibrate_rock ROCK='$(ROCK)' NAME='$(NAME)' UCS='$(UCS)' TS='$(TS)' E='$(E)' NU='$(NU)' \
 	    PHI_B='$(PHI_B)' SEEDS='$(SEEDS)' MAX_ITER='$(MAX_ITER)' ELASTIC_ITER='$(ELASTIC_ITER)' WD='$(WD)' JOBS='$(JOBS)'
 
-## validate: calibrate every rock of the table, then Tables 6-7, R2, AAREP and Fig 12
+## validate: calibrate every rock of the table (keeping results already there), then Tables 6-7, R2, AAREP, Fig 12
 validate: setup
-	for rock in granite sandstone transjurane coal hawkesbury; do \
-	  $(PY) -m analysis.calibrate_rock ROCK=$$rock JOBS='$(JOBS)' || exit 1; done
+	for rock in $$(tail -n +2 campaigns/rocks.csv | cut -d, -f1); do \
+	  $(PY) -m analysis.calibrate_rock ROCK=$$rock JOBS='$(JOBS)' REUSE=1 || exit 1; done
 	$(PY) -m analysis.validation

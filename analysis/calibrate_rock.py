@@ -5,7 +5,9 @@ them out, verified by real simulations on several seeds.
     /usr/bin/python3 -m analysis.calibrate_rock NAME=my-rock UCS=200 TS=9.3 E=69 NU=0.26
 
 Options (same KEY=VALUE form): PHI_B (35), SEEDS (3), ELASTIC_ITER (3), MAX_ITER (6), WD (the
-rock table's, else 45), JOBS (2), COEFFICIENTS (results/regression/coefficients.json).
+rock table's, else 45), JOBS (2), COEFFICIENTS (results/regression/coefficients.json), REUSE (0;
+1 keeps an existing result for the same target and options instead of calibrating again, as
+``make validate`` does).
 
 Procedure: first guess from the fitted relationships (analysis.calibration.first_guess).  Then two
 stages, both on every seed:
@@ -88,7 +90,8 @@ def target_from(opts: dict):
 
 # driver options: name -> (default, lowest, highest), integers; PHI_B and WD are checked by the
 # parameter contract (analysis.parameters), PHI_B defaulting to its 35°, WD to the rock table's
-OPTIONS = {"SEEDS": (3, 1, 10), "MAX_ITER": (6, 1, 20), "ELASTIC_ITER": (3, 0, 10), "JOBS": (2, 1, 64)}
+OPTIONS = {"SEEDS": (3, 1, 10), "MAX_ITER": (6, 1, 20), "ELASTIC_ITER": (3, 0, 10), "JOBS": (2, 1, 64),
+           "REUSE": (0, 0, 1)}
 
 
 def options(opts: dict, wd_default: float) -> dict:
@@ -109,6 +112,16 @@ def options(opts: dict, wd_default: float) -> dict:
         except parameters.ParameterError as err:
             raise cal.CalibrationError(str(err)) from None
     return out
+
+
+def already_done(path, target, o) -> bool:
+    """Whether ``path`` holds a calibration of this very target with these options (REUSE=1)."""
+    if not os.path.exists(path):
+        return False
+    old = records.read(path)
+    return (old.get("target") == target.as_dict() and old.get("wd") == o["WD"]
+            and old.get("seeds") == list(range(1, o["SEEDS"] + 1))
+            and old.get("micro_parameters", {}).get("PHI_B") == o["PHI_B"])
 
 
 def run_scene(kind, micro, wd, seed, folder) -> dict:
@@ -249,6 +262,11 @@ def main(argv=None) -> int:
             raise cal.CalibrationError(f"{path} is missing: run `make regression` first (the calibration inverts "
                                        "the fitted relationships)")
         coefficients = json.load(open(path))
+        previous = os.path.join(REPO, "results", "calibration", f"{target.name}.json")
+        if o["REUSE"] and already_done(previous, target, o):
+            print(f"{target.name}: already calibrated for this target and these options "
+                  f"({os.path.relpath(previous, REPO)}; delete it to calibrate again)")
+            return 0
         state = coefficients.get("campaign", {})
         if not state.get("complete", True):
             print(f"warning: {os.path.relpath(path, REPO)} was fitted on {state['sets_fitted']} of "

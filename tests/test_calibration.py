@@ -152,3 +152,22 @@ def test_a_curved_eq15_is_inverted_on_its_monotonic_branch():
     target = cal.Target("x", 100, 8, 30, 0.22)
     new = cal.correct_elastic(cal.first_guess(target, coef), target, {"E_GPa": 30.0, "nu": 0.24}, coef)
     assert cal.at_k_star(coef, "eq15_nu", new["K_STAR"]) == pytest.approx(0.20, abs=1e-9)
+
+
+def test_reuse_keeps_a_finished_calibration_of_the_same_target_without_simulating(tmp_path, monkeypatch, capsys):
+    import json
+    from analysis import calibrate_rock as cr
+    monkeypatch.setattr(cr, "REPO", str(tmp_path))
+    (tmp_path / "results" / "regression").mkdir(parents=True)
+    (tmp_path / "results" / "calibration").mkdir(parents=True)
+    (tmp_path / "results" / "regression" / "coefficients.json").write_text(json.dumps(paper_coefficients()))
+    done = {"target": {"UCS_MPa": 100.0, "TS_MPa": 8.0, "E_GPa": 30.0, "nu": 0.22}, "wd": 45.0, "seeds": [1, 2, 3],
+            "micro_parameters": {"PHI_B": 35.0}}
+    (tmp_path / "results" / "calibration" / "r.json").write_text(json.dumps(done))
+    rock = ["NAME=r", "UCS=100", "TS=8", "E=30", "NU=0.22"]
+    assert cr.main(rock + ["REUSE=1"]) == 0
+    assert "r: already calibrated" in capsys.readouterr().out
+    # another target under the same name is calibrated again: here refused before simulating
+    assert cr.main(["NAME=r", "UCS=100", "TS=8", "E=30", "NU=0.6", "REUSE=1"]) == 2
+    assert cr.main(rock + ["REUSE=2"]) == 2
+    assert "REUSE=2: must be an integer in [0, 1]" in capsys.readouterr().err
