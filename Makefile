@@ -1,5 +1,5 @@
-# Flat-jointed BPM calibration in YADE.  `make ucs` runs one uniaxial compression test at the
-# paper's base parameters; `make test` runs the test suite.  Every target installs what it needs.
+# Flat-jointed BPM calibration in YADE.  `make calibrate ROCK=granite` (the main job) finds the
+# micro-parameters of a rock; `make test` runs the test suite.  Every target installs what it needs.
 SHELL := /bin/bash
 .SHELLFLAGS := -o pipefail -c
 PY := /usr/bin/python3
@@ -19,6 +19,8 @@ QUIET_YADE := grep -v -E "^(Welcome to Yade|Using python version|TCP python prom
 
 .PHONY: setup ucs dtt test clean-cache cost-accuracy benchmark sensitivity wd-sweep regression calibrate validate
 JOBS ?= 2
+# the main job's rock when none is named (neither ROCK= nor NAME=)
+ROCK ?= $(if $(NAME),,granite)
 
 ## setup: install YADE and Debian's python3 packages (idempotent, quick when already there)
 setup:
