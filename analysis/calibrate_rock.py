@@ -173,7 +173,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
     start = time.time()
     cal.check_reachable(target, coefficients, phi_b)   # before any simulation
     work = work or os.path.join(REPO, "cache", "calibration", target.name)
-    micro = cal.first_guess(target, coefficients, phi_b)
+    micro = first = cal.first_guess(target, coefficients, phi_b)
     extrapolated = cal.outside_domain(micro, coefficients)
     if extrapolated:
         echo("warning: first guess extrapolates the regressions: " + "; ".join(extrapolated))
@@ -215,7 +215,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         "converged": ok,
         "not_reached": [k for k in PROPS if abs(final["errors_pct"][k]) > cal.TOLERANCE_PCT[k]],
         "tolerance_pct": cal.TOLERANCE_PCT,
-        "first_guess": iterations[0]["micro"] if iterations else final["micro"],
+        "first_guess": first,
         "first_guess_outside_fitted_domain": extrapolated,
         "iterations": iterations, "full_iterations": len(full),
         "simulations": sum(runs.values()), "simulations_by_kind": runs,

@@ -119,18 +119,19 @@ def earns_its_place(test: dict) -> bool:
     return test["p"] < ALPHA and test["aic_with"] < test["aic_without"]
 
 
-def backward_elimination(d: pd.DataFrame, name: str, response: str, terms: list) -> tuple[Relationship, list]:
-    """Start from the paper's form; drop, one at a time, the least significant term that does not
-    earn its place.  Returns the kept fit and the steps (term dropped, its test)."""
-    rel = Relationship(name, response, list(terms)).fit(d)
+def backward_elimination(d: pd.DataFrame, rel: Relationship, tests: dict = None) -> tuple[Relationship, list]:
+    """Start from a fitted form (the paper's) and its drop-one ``tests`` if already made; drop,
+    one at a time, the least significant term that does not earn its place.  Returns the kept
+    fit and the steps (term dropped, its test)."""
     steps = []
     while rel.terms:
-        tests = drop_one_tests(d, rel)
+        tests = tests or drop_one_tests(d, rel)
         worst = max(tests, key=lambda t: tests[t]["p"])
         if earns_its_place(tests[worst]):
             break
         steps.append({"dropped": worst, **tests[worst]})
-        rel = Relationship(name, response, [t for t in rel.terms if t != worst]).fit(d)
+        rel = Relationship(rel.name, rel.response, [t for t in rel.terms if t != worst]).fit(d)
+        tests = None
     return rel, steps
 
 
@@ -144,12 +145,13 @@ def other_groups_test(d: pd.DataFrame, rel: Relationship) -> dict:
             "coefficients_with": {t: float(wider.model.params[t]) for t in OTHER_GROUPS}}
 
 
-def curvature_test(d: pd.DataFrame, rel: Relationship) -> dict:
-    """Is the paper's a ln k* + b straight enough?  F-test and AIC of adding (ln k*)²."""
+def curvature_test(d: pd.DataFrame, rel: Relationship) -> tuple[dict, Relationship]:
+    """Is the paper's a ln k* + b straight enough?  F-test and AIC of adding (ln k*)²; returns
+    the test and the curved fit."""
     curved = Relationship(rel.name, rel.response, rel.terms + ["ln_k_star_sq"]).fit(d)
     test = drop_one_tests(d, curved)["ln_k_star_sq"]
     return dict(test, kept=earns_its_place(test), loo_error_pct_straight=rel.loo_error_pct(d),
-                loo_error_pct_curved=curved.loo_error_pct(d))
+                loo_error_pct_curved=curved.loo_error_pct(d)), curved
 
 
 def fit_all(table: pd.DataFrame) -> dict:
@@ -157,17 +159,18 @@ def fit_all(table: pd.DataFrame) -> dict:
     result = {}
     for name, response in (("eq15_nu", "nu"), ("eq17_E", "E_over_E_star"), ("eq19_TS", "TS_over_t")):
         straight = Relationship(name, response, ["ln_k_star"]).fit(d)
-        curvature = curvature_test(d, straight)
-        rel = Relationship(name, response, ["ln_k_star", "ln_k_star_sq"]).fit(d) if curvature["kept"] else straight
+        curvature, curved = curvature_test(d, straight)
+        rel = curved if curvature["kept"] else straight
         summary = rel.summary(d)
         summary["curvature_test"] = curvature
         # no other group joins: the calibration inverts Eqs 15, 17, 19 in turn on k* alone
         summary["other_groups_test"] = other_groups_test(d, rel)
         result[name] = summary
     full = Relationship("eq20_UCS", "UCS_over_c", EQ20_TERMS).fit(d)
-    chosen, steps = backward_elimination(d, "eq20_UCS", "UCS_over_c", EQ20_TERMS)
+    paper_form_tests = drop_one_tests(d, full)
+    chosen, steps = backward_elimination(d, full, paper_form_tests)
     summary = chosen.summary(d)
-    summary["paper_form_tests"] = drop_one_tests(d, full)
+    summary["paper_form_tests"] = paper_form_tests
     summary["eliminated"] = steps
     k_test = summary["paper_form_tests"]["k_star"]
     summary["k_star_test"] = {"F": k_test["F"], "p": k_test["p"], "aic_with_k_star": k_test["aic_with"],

@@ -116,9 +116,9 @@ def rate_effect(scaled: pd.DataFrame, fixed_runs: pd.DataFrame) -> pd.DataFrame:
             f = fixed_runs[fixed_runs["test"] == test]
             for _, row in s.iterrows():
                 level = float(row[parameter])
-                inputs = dict(parameters.defaults("ucs" if prop == "UCS" else "dtt"), **{k: float(row[k]) for k in keys})
-                same = loading.platen_speed("ucs" if prop == "UCS" else "dtt", inputs) == float(inputs["V_PLATEN"])
-                if same:
+                lab_test = "ucs" if prop == "UCS" else "dtt"
+                inputs = dict(parameters.defaults(lab_test), **{k: float(row[k]) for k in keys})
+                if loading.platen_speed(lab_test, inputs) == float(inputs["V_PLATEN"]):   # rule leaves it alone
                     at_fixed = row[col]
                 else:
                     match = f[np.logical_and.reduce([np.isclose(f[k].astype(float), float(row[k])) for k in keys])]
