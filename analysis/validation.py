@@ -41,7 +41,11 @@ def main(argv=None, folder=None) -> int:
             missing.append(name)
             continue
         r = json.load(open(path))
-        row = {"rock": name, "simulations": r["simulations"], "converged": r["converged"]}
+        fit = r.get("coefficients_campaign") or {}
+        row = {"rock": name, "simulations": r["simulations"], "wall_time_min": r.get("wall_time_s", float("nan")) / 60,
+               "converged": r["converged"],
+               # which regression fit made the first guess (results older than this field: unknown)
+               "first_guess_fit_sets": fit.get("sets_fitted")}
         for k in PROPS:
             row[f"lab_{k}"] = r["target"][k]
             row[f"yade_{k}"] = r["achieved"][k]["mean"]
