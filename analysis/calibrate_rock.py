@@ -178,11 +178,13 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
     if extrapolated:
         echo("warning: first guess extrapolates the regressions: " + "; ".join(extrapolated))
     iterations, runs = [], {kind: 0 for kind in SCENES}
+    sim_seconds = []                           # each verification's own wall time, kept across resumed calls
     for it in range(elastic_iter):             # stage 1: k* and E* from cheap elastic probes
         _log(echo, micro, f"elastic probe {it}", seeds)
         achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"elastic{it}"), jobs, kinds=("elastic",),
                                echo=echo)
         runs["elastic"] += len(recs)
+        sim_seconds += [r.get("wall_time_s", 0.0) for r in recs]
         mean = {k: achieved[k]["mean"] for k in cal.ELASTIC}
         errors = {k: v for k, v in cal.errors_pct(target, dict(target.as_dict(), **mean)).items() if k in cal.ELASTIC}
         iterations.append({"stage": "elastic", "micro": dict(micro), "achieved": achieved, "errors_pct": errors})
@@ -196,6 +198,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"iter{it}"), jobs, echo=echo)
         for kind in FULL:
             runs[kind] += len(seeds)
+        sim_seconds += [r.get("wall_time_s", 0.0) for r in recs]
         mean = {k: achieved[k]["mean"] for k in PROPS}
         errors = cal.errors_pct(target, mean)
         full.append({"stage": "full", "micro": dict(micro), "achieved": achieved, "errors_pct": errors})
@@ -219,7 +222,8 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         "first_guess_outside_fitted_domain": extrapolated,
         "iterations": iterations, "full_iterations": len(full),
         "simulations": sum(runs.values()), "simulations_by_kind": runs,
-        "wall_time_s": round(time.time() - start, 1),
+        "wall_time_s": round(time.time() - start, 1),   # this call (a resumed one reuses finished runs)
+        "simulation_time_s": round(float(sum(sim_seconds)), 1),   # every run's own wall time, summed
         "final_records": os.path.join(work, f"iter{len(full) - 1}"),
     }
 
@@ -291,7 +295,8 @@ def main(argv=None) -> int:
     plot_curves(result, os.path.join(folder, f"{target.name}_curves.png"))
     print(f"\n{target.name}: {'converged' if result['converged'] else 'NOT converged: ' + ', '.join(result['not_reached'])} "
           f"after {result['full_iterations']} full iteration(s), {result['simulations']} simulations "
-          f"({result['simulations_by_kind']['elastic']} elastic probes), {result['wall_time_s']:.0f} s")
+          f"({result['simulations_by_kind']['elastic']} elastic probes), {result['wall_time_s']:.0f} s "
+          f"({result['simulation_time_s']:.0f} s of simulation, summed over the runs)")
     print(f"{'property':10s} {'target':>9s} {'achieved':>18s} {'error %':>8s}")
     for k in PROPS:
         a = result["achieved"][k]

@@ -43,6 +43,7 @@ def main(argv=None, folder=None) -> int:
         r = json.load(open(path))
         fit = r.get("coefficients_campaign") or {}
         row = {"rock": name, "simulations": r["simulations"], "wall_time_min": r.get("wall_time_s", float("nan")) / 60,
+               "simulation_time_min": r.get("simulation_time_s", float("nan")) / 60,
                "converged": r["converged"],
                # which regression fit made the first guess (results older than this field: unknown)
                "first_guess_fit_sets": fit.get("sets_fitted")}

@@ -86,6 +86,8 @@ def test_calibration_loop_runs_real_simulations_and_logs_each_iteration(tmp_path
     assert stages[0] == "elastic" and stages[-1] == "full" and result["full_iterations"] == 1
     assert result["simulations_by_kind"] == {"elastic": stages.count("elastic"), "ucs": 1, "dtt": 1}
     assert result["simulations"] == stages.count("elastic") + 2
+    # the runs' own times are summed (what a resumed calibration cost over all its calls)
+    assert 0 < result["simulation_time_s"] <= 2 * result["wall_time_s"] + 1
     for key in ("UCS_MPa", "TS_MPa", "E_GPa", "nu"):
         assert set(result["achieved"][key]) == {"mean", "sd"} and math.isfinite(result["achieved"][key]["mean"])
     first = result["iterations"][0]

@@ -9,7 +9,7 @@ from analysis.calibrate_rock import PROPS
 
 
 def fake_result(name, target, achieved):
-    return {"rock": name, "simulations": 8, "converged": True, "target": target, "wall_time_s": 600.0,
+    return {"rock": name, "simulations": 8, "converged": True, "target": target, "wall_time_s": 600.0, "simulation_time_s": 900.0,
             "coefficients_campaign": {"complete": True, "sets_fitted": 100, "sets_planned": 100},
             "achieved": {k: {"mean": v, "sd": 0.01 * v} for k, v in achieved.items()},
             "cov_pct": {k: 0.0 for k in PROPS},
@@ -29,6 +29,7 @@ def test_tables_put_the_papers_numerical_values_beside_ours(tmp_path):
     assert t6.loc["granite", "yade_E_GPa"] == pytest.approx(71.0)
     assert t6.loc["granite", "first_guess_fit_sets"] == 100               # what the first guess rested on
     assert t6.loc["granite", "wall_time_min"] == pytest.approx(10.0)
+    assert t6.loc["granite", "simulation_time_min"] == pytest.approx(15.0)
     t7 = pd.read_csv(tmp_path / "table7.csv", index_col="rock")
     assert t7.loc["granite", "paper_k_star"] == pytest.approx(2.582)
     text = (tmp_path / "validation.md").read_text()
