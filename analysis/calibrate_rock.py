@@ -178,13 +178,13 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
     if extrapolated:
         echo("warning: first guess extrapolates the regressions: " + "; ".join(extrapolated))
     iterations, runs = [], {kind: 0 for kind in SCENES}
-    sim_seconds = []                           # each verification's own wall time, kept across resumed calls
+    sim_seconds = 0.0                          # the runs' own wall times (a resumed call reuses finished runs)
     for it in range(elastic_iter):             # stage 1: k* and E* from cheap elastic probes
         _log(echo, micro, f"elastic probe {it}", seeds)
         achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"elastic{it}"), jobs, kinds=("elastic",),
                                echo=echo)
         runs["elastic"] += len(recs)
-        sim_seconds += [r.get("wall_time_s", 0.0) for r in recs]
+        sim_seconds += sum(r.get("wall_time_s", 0.0) for r in recs)
         mean = {k: achieved[k]["mean"] for k in cal.ELASTIC}
         errors = {k: v for k, v in cal.errors_pct(target, dict(target.as_dict(), **mean)).items() if k in cal.ELASTIC}
         iterations.append({"stage": "elastic", "micro": dict(micro), "achieved": achieved, "errors_pct": errors})
@@ -198,7 +198,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"iter{it}"), jobs, echo=echo)
         for kind in FULL:
             runs[kind] += len(seeds)
-        sim_seconds += [r.get("wall_time_s", 0.0) for r in recs]
+        sim_seconds += sum(r.get("wall_time_s", 0.0) for r in recs)
         mean = {k: achieved[k]["mean"] for k in PROPS}
         errors = cal.errors_pct(target, mean)
         full.append({"stage": "full", "micro": dict(micro), "achieved": achieved, "errors_pct": errors})
@@ -223,7 +223,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         "iterations": iterations, "full_iterations": len(full),
         "simulations": sum(runs.values()), "simulations_by_kind": runs,
         "wall_time_s": round(time.time() - start, 1),   # this call (a resumed one reuses finished runs)
-        "simulation_time_s": round(float(sum(sim_seconds)), 1),   # every run's own wall time, summed
+        "simulation_time_s": round(sim_seconds, 1),
         "final_records": os.path.join(work, f"iter{len(full) - 1}"),
     }
 

@@ -9,7 +9,8 @@ from analysis.calibrate_rock import PROPS
 
 
 def fake_result(name, target, achieved):
-    return {"rock": name, "simulations": 8, "converged": True, "target": target, "wall_time_s": 600.0, "simulation_time_s": 900.0,
+    return {"rock": name, "simulations": 8, "converged": True, "target": target,
+            "wall_time_s": 600.0, "simulation_time_s": 900.0,
             "coefficients_campaign": {"complete": True, "sets_fitted": 100, "sets_planned": 100},
             "achieved": {k: {"mean": v, "sd": 0.01 * v} for k, v in achieved.items()},
             "cov_pct": {k: 0.0 for k in PROPS},
