@@ -3,11 +3,14 @@
 Reads results/calibration/<rock>.json for every rock of campaigns/rocks.csv; writes, under
 results/calibration/: table6.csv (lab, ours, COV per property, and the paper's numerical values),
 table7.csv (our micro-parameters beside the paper's), fig12.png and validation.md with R² (Eq 21)
-and AAREP (Eq 22) per property over the four rocks of Table 6.
+and AAREP (Eq 22) per property over the four rocks of Table 6.  It also says whether each result's
+first guess is what the current results/regression/coefficients.json gives: a result calibrated
+before a refit keeps its verified micro-parameters, only its starting point came from another fit.
 """
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 
@@ -28,8 +31,24 @@ def paper_numerical(paper: dict) -> dict:
     return p6
 
 
-def main(argv=None, folder=None) -> int:
+def from_current_fit(result: dict, coefficients) -> bool | None:
+    """Whether ``coefficients`` reproduce the first guess stored in ``result`` (None: cannot tell)."""
+    old = result.get("first_guess")
+    if not old or not coefficients:
+        return None
+    t = result["target"]
+    target = cal.Target(result["rock"], t["UCS_MPa"], t["TS_MPa"], t["E_GPa"], t["nu"])
+    try:
+        new = cal.first_guess(target, coefficients, phi_b=old["PHI_B"], check=False)
+    except (KeyError, ValueError):
+        return False
+    return all(math.isclose(new[k], v, rel_tol=1e-9) for k, v in old.items())
+
+
+def main(argv=None, folder=None, coefficients_path=None) -> int:
     folder = folder or os.path.join(records.REPO, "results", "calibration")
+    coefficients_path = coefficients_path or os.path.join(records.REPO, "results", "regression", "coefficients.json")
+    coefficients = json.load(open(coefficients_path)) if os.path.exists(coefficients_path) else None
     paper = json.load(open(os.path.join(records.REPO, "analysis", "paper_reference.json")))
     p6 = paper_numerical(paper)
     p7 = {r[0]: dict(zip(paper["table7_micro_parameters"]["columns"][1:], r[1:]))
@@ -46,7 +65,8 @@ def main(argv=None, folder=None) -> int:
                "simulation_time_min": r.get("simulation_time_s", float("nan")) / 60,
                "converged": r["converged"],
                # which regression fit made the first guess (results older than this field: unknown)
-               "first_guess_fit_sets": fit.get("sets_fitted")}
+               "first_guess_fit_sets": fit.get("sets_fitted"),
+               "first_guess_from_current_fit": from_current_fit(r, coefficients)}
         for k in PROPS:
             row[f"lab_{k}"] = r["target"][k]
             row[f"yade_{k}"] = r["achieved"][k]["mean"]
@@ -89,6 +109,12 @@ def main(argv=None, folder=None) -> int:
         short = k.split("_")[0]
         lines.append(f"| {k} | {stats[k]['R2']:.4f} | {stats[k]['AAREP_pct']:.3f} | "
                      f"{paper['table6_rocks']['R2'][short]} | {paper['table6_rocks']['AAREP_pct'][short]} |")
+    earlier = [row["rock"] for row in rows6 if row["first_guess_from_current_fit"] is False]
+    if earlier:
+        lines += ["", f"First guess from an earlier regression fit than the current coefficients.json: "
+                  f"{', '.join(earlier)} (their micro-parameters were verified by simulation all the same; "
+                  "delete results/calibration/<rock>.json and run `make validate` to start them from the "
+                  "current fit)."]
     if missing:
         lines += ["", f"Not yet calibrated: {', '.join(missing)}."]
     lines += ["", "![Fig 12](fig12.png)"]

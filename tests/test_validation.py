@@ -35,3 +35,23 @@ def test_tables_put_the_papers_numerical_values_beside_ours(tmp_path):
     assert t7.loc["granite", "paper_k_star"] == pytest.approx(2.582)
     text = (tmp_path / "validation.md").read_text()
     assert "Not yet calibrated: sandstone, transjurane, coal" in text
+
+
+def test_a_result_started_from_an_earlier_fit_is_named(tmp_path):
+    from analysis import calibration as cal
+    coefficients_path = validation.os.path.join(validation.records.REPO, "results", "regression", "coefficients.json")
+    coefficients = json.load(open(coefficients_path))
+    lab = {"UCS_MPa": 192.0, "TS_MPa": 13.0, "E_GPa": 72.0, "nu": 0.2}
+    guess = cal.first_guess(cal.Target("granite", **lab), coefficients)
+    current = dict(fake_result("granite", lab, lab), first_guess=guess)
+    lab_s = {"UCS_MPa": 107.5, "TS_MPa": 11.3, "E_GPa": 35.4, "nu": 0.252}
+    guess_s = cal.first_guess(cal.Target("sandstone", **lab_s), coefficients)
+    earlier = dict(fake_result("sandstone", lab_s, lab_s), first_guess=dict(guess_s, C_BOND=1.05 * guess_s["C_BOND"]))
+    (tmp_path / "granite.json").write_text(json.dumps(current))
+    (tmp_path / "sandstone.json").write_text(json.dumps(earlier))
+    assert validation.main([], folder=str(tmp_path), coefficients_path=coefficients_path) == 0
+    t6 = pd.read_csv(tmp_path / "table6.csv", index_col="rock")
+    assert bool(t6.loc["granite", "first_guess_from_current_fit"]) is True
+    assert bool(t6.loc["sandstone", "first_guess_from_current_fit"]) is False
+    text = (tmp_path / "validation.md").read_text()
+    assert "earlier regression fit than the current coefficients.json: sandstone (" in text
