@@ -163,15 +163,21 @@ def correct(micro: dict, target: Target, achieved: dict, coefficients) -> dict:
     """Next micro-parameters from one full verification (UCS test and DTT).
 
     k* and E* as in ``correct_elastic``; TS is proportional to t at fixed k* (Eq 19): t is scaled
-    by the TS ratio and by the change the k* step makes in TS/t; UCS: c moved by the UCS error over
-    the slope dUCS/dc of Eq 20 (the paper's adjustment of c).
+    by the TS ratio and by the change the k* step makes in TS/t.  UCS (the paper's adjustment of c):
+    the measured UCS over what Eq 20 predicts for these micro-parameters is a factor f (a size
+    effect at a w/d other than the fit's, or the fit's own error); c is then chosen so that
+    f x Eq 20 at the new k*, E*, t gives the target.  Where f = 1 this is Eq 20 inverted; a
+    systematic misfit is taken out in one step instead of being rediscovered each iteration.
     """
-    k_old = micro["K_STAR"]
+    k_old, phi_b = micro["K_STAR"], micro["PHI_B"]
     k_new, e_star = _elastic_step(micro, target, achieved, coefficients)
     ratio_t = at_k_star(coefficients, "eq19_TS", k_old) / at_k_star(coefficients, "eq19_TS", k_new)
     t = micro["T_BOND"] * target.TS_MPa / achieved["TS_MPa"] * ratio_t
-    slope, _ = ucs_terms(k_new, micro["PHI_B"], e_star, t, coefficients)
-    c = max(0.05 * micro["C_BOND"], micro["C_BOND"] + (target.UCS_MPa - achieved["UCS_MPa"]) / slope)
+    a_old, b_old = ucs_terms(k_old, phi_b, micro["E_STAR"], micro["T_BOND"], coefficients)
+    predicted = a_old * micro["C_BOND"] + b_old
+    factor = achieved["UCS_MPa"] / predicted if predicted > 0 else 1.0
+    slope, rest = ucs_terms(k_new, phi_b, e_star, t, coefficients)
+    c = max(0.05 * micro["C_BOND"], (target.UCS_MPa / factor - rest) / slope)
     return {"K_STAR": k_new, "E_STAR": e_star, "T_BOND": t, "C_BOND": c, "PHI_B": micro["PHI_B"]}
 
 

@@ -56,6 +56,24 @@ def test_a_correction_step_moves_each_property_toward_its_target():
     assert new["T_BOND"] > micro["T_BOND"] and new["E_STAR"] > micro["E_STAR"]
 
 
+def test_a_systematic_ucs_misfit_is_taken_out_in_one_correction():
+    # a model whose UCS is Eq 20 x 1.18 (as a larger w/d gives) and TS Eq 19 x 1.1: one step lands
+    coef = paper_coefficients()
+    target = ROCKS["granite"]
+
+    def model(m):
+        a, b = cal.ucs_terms(m["K_STAR"], m["PHI_B"], m["E_STAR"], m["T_BOND"], coef)
+        return {"UCS_MPa": 1.18 * (a * m["C_BOND"] + b),
+                "TS_MPa": 1.1 * m["T_BOND"] * cal.at_k_star(coef, "eq19_TS", m["K_STAR"]),
+                "E_GPa": m["E_STAR"] * cal.at_k_star(coef, "eq17_E", m["K_STAR"]),
+                "nu": cal.at_k_star(coef, "eq15_nu", m["K_STAR"])}
+    micro = cal.first_guess(target, coef)
+    first = cal.errors_pct(target, model(micro))
+    assert first["UCS_MPa"] > 15 and first["TS_MPa"] > 9
+    after = cal.errors_pct(target, model(cal.correct(micro, target, model(micro), coef)))
+    assert cal.converged(after) and abs(after["UCS_MPa"]) < 0.1
+
+
 def test_metrics_of_the_paper():
     assert cal.cov_pair_pct(192, 188.53) == pytest.approx(1.289, abs=0.002)
     assert cal.aarep_pct([10, 20], [11, 18]) == pytest.approx(10.0)
