@@ -19,16 +19,21 @@ import pandas as pd
 from analysis import calibration as cal
 from analysis import records
 from analysis.calibrate_rock import PROPS, rock_table
-from analysis.reporting import markdown_table
 
 PAPER_NAMES = {"granite": "avro_granite", "sandstone": "sandstone", "transjurane": "transjurane_sandstone", "coal": "coal"}
 
 
 def paper_numerical(paper: dict) -> dict:
-    """The paper's numerical (PFC2D) properties per rock: Table 6, and Table 8 for Hawkesbury."""
-    p6 = {r[0]: dict(zip(paper["table6_rocks"]["columns"][1:], r[1:])) for r in paper["table6_rocks"]["numerical"]}
-    p6["hawkesbury"] = dict(paper["table8_hawkesbury_sandstone_wd_67_5"]["numerical"])
-    return p6
+    """The paper's numerical (PFC2D) properties and their COV % per rock: Table 6, and Table 8 for
+    Hawkesbury.  Keys: the property names, and ``cov_<property>``."""
+    t6, t8 = paper["table6_rocks"], paper["table8_hawkesbury_sandstone_wd_67_5"]
+    out = {}
+    for values, covs in zip(t6["numerical"], t6["cov_pct"]):
+        out[values[0]] = dict(zip(t6["columns"][1:], values[1:]))
+        out[values[0]].update({f"cov_{k}": v for k, v in zip(t6["columns"][1:], covs[1:])})
+    out["hawkesbury"] = dict(t8["numerical"])
+    out["hawkesbury"].update({f"cov_{k}": t8["cov_pct"][k.split("_")[0]] for k in PROPS})
+    return out
 
 
 def from_current_fit(result: dict, coefficients) -> bool | None:
@@ -73,6 +78,7 @@ def main(argv=None, folder=None, coefficients_path=None) -> int:
             row[f"sd_{k}"] = r["achieved"][k]["sd"]
             row[f"cov_{k}_pct"] = r["cov_pct"][k]
             row[f"paper_{k}"] = p6.get(PAPER_NAMES.get(name, name), {}).get(k)
+            row[f"paper_cov_{k}_pct"] = p6.get(PAPER_NAMES.get(name, name), {}).get(f"cov_{k}")
         rows6.append(row)
         m = r["micro_parameters"]
         rows7.append({"rock": name, **{f"yade_{k}": v for k, v in m.items()},
@@ -103,12 +109,17 @@ def main(argv=None, folder=None, coefficients_path=None) -> int:
     fig.savefig(os.path.join(folder, "fig12.png"), dpi=110)
     plt.close(fig)
     lines = ["# Validation: calibrated YADE specimens against lab values (Tables 6-7, Fig 12)", "",
-             "Made by `make validate`.", "", markdown_table(t6), "", markdown_table(t7), "",
+             "Made by `make validate` from results/calibration/<rock>.json (all numbers also in table6.csv "
+             "and table7.csv).  YADE: mean ± sd over the verification seeds of the final micro-parameters; "
+             "COV as the paper's Table 6 defines it (lab against model).", "",
+             table6_markdown(t6), "", cost_markdown(t6), "", table7_markdown(t7), "",
              "| property | R² (Eq 21) | AAREP % (Eq 22) | paper R² | paper AAREP % |", "|---|---|---|---|---|"]
     for k in PROPS:
         short = k.split("_")[0]
         lines.append(f"| {k} | {stats[k]['R2']:.4f} | {stats[k]['AAREP_pct']:.3f} | "
                      f"{paper['table6_rocks']['R2'][short]} | {paper['table6_rocks']['AAREP_pct'][short]} |")
+    lines += ["", "R² and AAREP over the four rocks of Table 6 (Hawkesbury, Table 8, is run at w/d 67.5 and "
+              "kept apart, as in the paper)."]
     earlier = [row["rock"] for row in rows6 if row["first_guess_from_current_fit"] is False]
     if earlier:
         lines += ["", f"First guess from an earlier regression fit than the current coefficients.json: "
@@ -122,6 +133,55 @@ def main(argv=None, folder=None, coefficients_path=None) -> int:
         f.write("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
+
+
+LABELS = {"UCS_MPa": "UCS (MPa)", "TS_MPa": "TS (MPa)", "E_GPa": "E (GPa)", "nu": "ν"}
+
+
+def _num(v, digits=4) -> str:
+    return "—" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{digits}g}"
+
+
+def table6_markdown(t6: pd.DataFrame) -> str:
+    """The paper's Table 6 layout: per rock, lab / ours / our COV / paper's PFC2D / paper's COV."""
+    lines = ["| rock | | " + " | ".join(LABELS[k] for k in PROPS) + " |", "|---|---|" + "---|" * len(PROPS)]
+    for rock, r in t6.iterrows():
+        rows = (("lab", [_num(r[f"lab_{k}"]) for k in PROPS]),
+                ("YADE (ours)", [f"{_num(r[f'yade_{k}'])} ± {_num(r[f'sd_{k}'], 2)}" for k in PROPS]),
+                ("COV % (ours)", [_num(r[f"cov_{k}_pct"], 3) for k in PROPS]),
+                ("PFC2D (paper)", [_num(r[f"paper_{k}"]) for k in PROPS]),
+                ("COV % (paper)", [_num(r[f"paper_cov_{k}_pct"], 3) for k in PROPS]))
+        for i, (what, cells) in enumerate(rows):
+            lines.append(f"| {rock if i == 0 else ''} | {what} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def cost_markdown(t6: pd.DataFrame) -> str:
+    """What each calibration cost and what it started from."""
+    lines = ["| rock | converged | simulations | simulation time (min) | wall time (min) | first guess from "
+             "(regression sets) | first guess = current fit |", "|---|---|---|---|---|---|---|"]
+    for rock, r in t6.iterrows():
+        current = {True: "yes", False: "no"}.get(r["first_guess_from_current_fit"], "—")
+        lines.append(f"| {rock} | {'yes' if r['converged'] else 'NO'} | {r['simulations']} | "
+                     f"{_num(r['simulation_time_min'], 3)} | {_num(r['wall_time_min'], 3)} | "
+                     f"{_num(r['first_guess_fit_sets'], 3)} | {current} |")
+    lines += ["", "Simulation time: the runs' own wall times summed (— for results older than that field); "
+              "wall time: the calibration call that finished the result (a resumed call reuses runs). "
+              "'First guess = current fit' recomputes the first guess from the current "
+              "results/regression/coefficients.json and compares it with the stored one."]
+    return "\n".join(lines)
+
+
+def table7_markdown(t7: pd.DataFrame) -> str:
+    """The paper's Table 7: micro-parameters, ours / the paper's."""
+    pairs = (("K_STAR", "k_star", "k*"), ("E_STAR", "E_star_GPa", "E* (GPa)"), ("T_BOND", "t_MPa", "t (MPa)"),
+             ("C_BOND", "c_MPa", "c (MPa)"), ("PHI_B", "phi_b_deg", "φb (°)"))
+    lines = ["| micro-parameters, YADE (ours) / PFC2D (paper) | " + " | ".join(p[2] for p in pairs) + " |",
+             "|---|" + "---|" * len(pairs)]
+    for rock, r in t7.iterrows():
+        cells = [f"{_num(r.get(f'yade_{ours}'))} / {_num(r.get(f'paper_{theirs}'))}" for ours, theirs, _ in pairs]
+        lines.append(f"| {rock} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -33,8 +33,13 @@ def test_tables_put_the_papers_numerical_values_beside_ours(tmp_path):
     assert t6.loc["granite", "simulation_time_min"] == pytest.approx(15.0)
     t7 = pd.read_csv(tmp_path / "table7.csv", index_col="rock")
     assert t7.loc["granite", "paper_k_star"] == pytest.approx(2.582)
+    assert t6.loc["granite", "paper_cov_UCS_MPa_pct"] == pytest.approx(1.289)   # the paper's COV
+    assert t6.loc["hawkesbury", "paper_cov_UCS_MPa_pct"] == pytest.approx(10.08)
     text = (tmp_path / "validation.md").read_text()
     assert "Not yet calibrated: sandstone, transjurane, coal" in text
+    assert "| granite | lab | 192 | 13 | 72 | 0.2 |" in text                 # Table 6 layout
+    assert "|  | YADE (ours) | 190 ± 1.9 |" in text
+    assert "| granite | 2.5 / 2.582 |" in text                              # Table 7: ours / paper's
 
 
 def test_a_result_started_from_an_earlier_fit_is_named(tmp_path):
