@@ -11,6 +11,9 @@ Forms, as in the paper:
   Eq 19  TS/t   = a ln k* + b
   (each also fitted with a curvature term a2 (ln k*)², kept only if it earns its place)
   Eq 20  UCS/c  = a1 k* + a2 tan φb + a3 E*/c + a4 t/c + a0
+Eq 20 is fitted only on UCS tests that reached a peak: a test stopped at MAX_STRAIN before its
+stress fell gives a lower bound, not a strength (it happens where c/E* is large, bond strains of
+1 % or more, far from real rocks); such sets are listed in the result, and still serve Eqs 15-19.
 Every term of Eq 20 is tested (F-test of the nested fit without it, and AIC), starting with the
 k* term the paper doubts; terms that do not earn their place are dropped one at a time (backward
 elimination) and the form the data support is kept.  Eqs 15, 17 and 19 are tested for curvature
@@ -166,10 +169,13 @@ def fit_all(table: pd.DataFrame) -> dict:
         # no other group joins: the calibration inverts Eqs 15, 17, 19 in turn on k* alone
         summary["other_groups_test"] = other_groups_test(d, rel)
         result[name] = summary
-    full = Relationship("eq20_UCS", "UCS_over_c", EQ20_TERMS).fit(d)
-    paper_form_tests = drop_one_tests(d, full)
-    chosen, steps = backward_elimination(d, full, paper_form_tests)
-    summary = chosen.summary(d)
+    peaked = reached_peak(table)
+    d20 = d[peaked]
+    full = Relationship("eq20_UCS", "UCS_over_c", EQ20_TERMS).fit(d20)
+    paper_form_tests = drop_one_tests(d20, full)
+    chosen, steps = backward_elimination(d20, full, paper_form_tests)
+    summary = chosen.summary(d20)
+    summary["excluded_no_peak"] = [str(s) for s in table.index[~peaked]]
     summary["paper_form_tests"] = paper_form_tests
     summary["eliminated"] = steps
     k_test = summary["paper_form_tests"]["k_star"]
@@ -178,6 +184,13 @@ def fit_all(table: pd.DataFrame) -> dict:
     result["eq20_UCS"] = summary
     result["domain"] = domain(table)
     return result
+
+
+def reached_peak(table: pd.DataFrame) -> pd.Series:
+    """Whether each set's UCS test found its peak (False where it stopped at MAX_STRAIN)."""
+    if "stopped_by" not in table:
+        return pd.Series(True, index=table.index)
+    return table["stopped_by"].astype(str) != "max_strain"
 
 
 DOMAIN_INPUTS = ("K_STAR", "E_STAR", "T_BOND", "C_BOND", "PHI_B")
@@ -253,12 +266,17 @@ def _plots(table, coefficients, folder):
     fig, (ax, res) = plt.subplots(1, 2, figsize=(10, 4))
     terms = coefficients["eq20_UCS"]["terms"]
     fitted = evaluate(coefficients, "eq20_UCS", **{t: d[t] for t in terms})
-    ax.plot(d["UCS_over_c"], fitted, "o", ms=4)
+    peaked = reached_peak(table)
+    ax.plot(d["UCS_over_c"][peaked], fitted[peaked], "o", ms=4, label="fitted sets")
+    if (~peaked).any():
+        ax.plot(d["UCS_over_c"][~peaked], fitted[~peaked], "o", ms=5, mfc="none",
+                label="no peak by MAX_STRAIN (lower bound, not fitted)")
+        ax.legend(fontsize=8)
     lim = [d["UCS_over_c"].min(), d["UCS_over_c"].max()]
     ax.plot(lim, lim, "k-", lw=0.7)
     ax.set_xlabel("UCS/c (YADE)")
     ax.set_ylabel("UCS/c (Eq 20 fit)")
-    res.plot(fitted, d["UCS_over_c"] - fitted, "o", ms=4)
+    res.plot(fitted[peaked], (d["UCS_over_c"] - fitted)[peaked], "o", ms=4)
     res.axhline(0, color="k", lw=0.7)
     res.set_xlabel("fitted UCS/c")
     res.set_ylabel("residual")
@@ -312,6 +330,10 @@ def report(coefficients: dict, n_sets: int) -> str:
                       f"p = {t['p']:.3g}: {verdict} (R² {t['R2_with']:.4f} with them, leave-one-out error "
                       f"{t['loo_error_pct_with']:.2f} %). They are not added: the calibration inverts "
                       "Eqs 15, 17, 19 in turn on k* alone, and its verification loop corrects what that misses.", ""]
+        if fit.get("excluded_no_peak"):
+            lines += [f"Not fitted: {', '.join(fit['excluded_no_peak'])}, whose UCS test reached the strain limit "
+                      "(MAX_STRAIN) before its stress fell, so their UCS is a lower bound, not a strength "
+                      "(large c/E*: bond strains of 1 % or more, unlike any rock; their E, ν and TS serve Eqs 15-19).", ""]
         if "paper_form_tests" in fit:
             lines += ["Does each term of the paper's form earn its place? (F-test and AIC of the fit without it)", "",
                       "| term | F | p | AIC with | AIC without |", "|---|---|---|---|---|"]

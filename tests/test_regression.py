@@ -113,3 +113,20 @@ def test_keeps_curvature_in_ln_k_star_only_when_the_data_bend():
     assert curved["curvature_test"]["kept"] and curved["terms"] == ["ln_k_star", "ln_k_star_sq"]
     assert curved["coefficients"]["ln_k_star_sq"]["value"] == pytest.approx(-0.03, rel=0.1)
     assert curved["curvature_test"]["loo_error_pct_curved"] < curved["curvature_test"]["loo_error_pct_straight"]
+
+
+def test_ucs_tests_without_a_peak_stay_out_of_eq20_but_serve_the_elastic_fits():
+    # three sets whose UCS test stopped at MAX_STRAIN: their stress there is far below Eq 20
+    table = synthetic()
+    table["stopped_by"] = "post_peak_drop"
+    censored = table.index[:3]
+    table.loc[censored, "stopped_by"] = "max_strain"
+    table.loc[censored, "UCS_MPa"] *= 0.4
+    clean = rg.fit_all(synthetic())
+    fits = rg.fit_all(table)
+    assert fits["eq20_UCS"]["excluded_no_peak"] == [str(i) for i in censored]
+    assert fits["eq20_UCS"]["n"] == len(table) - 3 and fits["eq15_nu"]["n"] == len(table)
+    assert fits["eq20_UCS"]["loo_error_pct"] < 3
+    for term, c in clean["eq20_UCS"]["coefficients"].items():
+        assert fits["eq20_UCS"]["coefficients"][term]["value"] == pytest.approx(c["value"], rel=0.1, abs=0.01)
+    assert "lower bound" in rg.report({**fits, "campaign": rg.campaign_state(len(table), 100)}, len(table))
