@@ -117,6 +117,17 @@ def strength_guess(target: Target, k_star, e_star, phi_b, coefficients) -> dict:
     return {"T_BOND": t, "C_BOND": c}
 
 
+def predict_macro(micro: dict, coefficients) -> dict:
+    """The macro-properties the fitted relationships give for micro-parameters (the forward
+    model the first guess inverts): ν by Eq 15, E by Eq 17, TS by Eq 19, UCS by Eq 20."""
+    k = micro["K_STAR"]
+    a, b = ucs_terms(k, micro["PHI_B"], micro["E_STAR"], micro["T_BOND"], coefficients)
+    return {"UCS_MPa": a * micro["C_BOND"] + b,
+            "TS_MPa": micro["T_BOND"] * at_k_star(coefficients, "eq19_TS", k),
+            "E_GPa": micro["E_STAR"] * at_k_star(coefficients, "eq17_E", k),
+            "nu": at_k_star(coefficients, "eq15_nu", k)}
+
+
 def outside_domain(micro: dict, coefficients) -> list[str]:
     """Micro-parameters outside the range the regressions were fitted on (an extrapolation: the
     first guess is rougher there, the verification loop still decides)."""
@@ -173,8 +184,7 @@ def correct(micro: dict, target: Target, achieved: dict, coefficients) -> dict:
     k_new, e_star = _elastic_step(micro, target, achieved, coefficients)
     ratio_t = at_k_star(coefficients, "eq19_TS", k_old) / at_k_star(coefficients, "eq19_TS", k_new)
     t = micro["T_BOND"] * target.TS_MPa / achieved["TS_MPa"] * ratio_t
-    a_old, b_old = ucs_terms(k_old, phi_b, micro["E_STAR"], micro["T_BOND"], coefficients)
-    predicted = a_old * micro["C_BOND"] + b_old
+    predicted = predict_macro(micro, coefficients)["UCS_MPa"]
     factor = achieved["UCS_MPa"] / predicted if predicted > 0 else 1.0
     slope, rest = ucs_terms(k_new, phi_b, e_star, t, coefficients)
     c = max(0.05 * micro["C_BOND"], (target.UCS_MPa / factor - rest) / slope)

@@ -58,13 +58,14 @@ def main(argv=None, folder=None, coefficients_path=None) -> int:
     p6 = paper_numerical(paper)
     p7 = {r[0]: dict(zip(paper["table7_micro_parameters"]["columns"][1:], r[1:]))
           for r in paper["table7_micro_parameters"]["rows"]}
-    rows6, rows7, missing = [], [], []
+    rows6, rows7, missing, results = [], [], [], {}
     for name in rock_table():
         path = os.path.join(folder, f"{name}.json")
         if not os.path.exists(path):
             missing.append(name)
             continue
         r = json.load(open(path))
+        results[name] = r
         fit = r.get("coefficients_campaign") or {}
         row = {"rock": name, "simulations": r["simulations"], "wall_time_min": r.get("wall_time_s", float("nan")) / 60,
                "simulation_time_min": r.get("simulation_time_s", float("nan")) / 60,
@@ -120,6 +121,8 @@ def main(argv=None, folder=None, coefficients_path=None) -> int:
                      f"{paper['table6_rocks']['R2'][short]} | {paper['table6_rocks']['AAREP_pct'][short]} |")
     lines += ["", "R² and AAREP over the four rocks of Table 6 (Hawkesbury, Table 8, is run at w/d 67.5 and "
               "kept apart, as in the paper)."]
+    if coefficients:
+        lines += ["", fit_check_markdown(results, coefficients)]
     earlier = [row["rock"] for row in rows6 if row["first_guess_from_current_fit"] is False]
     if earlier:
         lines += ["", f"First guess from an earlier regression fit than the current coefficients.json: "
@@ -136,6 +139,36 @@ def main(argv=None, folder=None, coefficients_path=None) -> int:
 
 
 LABELS = {"UCS_MPa": "UCS (MPa)", "TS_MPa": "TS (MPa)", "E_GPa": "E (GPa)", "nu": "ν"}
+
+
+def fit_check(result: dict, coefficients) -> dict:
+    """How the current regressions predict a calibrated rock: the macro-properties they give at
+    its final micro-parameters against the simulated means, and how far their first guess lies
+    from those micro-parameters (both in %)."""
+    micro = result["micro_parameters"]
+    predicted = cal.predict_macro(micro, coefficients)
+    t = result["target"]
+    guess = cal.first_guess(cal.Target(result["rock"], t["UCS_MPa"], t["TS_MPa"], t["E_GPa"], t["nu"]),
+                            coefficients, phi_b=micro["PHI_B"], check=False)
+    out = {f"predicted_{k}_error_pct": 100 * (predicted[k] / result["achieved"][k]["mean"] - 1) for k in PROPS}
+    out.update({f"first_guess_{k}_off_pct": 100 * (guess[k] / micro[k] - 1)
+                for k in ("K_STAR", "E_STAR", "T_BOND", "C_BOND")})
+    return out
+
+
+def fit_check_markdown(results: dict, coefficients) -> str:
+    state = coefficients.get("campaign", {})
+    lines = [f"How the current regression fit ({state.get('sets_fitted', '?')} sets) predicts the calibrated "
+             "rocks: left, its macro-properties at each rock's final micro-parameters against the simulated "
+             "means (the fit's own error on these specimens); right, how far its first guess lies from the "
+             "final micro-parameters (what a calibration started from it would have to correct). In %.", "",
+             "| rock | w/d | UCS | TS | E | ν | k* | E* | t | c |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for name, r in results.items():
+        f = fit_check(r, coefficients)
+        cells = [f"{f[f'predicted_{k}_error_pct']:+.1f}" for k in PROPS]
+        cells += [f"{f[f'first_guess_{k}_off_pct']:+.1f}" for k in ("K_STAR", "E_STAR", "T_BOND", "C_BOND")]
+        lines.append(f"| {name} | {r.get('wd', '—')} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def _num(v, digits=4) -> str:

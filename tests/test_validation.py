@@ -60,3 +60,22 @@ def test_a_result_started_from_an_earlier_fit_is_named(tmp_path):
     assert bool(t6.loc["sandstone", "first_guess_from_current_fit"]) is False
     text = (tmp_path / "validation.md").read_text()
     assert "earlier regression fit than the current coefficients.json: sandstone (" in text
+
+
+def test_fit_check_measures_the_fits_error_on_a_calibrated_rock():
+    from analysis import calibration as cal
+    from analysis.regression import PAPER
+    coefficients = {name: {"terms": [k for k in coef if k not in ("const", "R2")],
+                           "coefficients": {k: {"value": v} for k, v in coef.items() if k != "R2"}}
+                    for name, coef in PAPER.items()}
+    micro = {"K_STAR": 2.5, "E_STAR": 70.0, "T_BOND": 20.0, "C_BOND": 80.0, "PHI_B": 35.0}
+    exact = cal.predict_macro(micro, coefficients)
+    # the simulated rock is the fit's own prediction, but 10 % stronger in compression
+    achieved = dict(exact, UCS_MPa=1.1 * exact["UCS_MPa"])
+    check = validation.fit_check(fake_result("granite", achieved, achieved), coefficients)
+    assert check["predicted_UCS_MPa_error_pct"] == pytest.approx(100 * (1 / 1.1 - 1))
+    assert check["predicted_E_GPa_error_pct"] == pytest.approx(0, abs=1e-9)
+    # the first guess for that rock's properties inverts the fit: same k*, E*, t; a c 10 % up
+    assert check["first_guess_K_STAR_off_pct"] == pytest.approx(0, abs=1e-6)
+    assert check["first_guess_E_STAR_off_pct"] == pytest.approx(0, abs=1e-6)
+    assert check["first_guess_C_BOND_off_pct"] > 10
