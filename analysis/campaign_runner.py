@@ -132,19 +132,35 @@ def _run_batch(table_path, todo, jobs, logs, total, skipped, echo, on_done=lambd
     cmd = ["yade-batch", "-j", str(jobs), "--job-threads", "1", "--log", os.path.join(logs, "@.log"),
            "--lines", lines, os.path.abspath(table_path)]
     start = time.time()
-    done = 0
+    done, remaining = [], {r["description"]: r for r in todo}
     proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     for line in proc.stdout:
-        if re.search(r"^#\d+ .* done ", line):
-            done += 1
-            elapsed = time.time() - start
-            left = elapsed / done * (len(todo) - done)
-            echo(f"progress: {skipped + done}/{total} jobs done, about {_duration(left)} left")
+        finished = re.search(r"^#\d+ \((.*?)\) done ", line)
+        if finished:
+            done.append(remaining.pop(finished.group(1), {}))
+            left = time_left(time.time() - start, done, list(remaining.values()))
+            echo(f"progress: {skipped + len(done)}/{total} jobs done, about {_duration(left)} left")
             on_done()
     proc.wait()
 
 
+def cost_weight(row: dict) -> float:
+    """Relative cost of a job: a specimen of w/d has ~(w/d)² particles and needs ~w/d times more
+    steps to load, so (w/d)³; jobs without a WD column weigh the same."""
+    wd = row.get("WD")
+    return float(wd) ** 3 if wd not in (None, "") else 1.0
+
+
+def time_left(elapsed: float, done: list, remaining: list) -> float:
+    """Seconds left: the time so far per unit of cost, times the cost still to run (so a sweep
+    that runs its small specimens first is not promised an early end)."""
+    spent = sum(cost_weight(r) for r in done)
+    return elapsed / spent * sum(cost_weight(r) for r in remaining) if spent > 0 else float("nan")
+
+
 def _duration(seconds: float) -> str:
+    if seconds != seconds:
+        return "unknown time"
     seconds = int(round(seconds))
     return f"{seconds // 3600}h{seconds % 3600 // 60:02d}m" if seconds >= 3600 else f"{seconds // 60}m{seconds % 60:02d}s"
 

@@ -113,3 +113,11 @@ def test_committed_campaign_tables_are_what_their_specs_generate(tmp_path, name)
     cr.write_table(str(fresh), make(), comment=comment)
     committed = os.path.join(cr.REPO, "campaigns", f"{name}.table")
     assert fresh.read_text() == open(committed).read()
+
+
+def test_time_left_weighs_jobs_by_specimen_size():
+    # two w/d-10 jobs took 100 s; one w/d-20 job costs (20/10)³ = 8 of them
+    done = [{"WD": "10"}, {"WD": "10"}]
+    assert cr.time_left(100.0, done, [{"WD": "20"}]) == pytest.approx(400.0)
+    assert cr.time_left(100.0, [{}, {}], [{}, {}, {}]) == pytest.approx(150.0)   # no WD: equal weights
+    assert cr._duration(cr.time_left(0.0, [], [{}])) == "unknown time"
