@@ -151,9 +151,8 @@ def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None) -> tuple[dict,
         rec = run_scene(kind, micro, wd, seed, folder)
         if echo:
             measured = ", ".join(f"{k} {rec[k]:.4g}" for k in MEASURES[kind])
-            # a UCS test that never peaked measured a lower bound (regression.reached_peak)
-            warning = (" WARNING: no peak before MAX_STRAIN, UCS is a lower bound"
-                       if rec.get("stopped_by") == "max_strain" else "")
+            warning = ("" if records.peak_found(rec.get("stopped_by"))
+                       else " WARNING: no peak before MAX_STRAIN, UCS is a lower bound")
             echo(f"    {kind} seed {seed}: {measured} ({time.time() - start:.0f} s){warning}")
         return rec
     with ThreadPoolExecutor(max_workers=jobs) as pool:

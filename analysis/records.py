@@ -26,6 +26,15 @@ def git_commit() -> str:
         return "unknown"
 
 
+# how a lab test that never saw its stress fall past STOP_FRACTION of the peak is marked: it
+# stopped at MAX_STRAIN, so its "peak" is a lower bound on the strength
+NO_PEAK = "max_strain"
+
+
+def peak_found(stopped_by) -> bool:
+    return stopped_by != NO_PEAK
+
+
 def curve_path(record_path: str) -> str:
     root, _ = os.path.splitext(record_path)
     return root + "_curve.csv"

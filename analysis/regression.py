@@ -190,7 +190,7 @@ def reached_peak(table: pd.DataFrame) -> pd.Series:
     """Whether each set's UCS test found its peak (False where it stopped at MAX_STRAIN)."""
     if "stopped_by" not in table:
         return pd.Series(True, index=table.index)
-    return table["stopped_by"].astype(str) != "max_strain"
+    return table["stopped_by"].astype(str).map(records.peak_found)
 
 
 DOMAIN_INPUTS = ("K_STAR", "E_STAR", "T_BOND", "C_BOND", "PHI_B")

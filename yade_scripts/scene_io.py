@@ -110,7 +110,7 @@ def outcome(test: str, inputs: dict, spec: dict, s: dict, ipeak: int, start_time
     record.update({
         "strain_at_peak": float(s["axial_strain"][ipeak]),
         "stopped_by": "post_peak_drop" if s["stress_Pa"][-1] < inputs["STOP_FRACTION"] * s["stress_Pa"][ipeak]
-                      else "max_strain",
+                      else records.NO_PEAK,
         "steps": int(omega.iter),
         "dt_s": float(omega.dt),
         "final_cracks": {"shear": int(s["shear_cracks"][-1]), "tensile": int(s["tensile_cracks"][-1])},
