@@ -1,8 +1,11 @@
 """w/d sweep (Section 3.1.4, Fig 7): scatter, means and COV of UCS, E and ν against w/d.
 
 Reads ``results/wd_sweep/runs.csv``; writes ``results/wd_sweep/table.csv`` (per w/d: runs, mean,
-sample standard deviation and COV of each property), ``fig7.png`` and ``report.md`` with the
-smallest w/d from which the COV of all three stays at or below COV_LIMIT_PCT (the paper: 45).
+sample standard deviation and COV of each property, with the specimen's particles, bonds per
+particle and wall time), ``fig7.png`` and ``report.md``.  The report gives, for each property and
+for all three together, the smallest w/d from which the COV stays at or below COV_LIMIT_PCT (the
+paper: 40 for UCS, 10 for E, 45 for ν, hence 45), the trend of the mean with w/d against the
+paper's, how far the mean still moves beyond the paper's w/d 45, and what each ratio costs.
 """
 from __future__ import annotations
 
@@ -11,6 +14,7 @@ import sys
 
 import numpy as np
 import pandas as pd
+from scipy import stats
 
 from analysis import records
 from analysis.reporting import cov_pct, markdown_table
@@ -18,28 +22,63 @@ from analysis.reporting import cov_pct, markdown_table
 COV_LIMIT_PCT = 5.0
 PROPERTIES = {"UCS": "UCS_MPa", "E": "E_GPa", "nu": "nu"}
 PAPER_WD = 45
+# Section 3.1.4: "the optimal ratios are 40 and 45 in terms of UCS and ν, but ... 10 for E"
+PAPER_SMALLEST_WD = {"UCS": 40, "E": 10, "nu": 45}
+# Section 3.1.4: "the average UCS and ν decrease while the E increases as the w/d ratio increases"
+PAPER_TREND = {"UCS": "decreases", "E": "increases", "nu": "decreases"}
+# a trend is named only when the means are monotone in w/d by Spearman's rank correlation
+TREND_MIN_RHO = 0.7
+# per-specimen facts carried into the table (mean over the realisations)
+SPECIMEN_COLUMNS = {"n_particles": "particles", "bonds_per_particle": "bonds_per_particle",
+                    "wall_time_s": "wall_time_s"}
 
 
 def per_ratio(runs: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for wd, group in runs.groupby("WD"):
-        row = {"WD": wd, "runs": len(group)}
+        row = {"WD": wd, "runs": int(len(group))}
         for name, col in PROPERTIES.items():
             v = group[col].astype(float)
             row[f"{name}_mean"] = v.mean()
             row[f"{name}_sd"] = v.std(ddof=1)
             row[f"{name}_cov_pct"] = cov_pct(v)
+        for col, label in SPECIMEN_COLUMNS.items():
+            if col in group:
+                row[label] = group[col].astype(float).mean()
         rows.append(row)
     return pd.DataFrame(rows).set_index("WD").sort_index()
 
 
-def smallest_converged(table: pd.DataFrame, limit=COV_LIMIT_PCT):
-    """Smallest w/d from which the COV of every property stays within the limit (None if never)."""
-    ok = (table[[f"{n}_cov_pct" for n in PROPERTIES]] <= limit).all(axis=1).to_numpy()
+def smallest_converged(table: pd.DataFrame, names=tuple(PROPERTIES), limit=COV_LIMIT_PCT):
+    """Smallest w/d from which the COV of every named property stays within the limit (None if never)."""
+    ok = (table[[f"{n}_cov_pct" for n in names]] <= limit).all(axis=1).to_numpy()
     for i in range(len(ok)):
         if ok[i:].all():
             return float(table.index[i])
     return None
+
+
+def mean_trend(table: pd.DataFrame, name: str) -> tuple[str, float]:
+    """'increases', 'decreases' or 'no monotone trend' for the mean of a property, with Spearman's rho."""
+    rho = float(stats.spearmanr(table.index.to_numpy(float), table[f"{name}_mean"]).correlation)
+    if rho >= TREND_MIN_RHO:
+        return "increases", rho
+    if rho <= -TREND_MIN_RHO:
+        return "decreases", rho
+    return "no monotone trend", rho
+
+
+def drift_beyond(table: pd.DataFrame, name: str, wd_from=PAPER_WD) -> dict | None:
+    """Change of the mean from w/d ``wd_from`` to the largest w/d, in %, with its standard error.
+
+    Tells whether the mean has settled at the chosen resolution, not only its scatter."""
+    if wd_from not in table.index or table.index.max() <= wd_from:
+        return None
+    a, b = table.loc[wd_from], table.loc[table.index.max()]
+    m, s = f"{name}_mean", f"{name}_sd"
+    change = 100.0 * (b[m] / a[m] - 1.0)
+    se = 100.0 * np.hypot(a[s] / np.sqrt(a["runs"]), b[s] / np.sqrt(b["runs"])) / a[m]
+    return {"to_wd": float(table.index.max()), "change_pct": float(change), "se_pct": float(se)}
 
 
 def plot(runs, table, path):
@@ -63,22 +102,77 @@ def plot(runs, table, path):
     plt.close(fig)
 
 
+def _from_wd(value):
+    return "never within the sweep" if value is None else f"from w/d = {value:g} on"
+
+
+def _seeds(table):
+    lo, hi = int(table["runs"].min()), int(table["runs"].max())
+    return f"{lo}" if lo == hi else f"{lo}–{hi}"
+
+
+def findings(table: pd.DataFrame) -> list[str]:
+    """The report's statements, each set against the paper's Section 3.1.4."""
+    lines = []
+    overall = smallest_converged(table)
+    lines.append(f"- **All three**: COV ≤ {COV_LIMIT_PCT:g} % {_from_wd(overall)} "
+                 f"(the paper: {PAPER_WD}).")
+    for name in PROPERTIES:
+        wd = smallest_converged(table, names=(name,))
+        trend, rho = mean_trend(table, name)
+        agree = "as in the paper" if trend == PAPER_TREND[name] else f"the paper: it {PAPER_TREND[name]}"
+        line = (f"- **{name}**: COV ≤ {COV_LIMIT_PCT:g} % {_from_wd(wd)} (the paper: "
+                f"{PAPER_SMALLEST_WD[name]}); the mean {trend} with w/d (Spearman ρ {rho:+.2f}; {agree})")
+        drift = drift_beyond(table, name)
+        if drift is not None:
+            line += (f"; from w/d {PAPER_WD} to {drift['to_wd']:g} it moves {drift['change_pct']:+.1f} % "
+                     f"± {drift['se_pct']:.1f} % (one standard error)")
+        lines.append(line + ".")
+    return lines
+
+
+def cost_lines(table: pd.DataFrame) -> list[str]:
+    if "wall_time_s" not in table or PAPER_WD not in table.index:
+        return []
+    t = table["wall_time_s"]
+    slope = np.polyfit(np.log(table.index.to_numpy(float)), np.log(t.to_numpy(float)), 1)[0]
+    return [f"- One UCS test at w/d {PAPER_WD} takes {t[PAPER_WD]:.0f} s of one core "
+            f"({table.loc[PAPER_WD, 'particles']:.0f} particles); at w/d {table.index.max():g}, "
+            f"{t.iloc[-1]:.0f} s; at w/d {table.index.min():g}, {t.iloc[0]:.1f} s.",
+            f"- Wall time grows as (w/d)^{slope:.2f} over the sweep (particles ∝ (w/d)², and the "
+            "stable time step ∝ particle size, so about (w/d)³ is expected)."]
+
+
+def report(runs: pd.DataFrame, table: pd.DataFrame) -> str:
+    lines = ["# Specimen resolution: the w/d sweep (Fig 7)", "",
+             f"Made by `make wd-sweep` from `results/wd_sweep/runs.csv` ({len(runs)} UCS tests: "
+             f"{table.index.size} ratios × {_seeds(table)} seeds, "
+             "Table 4 base parameters, 54 × 108 mm). COV = sample standard deviation / mean.", "",
+             markdown_table(table), "", "![Fig 7](fig7.png)", "",
+             "## Against the paper (Section 3.1.4)", ""] + findings(table)
+    cost = cost_lines(table)
+    if cost:
+        lines += ["", "## What resolution costs", ""] + cost
+    if "bonds_per_particle" in table:
+        lines += ["", "## Why the means move", "",
+                  f"- Bonds per particle rise from {table['bonds_per_particle'].iloc[0]:.2f} at w/d "
+                  f"{table.index.min():g} to {table['bonds_per_particle'].iloc[-1]:.2f} at "
+                  f"{table.index.max():g}: particles on the specimen's sides have fewer bonded "
+                  "neighbours, and their share falls as d/w. A denser bond network is stiffer "
+                  "and stronger, which fits the rise of E and UCS with w/d."]
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None) -> int:
     folder = os.path.join(records.REPO, "results", "wd_sweep")
     runs = pd.read_csv(os.path.join(folder, "runs.csv"))
     table = per_ratio(runs)
+    text = report(runs, table)          # everything computed before the first file is written
     table.to_csv(os.path.join(folder, "table.csv"), float_format="%.5g")
     plot(runs, table, os.path.join(folder, "fig7.png"))
-    wd = smallest_converged(table)
-    verdict = (f"The COV of UCS, E and ν stays at or below {COV_LIMIT_PCT:g} % from w/d = {wd:g} on "
-               f"(the paper: {PAPER_WD})." if wd is not None else
-               f"No w/d in the sweep keeps all three COVs at or below {COV_LIMIT_PCT:g} %.")
-    lines = ["# Specimen resolution: the w/d sweep (Fig 7)", "",
-             f"Made by `make wd-sweep` from `results/wd_sweep/runs.csv` ({len(runs)} runs).", "",
-             markdown_table(table), "", "![Fig 7](fig7.png)", "", verdict]
     with open(os.path.join(folder, "report.md"), "w") as f:
-        f.write("\n".join(lines) + "\n")
-    print(verdict)
+        f.write(text)
+    print("\n".join(findings(table)))
     return 0
 
 

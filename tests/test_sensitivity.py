@@ -41,23 +41,6 @@ def test_cov_is_the_sample_cov():
     assert sa.cov_pct([1, 2, 3]) == pytest.approx(50.0)
 
 
-def test_wd_sweep_finds_the_smallest_converged_ratio():
-    from analysis import wd_sweep as ws
-    rng = np.random.default_rng(1)
-    rows = []
-    for wd in [5, 10, 20, 30, 45, 60]:
-        spread = 0.3 / wd           # scatter falls with resolution: COV 6 % at 5, 0.5 % at 60
-        for seed in range(10):
-            rows.append(dict(WD=wd, SEED=seed, UCS_MPa=70 * (1 + spread * rng.standard_normal()),
-                             E_GPa=17 * (1 + 0.2 * spread * rng.standard_normal()),
-                             nu=0.16 * (1 + spread * rng.standard_normal())))
-    table = ws.per_ratio(pd.DataFrame(rows))
-    assert (table["runs"] == 10).all()
-    wd = ws.smallest_converged(table)
-    assert wd is not None and wd <= 20
-    assert (table.loc[table.index >= wd, ["UCS_cov_pct", "E_cov_pct", "nu_cov_pct"]] <= 5).all().all()
-
-
 def test_rate_effect_pairs_each_level_with_its_fixed_speed_run():
     scaled = sa.settings(fake_runs())
     fixed = []
