@@ -135,13 +135,27 @@ def _run_batch(table_path, todo, jobs, logs, total, skipped, echo, on_done=lambd
     done, remaining = [], {r["description"]: r for r in todo}
     proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     for line in proc.stdout:
-        finished = re.search(r"^#\d+ \((.*?)\) done ", line)
-        if finished:
-            done.append(remaining.pop(finished.group(1), {}))
+        name = finished_job(line, remaining)
+        if name is not None:
+            done.append(remaining.pop(name))
             left = time_left(time.time() - start, done, list(remaining.values()))
             echo(f"progress: {skipped + len(done)}/{total} jobs done, about {_duration(left)} left")
             on_done()
     proc.wait()
+
+
+def finished_job(line: str, names) -> str | None:
+    """The description of the job a yade-batch output line reports done, if any (and if one of ``names``).
+
+    yade-batch names a job of a table with a !SCRIPT column "<script>.<description>"."""
+    finished = re.search(r"^#\d+ \((.*?)\) done ", line)
+    if not finished:
+        return None
+    job_id = finished.group(1)
+    for name in names:
+        if job_id == name or job_id.endswith("." + name):
+            return name
+    return None
 
 
 def cost_weight(row: dict) -> float:

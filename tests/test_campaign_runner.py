@@ -1,6 +1,7 @@
 """The campaign runner on a smoke campaign: tables checked, jobs resumed after kill -9."""
 import csv
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -66,6 +67,9 @@ def test_killed_campaign_resumes_with_exactly_one_record_per_job(tmp_path):
     assert second.returncode == 0, second.stdout + second.stderr
     assert f"{len(finished)} already done" in second.stdout
     assert "progress: " in second.stdout and "about" in second.stdout
+    # jobs of seconds each: every estimate is minutes, not the hours a miscounted job gives
+    estimates = re.findall(r"about (\S+) left", second.stdout)
+    assert estimates and all(re.fullmatch(r"\d+m\d\ds", e) for e in estimates), estimates
     assert sorted(p.name for p in records.glob("*.json")) == sorted(j["description"] + ".json" for j in jobs)
     assert not list(records.glob("*.tmp"))
     rows = list(csv.DictReader(open(tmp_path / "runs.csv")))
@@ -113,6 +117,18 @@ def test_committed_campaign_tables_are_what_their_specs_generate(tmp_path, name)
     cr.write_table(str(fresh), make(), comment=comment)
     committed = os.path.join(cr.REPO, "campaigns", f"{name}.table")
     assert fresh.read_text() == open(committed).read()
+
+
+def test_finished_jobs_are_recognised_in_yade_batch_output():
+    names = ["ucs_wd5_seed1", "ucs_wd45_seed1"]
+    # yade-batch prefixes the script to a job's description when the table has a !SCRIPT column
+    line = ("#84 (yade_scripts/uniaxial_compression.py.ucs_wd45_seed1) done    (exit status 0), "
+            "duration 00:03:41, log /tmp/x.log\n")
+    assert cr.finished_job(line, names) == "ucs_wd45_seed1"
+    assert cr.finished_job(line.replace("wd45", "wd5"), names) == "ucs_wd5_seed1"
+    assert cr.finished_job("#3 (ucs_wd5_seed1) done    (exit status 0)", names) == "ucs_wd5_seed1"
+    assert cr.finished_job("#84 (yade_scripts/uniaxial_compression.py.ucs_wd45_seed1) started on", names) is None
+    assert cr.finished_job(line, ["other"]) is None
 
 
 def test_time_left_weighs_jobs_by_specimen_size():
