@@ -170,8 +170,7 @@ def main(argv=None) -> int:
     text = report(runs, table)          # everything computed before the first file is written
     table.to_csv(os.path.join(folder, "table.csv"), float_format="%.5g")
     plot(runs, table, os.path.join(folder, "fig7.png"))
-    with open(os.path.join(folder, "report.md"), "w") as f:
-        f.write(text)
+    records.write_text(os.path.join(folder, "report.md"), text)
     print("\n".join(findings(table)))
     return 0
 
