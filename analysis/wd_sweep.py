@@ -28,6 +28,8 @@ PAPER_SMALLEST_WD = {"UCS": 40, "E": 10, "nu": 45}
 PAPER_TREND = {"UCS": "decreases", "E": "increases", "nu": "decreases"}
 # a trend is named only when the means are monotone in w/d by Spearman's rank correlation
 TREND_MIN_RHO = 0.7
+# the cost exponent is fitted where a test's fixed start-up time no longer matters
+COST_FIT_MIN_WD = 20
 # per-specimen facts carried into the table (mean over the realisations)
 SPECIMEN_COLUMNS = {"n_particles": "particles", "bonds_per_particle": "bonds_per_particle",
                     "wall_time_s": "wall_time_s"}
@@ -45,6 +47,9 @@ def per_ratio(runs: pd.DataFrame) -> pd.DataFrame:
         for col, label in SPECIMEN_COLUMNS.items():
             if col in group:
                 row[label] = group[col].astype(float).mean()
+        if "G0" in group and "mean_radius_m" in group:
+            # g0 is a length (the paper's 1e-4 m): the finer the packing, the larger it is per particle
+            row["g0_over_R"] = (group["G0"].astype(float) / group["mean_radius_m"].astype(float)).mean()
         rows.append(row)
     return pd.DataFrame(rows).set_index("WD").sort_index()
 
@@ -95,9 +100,13 @@ def plot(runs, table, path):
         twin.plot(table.index, table[f"{name}_cov_pct"], "s--", color="C3", label="COV")
         twin.axhline(COV_LIMIT_PCT, color="C3", lw=0.7, ls=":")
         twin.set_ylabel("COV (%)", color="C3")
-        ax.legend(fontsize=7, loc="upper left")
-    fig.suptitle("UCS, E and ν against w/d, 10 realisations each (YADE; cf. the paper's Fig 7)")
-    fig.tight_layout()
+    # one legend for the three panels, above them, so no panel's data hides it
+    handles = axes[0].get_lines() + twin.get_lines()[:1]
+    fig.legend(handles, ["realisations", "mean", "COV (right axis)"], loc="upper center", ncol=3,
+               fontsize=8, bbox_to_anchor=(0.5, 0.93))
+    fig.suptitle("UCS, E and ν against w/d, 10 realisations each (YADE; cf. the paper's Fig 7); "
+                 f"dotted: COV {COV_LIMIT_PCT:g} %")
+    fig.tight_layout(rect=(0, 0, 1, 0.88))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -135,12 +144,18 @@ def cost_lines(table: pd.DataFrame) -> list[str]:
     if "wall_time_s" not in table or PAPER_WD not in table.index:
         return []
     t = table["wall_time_s"]
-    slope = np.polyfit(np.log(table.index.to_numpy(float)), np.log(t.to_numpy(float)), 1)[0]
+    big = t[t.index >= COST_FIT_MIN_WD] if (t.index >= COST_FIT_MIN_WD).sum() >= 2 else t
+    slope = np.polyfit(np.log(big.index.to_numpy(float)), np.log(big.to_numpy(float)), 1)[0]
+    total_h = float((t * table["runs"]).sum()) / 3600.0
     return [f"- One UCS test at w/d {PAPER_WD} takes {t[PAPER_WD]:.0f} s of one core "
             f"({table.loc[PAPER_WD, 'particles']:.0f} particles); at w/d {table.index.max():g}, "
             f"{t.iloc[-1]:.0f} s; at w/d {table.index.min():g}, {t.iloc[0]:.1f} s.",
-            f"- Wall time grows as (w/d)^{slope:.2f} over the sweep (particles ∝ (w/d)², and the "
-            "stable time step ∝ particle size, so about (w/d)³ is expected)."]
+            f"- From w/d {big.index.min():g} on, wall time grows as (w/d)^{slope:.2f} (particles ∝ "
+            "(w/d)² and the stable time step ∝ particle size, so about (w/d)³ is expected; below, "
+            "start-up costs dominate).",
+            f"- The whole sweep: {total_h:.1f} core-hours of tests (half that on two cores), "
+            f"{100 * float(t.iloc[-1] * table['runs'].iloc[-1]) / 3600 / total_h:.0f} % of it at "
+            f"w/d {table.index.max():g}."]
 
 
 def report(runs: pd.DataFrame, table: pd.DataFrame) -> str:
@@ -154,12 +169,18 @@ def report(runs: pd.DataFrame, table: pd.DataFrame) -> str:
     if cost:
         lines += ["", "## What resolution costs", ""] + cost
     if "bonds_per_particle" in table:
+        b = table["bonds_per_particle"]
         lines += ["", "## Why the means move", "",
-                  f"- Bonds per particle rise from {table['bonds_per_particle'].iloc[0]:.2f} at w/d "
-                  f"{table.index.min():g} to {table['bonds_per_particle'].iloc[-1]:.2f} at "
-                  f"{table.index.max():g}: particles on the specimen's sides have fewer bonded "
-                  "neighbours, and their share falls as d/w. A denser bond network is stiffer "
-                  "and stronger, which fits the rise of E and UCS with w/d."]
+                  f"- Bonds per particle rise from {b.iloc[0]:.2f} at w/d {table.index.min():g} to "
+                  f"{b.iloc[-1]:.2f} at {table.index.max():g}. Two things raise them: particles on the "
+                  "specimen's sides have fewer bonded neighbours, and their share falls as d/w"]
+        if "g0_over_R" in table:
+            g = table["g0_over_R"]
+            lines[-1] += (f"; and the installation gap g0 is a fixed length, so pairs up to "
+                          f"{g.iloc[0]:.3f} R̄ apart are bonded at w/d {table.index.min():g} but up to "
+                          f"{g.iloc[-1]:.3f} R̄ at {table.index.max():g}")
+        lines[-1] += (". A denser bond network is stiffer and stronger, which fits the rise of E and UCS "
+                      "with w/d; the sweep alone does not separate the two causes.")
     return "\n".join(lines) + "\n"
 
 

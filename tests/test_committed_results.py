@@ -31,7 +31,7 @@ def test_wd_sweep_table_is_made_from_its_runs():
     if not os.path.exists(path):
         pytest.skip("w/d sweep not finished yet")
     pd.testing.assert_frame_equal(pd.read_csv(path, index_col="WD"), wd_sweep.per_ratio(runs),
-                                  check_dtype=False, rtol=1e-4)
+                                  check_dtype=False, check_index_type=False, rtol=1e-4)
 
 
 def test_sensitivity_table5_is_made_from_its_runs():

@@ -74,3 +74,11 @@ def test_report_states_cost_and_bond_density():
     assert "(w/d)^3.00" in text                       # wall time ∝ (w/d)³ exactly in the fake
     assert "60 UCS tests: 6 ratios × 10 seeds" in text
     assert "Bonds per particle rise from 3.40" in text
+
+
+def test_table_carries_the_installation_gap_per_particle_radius():
+    runs = fake_sweep().assign(G0=1e-4, mean_radius_m=lambda r: 0.027 / r["WD"])
+    table = ws.per_ratio(runs)
+    assert table.loc[45, "g0_over_R"] == pytest.approx(1e-4 * 45 / 0.027)
+    assert table["g0_over_R"].is_monotonic_increasing
+    assert "installation gap g0 is a fixed length" in ws.report(runs, table)
