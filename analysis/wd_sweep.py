@@ -104,7 +104,7 @@ def plot(runs, table, path):
     handles = axes[0].get_lines() + twin.get_lines()[:1]
     fig.legend(handles, ["realisations", "mean", "COV (right axis)"], loc="upper center", ncol=3,
                fontsize=8, bbox_to_anchor=(0.5, 0.93))
-    fig.suptitle("UCS, E and ν against w/d, 10 realisations each (YADE; cf. the paper's Fig 7); "
+    fig.suptitle(f"UCS, E and ν against w/d, {_seeds(table)} realisations each (YADE; cf. the paper's Fig 7); "
                  f"dotted: COV {COV_LIMIT_PCT:g} %")
     fig.tight_layout(rect=(0, 0, 1, 0.88))
     fig.savefig(path, dpi=110)
