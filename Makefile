@@ -42,7 +42,7 @@ dtt: setup
 	@$(PY) -m analysis.parameters dtt $(PARAM_ARGS)
 	@$(PARAM_ENV) $(YADE) yade_scripts/direct_tension.py 2>&1 | $(QUIET_YADE)
 
-## test: the test suite (tiny specimens, about 5 minutes)
+## test: the test suite (tiny specimens, about 3 minutes)
 test: setup
 	$(PY) -m pytest -q tests
 
