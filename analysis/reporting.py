@@ -11,6 +11,11 @@ def cov_pct(values) -> float:
     return float(100.0 * np.std(v, ddof=1) / abs(np.mean(v)))
 
 
+def rank_correlation(x, y) -> float:
+    """Spearman's rank correlation of two sequences (+1: y rises with x throughout)."""
+    return float(pd.Series(np.asarray(x, float)).corr(pd.Series(np.asarray(y, float)), method="spearman"))
+
+
 def markdown_table(df: pd.DataFrame, digits: int = 3) -> str:
     """A pipe table of a DataFrame, index first."""
     def cell(v):

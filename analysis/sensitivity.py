@@ -62,17 +62,6 @@ def table5(table: pd.DataFrame, levels_of: dict = None) -> pd.DataFrame:
     return out
 
 
-def trends(table: pd.DataFrame) -> dict:
-    """Sign of the Spearman-like trend (correlation of ranks) of each property along each sweep."""
-    result = {}
-    for parameter in SENSITIVITY_LEVELS:
-        s = sweep(table, parameter)
-        result[parameter] = {p: float(pd.Series(s[parameter].astype(float).values).corr(
-            pd.Series(s[c].values), method="spearman")) if len(s) > 2 else float("nan")
-            for p, c in PROPERTIES.items()}
-    return result
-
-
 def claims(ours: pd.DataFrame, paper: pd.DataFrame) -> list[str]:
     lines = []
     for prop, parameter in PAPER_CLAIMS:

@@ -14,10 +14,9 @@ import sys
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from analysis import records
-from analysis.reporting import cov_pct, markdown_table
+from analysis.reporting import cov_pct, markdown_table, rank_correlation
 
 COV_LIMIT_PCT = 5.0
 PROPERTIES = {"UCS": "UCS_MPa", "E": "E_GPa", "nu": "nu"}
@@ -65,7 +64,7 @@ def smallest_converged(table: pd.DataFrame, names=tuple(PROPERTIES), limit=COV_L
 
 def mean_trend(table: pd.DataFrame, name: str) -> tuple[str, float]:
     """'increases', 'decreases' or 'no monotone trend' for the mean of a property, with Spearman's rho."""
-    rho = float(stats.spearmanr(table.index.to_numpy(float), table[f"{name}_mean"]).correlation)
+    rho = rank_correlation(table.index, table[f"{name}_mean"])
     if rho >= TREND_MIN_RHO:
         return "increases", rho
     if rho <= -TREND_MIN_RHO:
