@@ -10,8 +10,9 @@ DEBIAN_PACKAGES := yade python3-numpy python3-scipy python3-pandas python3-stats
 
 # Lab-test inputs (paper's units); empty means the default of analysis/parameters.py
 # (Table 3/4 of the paper).
-PARAM_NAMES := E_STAR K_STAR T_BOND C_BOND PHI_B MU G0 WD SEED POROSITY RMAX_RMIN WIDTH HEIGHT \
-               V_PLATEN DENSITY_SCALING DT_SAFETY DAMPING STOP_FRACTION KE_TARGET MAX_STRAIN ELASTIC_ONLY ALL_EFFECTS
+PARAM_NAMES := E_STAR K_STAR T_BOND C_BOND PHI_B MU G0 G0_RATIO WD SEED POROSITY RMAX_RMIN WIDTH HEIGHT \
+               V_PLATEN RATE_SCALED DENSITY_SCALING DT_SAFETY DAMPING STOP_FRACTION KE_TARGET MAX_STRAIN POST_PEAK \
+               ELASTIC_ONLY ALL_EFFECTS PICTURE VTK
 PARAM_ARGS = $(foreach p,$(PARAM_NAMES),$(p)=$($(p)))
 PARAM_ENV = $(foreach p,$(PARAM_NAMES),FJM_$(p)='$($(p))') FJM_OUT='$(OUT)'
 # yade's banner lines go to stdout; keep the scene's own output
@@ -79,7 +80,7 @@ regression: setup
 ## calibrate: micro-parameters for ROCK=<name in campaigns/rocks.csv>, or NAME= UCS= TS= E= NU=
 calibrate: setup
 	$(PY) -m analysis.calibrate_rock ROCK='$(ROCK)' NAME='$(NAME)' UCS='$(UCS)' TS='$(TS)' E='$(E)' NU='$(NU)' \
-	    PHI_B='$(PHI_B)' SEEDS='$(SEEDS)' MAX_ITER='$(MAX_ITER)' ELASTIC_ITER='$(ELASTIC_ITER)' WD='$(WD)' JOBS='$(JOBS)'
+	    PHI_B='$(PHI_B)' SEEDS='$(SEEDS)' MAX_ITER='$(MAX_ITER)' ELASTIC_ITER='$(ELASTIC_ITER)' WD='$(WD)' JOBS='$(JOBS)' MODULUS='$(MODULUS)'
 
 ## validate: calibrate every rock of the table (keeping results already there), then Tables 6-7, R2, AAREP, Fig 12
 validate: setup

@@ -7,7 +7,14 @@ them out, verified by real simulations on several seeds.
 Options (same KEY=VALUE form): PHI_B (35), SEEDS (3), ELASTIC_ITER (3), MAX_ITER (6), WD (the
 rock table's, else 45), JOBS (2), COEFFICIENTS (results/regression/coefficients.json), REUSE (0;
 1 keeps an existing result for the same target and options instead of calibrating again, as
-``make validate`` does).
+``make validate`` does), MODULUS (initial | tangent50: which E and ν of the UCS test are matched
+to the lab's; default initial).
+
+MODULUS: ``initial`` matches the lab E and ν to the specimen's initial, uncracked ones, which is
+what the paper's relationships (Eqs 15, 17) and our regression describe and what the cheap
+elastic probes measure.  ``tangent50`` matches them to the tangent values at 50 % of the UCS
+(ISRM's usual report, E50 and ν50 of the record); they depend on cracking, so there are no
+elastic probes and every iteration is a full one, corrected with the same fitted slopes.
 
 Procedure: first guess from the fitted relationships (analysis.calibration.first_guess).  Then two
 stages, both on every seed:
@@ -47,6 +54,15 @@ SCENES = {"ucs": ("yade_scripts/uniaxial_compression.py", {}),
 MEASURES = {"ucs": ("UCS_MPa", "E_GPa", "nu"), "dtt": ("TS_MPa",), "elastic": cal.ELASTIC}
 FULL = ("ucs", "dtt")
 PROPS = ("UCS_MPa", "TS_MPa", "E_GPa", "nu")
+MODULI = ("initial", "tangent50")
+# record keys that stand for the target's E and ν under each MODULUS
+MODULUS_KEYS = {"initial": {"E_GPa": "E_GPa", "nu": "nu"}, "tangent50": {"E_GPa": "E50_GPa", "nu": "nu50"}}
+BOTH_MODULI = ("E_GPa", "E50_GPa", "nu", "nu50")
+
+
+def measured(rec: dict, key: str, modulus: str = "initial") -> float:
+    """The value of ``key`` (a target property) in a record, under the MODULUS convention."""
+    return rec[MODULUS_KEYS[modulus].get(key, key)]
 
 
 def rock_table() -> dict:
@@ -97,6 +113,10 @@ OPTIONS = {"SEEDS": (3, 1, 10), "MAX_ITER": (6, 1, 20), "ELASTIC_ITER": (3, 0, 1
 def options(opts: dict, wd_default: float) -> dict:
     """The driver options, checked (name and allowed range in the message) before any simulation."""
     out = {}
+    modulus = opts.get("MODULUS", "initial")
+    if modulus not in MODULI:
+        raise cal.CalibrationError(f"MODULUS={modulus}: must be one of {', '.join(MODULI)}")
+    out["MODULUS"] = modulus
     for name, (default, lo, hi) in OPTIONS.items():
         raw = opts.get(name, default)
         try:
@@ -121,7 +141,8 @@ def already_done(path, target, o) -> bool:
     old = records.read(path)
     return (old.get("target") == target.as_dict() and old.get("wd") == o["WD"]
             and old.get("seeds") == list(range(1, o["SEEDS"] + 1))
-            and old.get("micro_parameters", {}).get("PHI_B") == o["PHI_B"])
+            and old.get("micro_parameters", {}).get("PHI_B") == o["PHI_B"]
+            and old.get("modulus", "initial") == o["MODULUS"])
 
 
 def run_scene(kind, micro, wd, seed, folder) -> dict:
@@ -130,7 +151,8 @@ def run_scene(kind, micro, wd, seed, folder) -> dict:
     inputs = dict(micro, WD=wd, SEED=seed, **extra)
     if os.path.exists(out):   # resumable: a finished verification of these very inputs is not run twice
         old = records.read(out)
-        if all(math.isclose(float(old.get(k, math.nan)), float(v), rel_tol=1e-9) for k, v in inputs.items()):
+        if records.model_version(old) == records.MODEL_VERSION and \
+                all(math.isclose(float(old.get(k, math.nan)), float(v), rel_tol=1e-9) for k, v in inputs.items()):
             return old
     env = dict(os.environ, FJM_OUT=out, **{f"FJM_{k}": repr(float(v)) for k, v in inputs.items()})
     proc = subprocess.run(["yade", "-n", "-x", scene], cwd=REPO, env=env, capture_output=True, text=True)
@@ -139,7 +161,7 @@ def run_scene(kind, micro, wd, seed, folder) -> dict:
     return records.read(out)
 
 
-def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None) -> tuple[dict, list]:
+def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initial") -> tuple[dict, list]:
     """Run ``kinds`` on every seed; mean, sd and values of each property they measure.  Each run
     is announced to ``echo`` as it finishes (what it measured, how long it took)."""
     os.makedirs(folder, exist_ok=True)
@@ -150,17 +172,21 @@ def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None) -> tuple[dict,
         start = time.time()
         rec = run_scene(kind, micro, wd, seed, folder)
         if echo:
-            measured = ", ".join(f"{k} {rec[k]:.4g}" for k in MEASURES[kind])
+            shown = ", ".join(f"{k} {measured(rec, k, modulus):.4g}" for k in MEASURES[kind])
             warning = ("" if records.peak_found(rec.get("stopped_by"))
                        else " WARNING: no peak before MAX_STRAIN, UCS is a lower bound")
-            echo(f"    {kind} seed {seed}: {measured} ({time.time() - start:.0f} s){warning}")
+            echo(f"    {kind} seed {seed}: {shown} ({time.time() - start:.0f} s){warning}")
         return rec
     with ThreadPoolExecutor(max_workers=jobs) as pool:
         results = list(pool.map(one, tasks))
     values = {}
     for (kind, seed), rec in zip(tasks, results):
         for key in MEASURES[kind]:
-            values.setdefault(key, []).append(rec[key])
+            values.setdefault(key, []).append(measured(rec, key, modulus))
+        if kind == "ucs":   # both conventions, so that a result can say how far apart they are
+            for key in BOTH_MODULI:
+                if rec.get(key) is not None:
+                    values.setdefault("both:" + key, []).append(rec[key])
     achieved = {k: {"mean": float(np.mean(v)), "sd": float(np.std(v, ddof=1)) if len(v) > 1 else 0.0,
                     "values": [float(x) for x in v]} for k, v in values.items()}
     return achieved, results
@@ -171,8 +197,10 @@ def _log(echo, micro, label, seeds):
 
 
 def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds=(1, 2, 3), max_iter=6,
-              jobs=2, work=None, echo=print, elastic_iter=3) -> dict:
+              jobs=2, work=None, echo=print, elastic_iter=3, modulus="initial") -> dict:
     start = time.time()
+    if modulus != "initial":
+        elastic_iter = 0   # the probes measure initial moduli only
     cal.check_reachable(target, coefficients, phi_b)   # before any simulation
     work = work or os.path.join(REPO, "cache", "calibration", target.name)
     micro = first = cal.first_guess(target, coefficients, phi_b)
@@ -197,7 +225,9 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
     full = []
     for it in range(max_iter):                 # stage 2: full verification, all four properties
         _log(echo, micro, f"iteration {it}", seeds)
-        achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"iter{it}"), jobs, echo=echo)
+        achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"iter{it}" if modulus == "initial"
+                                                          else f"{modulus}_iter{it}"), jobs, echo=echo,
+                                modulus=modulus)
         for kind in FULL:
             runs[kind] += len(seeds)
         sim_seconds += sum(r.get("wall_time_s", 0.0) for r in recs)
@@ -216,6 +246,9 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         "micro_parameters": final["micro"],
         "achieved": {k: {"mean": final["achieved"][k]["mean"], "sd": final["achieved"][k]["sd"]} for k in PROPS},
         "errors_pct": final["errors_pct"],
+        "modulus": modulus,
+        "moduli": {k: {"mean": final["achieved"]["both:" + k]["mean"], "sd": final["achieved"]["both:" + k]["sd"]}
+                   for k in BOTH_MODULI if "both:" + k in final["achieved"]},
         "cov_pct": {k: cal.cov_pair_pct(target.as_dict()[k], final["achieved"][k]["mean"]) for k in PROPS},
         "converged": ok,
         "not_reached": [k for k in PROPS if abs(final["errors_pct"][k]) > cal.TOLERANCE_PCT[k]],
@@ -226,7 +259,8 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         "simulations": sum(runs.values()), "simulations_by_kind": runs,
         "wall_time_s": round(time.time() - start, 1),   # this call (a resumed one reuses finished runs)
         "simulation_time_s": round(sim_seconds, 1),
-        "final_records": os.path.join(work, f"iter{len(full) - 1}"),
+        "final_records": os.path.join(work, f"iter{len(full) - 1}" if modulus == "initial"
+                                      else f"{modulus}_iter{len(full) - 1}"),
     }
 
 
@@ -268,7 +302,8 @@ def main(argv=None) -> int:
             raise cal.CalibrationError(f"{path} is missing: run `make regression` first (the calibration inverts "
                                        "the fitted relationships)")
         coefficients = json.load(open(path))
-        previous = os.path.join(REPO, "results", "calibration", f"{target.name}.json")
+        stem = target.name if o["MODULUS"] == "initial" else f"{target.name}_{o['MODULUS']}"
+        previous = os.path.join(REPO, "results", "calibration", f"{stem}.json")
         if o["REUSE"] and already_done(previous, target, o):
             print(f"{target.name}: already calibrated for this target and these options "
                   f"({os.path.relpath(previous, REPO)}; delete it to calibrate again)")
@@ -279,7 +314,7 @@ def main(argv=None) -> int:
                   f"{state['sets_planned']} regression sets; the first guess is rougher, the verification "
                   "loop still decides", flush=True)
         result = calibrate(target, coefficients, phi_b=o["PHI_B"], wd=o["WD"], seeds=tuple(range(1, o["SEEDS"] + 1)),
-                           max_iter=o["MAX_ITER"], elastic_iter=o["ELASTIC_ITER"], jobs=o["JOBS"],
+                           max_iter=o["MAX_ITER"], elastic_iter=o["ELASTIC_ITER"], jobs=o["JOBS"], modulus=o["MODULUS"],
                            echo=lambda s: print(s, flush=True))
     except cal.CalibrationError as err:
         print(f"error: {err}", file=sys.stderr)
@@ -289,12 +324,12 @@ def main(argv=None) -> int:
     result["coefficients_campaign"] = coefficients.get("campaign")   # what the first guess rested on
     folder = os.path.join(REPO, "results", "calibration")
     os.makedirs(folder, exist_ok=True)
-    out = os.path.join(folder, f"{target.name}.json")
+    out = previous
     tmp = out + ".tmp"
     with open(tmp, "w") as f:
         json.dump(result, f, indent=1)
     os.replace(tmp, out)
-    plot_curves(result, os.path.join(folder, f"{target.name}_curves.png"))
+    plot_curves(result, os.path.join(folder, f"{stem}_curves.png"))
     print(f"\n{target.name}: {'converged' if result['converged'] else 'NOT converged: ' + ', '.join(result['not_reached'])} "
           f"after {result['full_iterations']} full iteration(s), {result['simulations']} simulations "
           f"({result['simulations_by_kind']['elastic']} elastic probes), {result['wall_time_s']:.0f} s "

@@ -97,6 +97,13 @@ def record_file(row: dict) -> str:
     return out if os.path.isabs(out) else os.path.join(REPO, out)
 
 
+def finished(row: dict) -> bool:
+    """A job is done when its record exists and comes from the current model version; a record
+    of an older model version is stale and its job runs again (the new record replaces it)."""
+    path = record_file(row)
+    return os.path.exists(path) and records.model_version(records.read(path)) == records.MODEL_VERSION
+
+
 def _log_dir(table_path: str) -> str:
     return os.path.join(REPO, "cache", "logs", campaign_name(table_path))
 
@@ -104,13 +111,15 @@ def _log_dir(table_path: str) -> str:
 def run(table_path: str, jobs: int = 2, collect_to: str | None = None, echo=print) -> dict:
     rows = read_table(table_path)
     check(rows, table_path)
-    todo = [r for r in rows if not os.path.exists(record_file(r))]
+    todo = [r for r in rows if not finished(r)]
+    stale = sum(1 for r in todo if os.path.exists(record_file(r)))
     for r in todo:   # leftovers of a job killed while writing
         for leftover in (record_file(r) + ".tmp", records.curve_path(record_file(r)) + ".tmp"):
             if os.path.exists(leftover):
                 os.remove(leftover)
     skipped = len(rows) - len(todo)
-    echo(f"campaign {campaign_name(table_path)}: {len(rows)} jobs, {skipped} already done, {len(todo)} to run")
+    echo(f"campaign {campaign_name(table_path)}: {len(rows)} jobs, {skipped} already done, {len(todo)} to run"
+         + (f" ({stale} of them replace records of an older model version)" if stale else ""))
     logs = _log_dir(table_path)
     os.makedirs(logs, exist_ok=True)
     runs_csv = collect_to or default_runs_csv(table_path)
@@ -118,7 +127,7 @@ def run(table_path: str, jobs: int = 2, collect_to: str | None = None, echo=prin
         # runs.csv is refreshed after every finished job: a campaign stopped at any point leaves a
         # table that matches its records
         _run_batch(table_path, todo, jobs, logs, len(rows), skipped, echo, on_done=lambda: collect(rows, runs_csv))
-    failed = [r for r in todo if not os.path.exists(record_file(r))]
+    failed = [r for r in todo if not finished(r)]
     for r in failed:
         echo(f"FAILED {r['description']}: log {os.path.join(logs, r['description'] + '.log')}")
     ran = len(todo) - len(failed)
@@ -230,7 +239,7 @@ def write_table(path: str, jobs: list[dict], comment: str = ""):
 
 def _cell(value) -> str:
     if isinstance(value, float):
-        return f"{value:.6g}"
+        return f"{value:.12g}"
     return str(value)
 
 

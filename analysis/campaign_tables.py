@@ -198,6 +198,60 @@ def regression(wd: float = 45) -> list[dict]:
     return jobs
 
 
+def _job(scene: str, tag: str, name: str, campaign: str, **inputs) -> dict:
+    job = f"{tag}_{name}"
+    return {"description": job, "!SCRIPT": scene, "OUT": f"results/{campaign}/records/{job}.json", **inputs}
+
+
+# The stop rule (issue: a peak that is really the peak): tests run by the default rule and the
+# same tests followed down to half their peak (POST_PEAK=0.5).  The w/d 10 specimens are where
+# pre-peak dips happen; three w/d 45 curves followed to half the peak tell what each candidate rule
+# costs at the study's resolution.
+STOP_RULE_SEEDS = range(1, 11)
+STOP_RULE_WD45_SEEDS = range(1, 4)
+
+
+def stop_rule() -> list[dict]:
+    jobs = []
+    for seed in STOP_RULE_SEEDS:
+        for scene, tag in ((UCS, "ucs"), (DTT, "dtt")):
+            jobs.append(_job(scene, tag, f"wd10_seed{seed}", "stop_rule", WD=10, SEED=seed, PICTURE=0))
+            jobs.append(_job(scene, tag, f"wd10_seed{seed}_half", "stop_rule", WD=10, SEED=seed, POST_PEAK=0.5,
+                             PICTURE=0))
+    for seed in STOP_RULE_WD45_SEEDS:
+        jobs.append(_job(UCS, "ucs", f"wd45_seed{seed}_half", "stop_rule", WD=45, SEED=seed, POST_PEAK=0.5))
+    return jobs
+
+
+# The model change at the Table 4 base, w/d 45, three seeds: the new model's UCS tests and DTTs,
+# set beside the old model's records (results/model_change/old_records/, run before the change).
+MODEL_CHANGE_SEEDS = range(1, 4)
+
+
+def model_change() -> list[dict]:
+    jobs = []
+    for seed in MODEL_CHANGE_SEEDS:
+        jobs += _both(f"wd45_seed{seed}", "model_change", WD=45, SEED=seed)
+    return jobs
+
+
+# The installation-gap rule: a fixed g0 = 1e-4 m (the paper's; G0_RATIO=0) against g0 = R̄/6
+# (the default; the same gap at w/d 45), at w/d 20 and 30, three seeds each; w/d 45 is the
+# model_change campaign's (both rules coincide there).
+G0_RULE_WDS = (20, 30)
+G0_RULE_SEEDS = range(1, 4)
+
+
+def g0_rule() -> list[dict]:
+    jobs = []
+    for wd in G0_RULE_WDS:
+        for seed in G0_RULE_SEEDS:
+            jobs.append(_job(UCS, "ucs", f"wd{wd}_seed{seed}_ratio", "g0_rule", WD=wd, SEED=seed, PICTURE=0))
+            jobs.append(_job(UCS, "ucs", f"wd{wd}_seed{seed}_fixed", "g0_rule", WD=wd, SEED=seed, G0_RATIO=0,
+                             G0=1e-4, PICTURE=0))
+    return jobs
+
+
 CAMPAIGNS = {
     "cost_accuracy": (cost_accuracy, "Accuracy against time at the base parameters, w/d 45 (issue: cost-accuracy)"),
     "sensitivity": (sensitivity, "One-at-a-time sensitivity around Table 4, w/d 45: a UCS test and a DTT per setting"),
@@ -206,6 +260,10 @@ CAMPAIGNS = {
     "regression": (regression, "Regression campaign: 90 scrambled-Sobol sets and a 10-set weak-rock "
                    "supplement (c 5-15 MPa), a UCS test and a DTT each, w/d 45"),
     "wd_sweep": (wd_sweep, "w/d sweep: 11 ratios from 5 to 60, 10 seeds each, UCS at the Table 4 base"),
+    "stop_rule": (stop_rule, "Stop rule: w/d 10 tests by the default rule and followed to half their peak, "
+                  "three w/d 45 UCS curves followed to half their peak"),
+    "model_change": (model_change, "The corrected model at the Table 4 base, w/d 45, seeds 1-3 (UCS + DTT)"),
+    "g0_rule": (g0_rule, "Installation gap: g0 = R/6 against a fixed 1e-4 m at w/d 20 and 30, seeds 1-3"),
 }
 
 

@@ -169,7 +169,7 @@ def report(table: pd.DataFrame, chosen: dict, path: str):
 
 def main(argv=None) -> int:
     folder = os.path.join(records.REPO, "results", "cost_accuracy")
-    runs = pd.read_csv(os.path.join(folder, "runs.csv"))
+    runs = records.read_runs(os.path.join(folder, "runs.csv"))
     table = settings_table(runs)
     chosen = {test: choose(table, test=test) for test in ("ucs", "dtt")}
     table.to_csv(os.path.join(folder, "table.csv"))

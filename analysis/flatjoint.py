@@ -19,15 +19,49 @@ The micro-parameters of the paper map onto the interface as
 * tensile strength    Fn,max = t A                          (``normalAdhesion``)
 * shear strength      Fs,max = c A + Fn tan φb  (Mohr-Coulomb τ = c + σ tan φb)
                                                            (``shearAdhesion``, ``tangensOfFrictionAngle``)
-* after breakage      Fs,max = μ Fn, and the flat interface keeps resisting relative rotation
-                      up to M,max = r̄ Fn (the normal force shifted to the interface's edge)
-                                                           (``tangensOfFrictionAngle`` := μ,
-                                                            ``maxRollPl`` := r̄)
+* after breakage      see "Broken flat joints" below
 
-Macro stress is force over the specimen's cross-section: σ = F / (w T), so that E/E*, ν, TS/t and
-UCS/c are the dimensionless ratios of the paper.  Every particle's mass is that of its disk,
-m = ρ π R² T (with ρ the real grain density times the density-scaling factor), and its moment of
-inertia is m R²/2.
+Broken flat joints (model version 2)
+------------------------------------
+A flat joint that breaks, in tension or in shear, keeps its notional surfaces (Potyondy 2012; the
+paper's Section 2.2: "the fully de-bonded interface is not removed").  Let u_n be YADE's normal
+displacement (``penetrationDepth``, positive in overlap) and u_n0 its value at installation
+(negative for a bond installed across a gap).  The broken interface has no strength and carries
+
+* normal force        F_n = kn (u_n - u_n0)  if u_n >= u_n0   (closed: back at or past the
+                                                                installed position)
+                      F_n = 0                 if u_n <  u_n0   (open: no tension)
+* shear force         |F_s| <= μ F_n          (Coulomb sliding, incremental, ks as the bond)
+* bending moment      |M| <= r̄ F_n, elastic with kr below that limit (the flat interface
+                      resists relative rotation until the normal force reaches its edge);
+                      M = 0 while open
+
+with the bond's own kn, ks, kr.  A gapped bond therefore pushes back as soon as its interface
+returns to the installed position, not when the spheres touch.  In YADE 2023.02a this is a
+CohFrictPhys with fragile = False, unpMax = -1 (never erased, whatever the opening),
+normalAdhesion = shearAdhesion = 0, tangensOfFrictionAngle = μ, maxRollPl = r̄ and unp = u_n0.
+YADE's law is plastic in tension (it moves unp with the opening), so the scene's bond keeper
+(``yade_scripts/bonded_specimen.BondKeeper``) runs every ``BROKEN_BOND_UPDATE_STEPS`` steps and
+
+* turns every bond broken since its last pass into a broken interface (a bond broken in tension
+  is erased by YADE: it is re-created between the same two particles);
+* sets kn = ks = kr = 0 (and zeroes F_s, M) on an interface found open, keeping unp = u_n0, and
+  restores them when the interface is found closed again; on a closed one it resets unp = u_n0.
+
+Contacts between particles that were never bonded are what PFC's flat-jointed material gives
+them: a linear contact with the flat joint's deformability (kn of a mean-radius pair, ks =
+kn / k*), friction μ and no rolling resistance, erased when the particles separate
+(``new_contact_material``).
+
+Platens
+-------
+The platens are rigid and frictionless: a particle a platen touches moves with it along the axis
+(its y motion prescribed, x and rotation free) for as long as the specimen presses it on the
+platen, so the platen contact is infinitely stiff by construction, at no cost in time step.  (A
+penalty contact 100 times a bond's kn would need a time step about 4 times shorter: measured at
+w/d 20, 4.6e-7 s against 1.2e-7 s.)  The walls' own soft contact only acts during the few steps
+between a particle's first touch and the next check.  The direct-tension grips drive their
+particles the same way.
 
 What YADE's CohFrictMat moment law (2023.02a) cannot match exactly
 ------------------------------------------------------------------
@@ -36,12 +70,13 @@ What YADE's CohFrictMat moment law (2023.02a) cannot match exactly
 * Breakage is checked on the interface's mean normal and shear forces; the bending moment of an
   intact bond is elastic and does not add to the edge stress (YADE 2023.02a has no bending
   strength for intact bonds, only ``maxRollPl * |Fn|`` which would break them at once).
-* A bond broken in tension is erased by YADE; if the two particles touch again they form a new,
-  unbonded frictional contact (see ``new_contact_material``) that does not resist rotation.
-  A bond broken in shear stays: it slides with μ and resists rotation up to r̄ Fn.
-* YADE switches a broken bond's friction from tan φb to μ only when told: the scene's bond
-  keeper does so every few steps (``BROKEN_BOND_UPDATE_STEPS``), so a freshly broken bond slides
-  with tan φb for at most that many steps.
+* The broken-interface rule is applied by a pass every ``BROKEN_BOND_UPDATE_STEPS`` steps, so it
+  lags by at most that many steps: a freshly broken bond slides with tan φb and keeps its
+  bending, an interface that opens carries no tension but a little spurious compression if it
+  re-closes before the next pass, one that closes again overlaps its installed position by the
+  motion of those steps before it pushes back.
+* PFC deletes a broken flat joint once its notional surfaces are farther apart than the contact
+  detection distance; here it is kept at any opening (it carries nothing while open).
 * New contacts get YADE's own stiffness, kn = 2 Y R1 R2 / (R1 + R2); ``new_contact_material``
   chooses Y so that this equals the flat-joint kn for two particles of the mean radius.
 """
@@ -54,7 +89,7 @@ import numpy as np
 
 THICKNESS = 1.0          # m, out-of-plane thickness of the 2D model (PFC2D unit thickness)
 RADIUS_MULTIPLIER = 1.0  # λ: interface half-width over the smaller radius
-BROKEN_BOND_UPDATE_STEPS = 20
+BROKEN_BOND_UPDATE_STEPS = 10
 
 
 @dataclass(frozen=True)
@@ -72,7 +107,21 @@ class MicroParameters:
     def from_inputs(cls, p: dict) -> "MicroParameters":
         """From the checked inputs of ``analysis.parameters`` (GPa, MPa, degrees)."""
         return cls(E_star=p["E_STAR"] * 1e9, k_star=p["K_STAR"], t=p["T_BOND"] * 1e6,
-                   c=p["C_BOND"] * 1e6, phi_b=math.radians(p["PHI_B"]), mu=p["MU"], g0=p["G0"])
+                   c=p["C_BOND"] * 1e6, phi_b=math.radians(p["PHI_B"]), mu=p["MU"], g0=installation_gap(p))
+
+
+def nominal_mean_radius(width, wd):
+    """Mean radius the packing is built for: half the median diameter width / (w/d)."""
+    return 0.5 * width / wd
+
+
+def installation_gap(p: dict) -> float:
+    """g0 (m): G0_RATIO times the nominal mean radius, so that the bond density does not change
+    with resolution, or the fixed length G0 (the paper's 1e-4 m) when G0_RATIO is 0."""
+    ratio = float(p.get("G0_RATIO", 0.0) or 0.0)
+    if ratio > 0:
+        return ratio * nominal_mean_radius(float(p["WIDTH"]), float(p["WD"]))
+    return float(p["G0"])
 
 
 def interface_half_width(r1, r2):
@@ -100,6 +149,13 @@ def bond_attributes(r1, r2, micro: MicroParameters) -> dict:
     }
 
 
+def broken_interface_attributes(micro: MicroParameters) -> dict:
+    """CohFrictPhys attributes a broken flat joint shares with every other (module doc); its
+    stiffnesses, u_n0 and r̄ are its own bond's."""
+    return {"fragile": False, "unpMax": -1.0, "normalAdhesion": 0.0, "shearAdhesion": 0.0,
+            "tangensOfFrictionAngle": float(micro.mu), "cohesionBroken": True}
+
+
 def new_contact_material(mean_radius: float, micro: MicroParameters) -> dict:
     """CohFrictMat values so that YADE's Ip2 gives unbonded new contacts the flat-joint stiffness.
 
@@ -109,6 +165,33 @@ def new_contact_material(mean_radius: float, micro: MicroParameters) -> dict:
     return {"young": micro.E_star * THICKNESS / mean_radius,
             "poisson": 1.0 / micro.k_star,
             "frictionAngle": math.atan(micro.mu)}
+
+
+def intact_time_step(radii, masses, pairs, kn, ks, kr, safety):
+    """Largest stable time step of the intact bonded specimen, an upper bound for the whole test.
+
+    Per particle, K = Σ kn over its bonds bounds the largest eigenvalue of its translational
+    stiffness (each bond adds kn along its normal and ks <= kn across), and Kr = Σ (ks R² + kr)
+    is its rotational stiffness (YADE's GlobalStiffnessTimeStepper leaves kr out); the step is
+    safety · √2 · min(√(m / K), √(I / Kr)) with I = m R²/2.  Bonds only weaken and broken
+    interfaces keep the bonds' stiffnesses, so the scenes cap the time stepper here: a stepper
+    that grew the step while interfaces were open cannot see them close again (a k* = 20
+    specimen blew up that way; the tighter bound from the diagonal stiffness Σ (kn n_x² +
+    ks n_y²) was not enough either).  At the base the rotational bound is the smaller one."""
+    radii = np.asarray(radii, float)
+    masses = np.asarray(masses, float)
+    pairs = np.asarray(pairs, int)
+    n = len(radii)
+    a, b = pairs[:, 0], pairs[:, 1]
+
+    def per_particle(w_a, w_b):
+        return np.bincount(a, weights=w_a, minlength=n) + np.bincount(b, weights=w_b, minlength=n)
+    k = per_particle(kn, kn)
+    rot = per_particle(ks * radii[a] ** 2 + kr, ks * radii[b] ** 2 + kr)
+    bonded = k > 0
+    trans = np.sqrt(masses[bonded] / k[bonded])
+    rotational = np.sqrt(0.5 * masses[bonded] * radii[bonded] ** 2 / rot[bonded])
+    return float(safety * math.sqrt(2.0) * min(trans.min(), rotational.min()))
 
 
 def disk_mass(radius, density):

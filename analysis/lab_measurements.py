@@ -5,13 +5,17 @@ Definitions (stated in README):
 * axial strain  ε_a = platen approach / initial platen distance (compression positive);
 * local strains ε_xx, ε_yy: affine fit of the displacements of the particles in the central half
   of the specimen (|y - y_mid| < h/4), i.e. a strain gauge on the specimen's middle;
-* E: secant-free linear fit of σ against ε_a over the elastic window;
+* E: linear fit of σ against ε_a over the initial (elastic) window (platen strain);
+* E_gauge: the same against the central gauge's axial strain -ε_yy;
 * ν: -dε_xx/dε_yy, the slope of the lateral against the axial local strain, over the same window;
-* elastic window: from the first sample up to the last one before any bond has broken, and
-  below 50 % of the peak (elastic constants must come from a stage without cracking; one crack
-  already shifts the central gauge's ν); at least three samples are used even if a bond breaks
-  earlier, and the record says how many were;
-* UCS and TS: the peak stress.
+* initial window: from the first sample up to the last one before the broken bonds exceed
+  WINDOW_CRACKED of all bonds (and at least WINDOW_MIN_CRACKS bonds, so that one bond broken
+  early, at a stress concentration of the installation, does not cut it short), and below 50 %
+  of the peak; at least three samples are used in any case, and the record says how many were;
+* E50, ν50 (ISRM's tangent values at 50 % of the strength): the same slopes fitted over the
+  pre-peak samples between TANGENT_BAND[0] and TANGENT_BAND[1] of the peak stress;
+* UCS and TS: the peak stress; the post-peak modulus is the secant slope from the peak to the
+  last sample.
 """
 from __future__ import annotations
 
@@ -19,6 +23,9 @@ import numpy as np
 
 WINDOW_HIGH = 0.50
 MIN_SAMPLES = 3
+WINDOW_CRACKED = 0.002      # broken fraction of the bonds that ends the initial window
+WINDOW_MIN_CRACKS = 2       # ... but never fewer broken bonds than this
+TANGENT_BAND = (0.40, 0.60)
 
 
 def affine_strain(initial_xy, current_xy):
@@ -31,15 +38,22 @@ def affine_strain(initial_xy, current_xy):
     return float(grad[0, 0]), float(grad[1, 1])
 
 
-def elastic_window(stress, cracked_fraction, high=WINDOW_HIGH):
+def window_crack_limit(n_bonds: int) -> float:
+    """Broken fraction above which the initial window ends (module doc)."""
+    return max(WINDOW_CRACKED, WINDOW_MIN_CRACKS / max(int(n_bonds), 1))
+
+
+def elastic_window(stress, cracked_fraction, high=WINDOW_HIGH, n_bonds=None):
     """Boolean mask of the samples used for E and ν (see the module doc); ``high`` caps the window
-    at that fraction of the peak (1 for an elastic-only probe, whose 'peak' is its last sample)."""
+    at that fraction of the peak (1 for an elastic-only probe, whose 'peak' is its last sample).
+    Without ``n_bonds`` the window ends at the first broken bond."""
     stress = np.asarray(stress, float)
     cracked = np.asarray(cracked_fraction, float)
     ipeak = int(np.argmax(stress))
     mask = np.zeros(len(stress), bool)
     mask[:ipeak + 1] = stress[:ipeak + 1] <= high * stress[ipeak]
-    first_cracked = np.nonzero(cracked > 0)[0]
+    limit = 0.0 if n_bonds is None else window_crack_limit(n_bonds) * (1 + 1e-9)
+    first_cracked = np.nonzero(cracked > limit)[0]
     if len(first_cracked):
         mask[first_cracked[0]:] = False
     if mask.sum() < MIN_SAMPLES:  # cracking began at once: the first samples are the best we have
@@ -56,13 +70,59 @@ def slope(x, y):
     return float(np.polyfit(x, y, 1)[0])
 
 
-def elastic_constants(axial_strain, stress, local_axial, local_lateral, cracked_fraction, high=WINDOW_HIGH):
-    """E (Pa) and ν from a compression curve, with the window used."""
-    mask = elastic_window(stress, cracked_fraction, high)
-    e = slope(np.asarray(axial_strain)[mask], np.asarray(stress)[mask])
-    nu = -slope(np.asarray(local_axial)[mask], np.asarray(local_lateral)[mask])
-    return {"E": e, "nu": nu, "window_samples": int(mask.sum()),
-            "window_stress_Pa": [float(np.min(np.asarray(stress)[mask])), float(np.max(np.asarray(stress)[mask]))]}
+def _moduli(mask, axial_strain, stress, local_axial, local_lateral):
+    stress = np.asarray(stress, float)[mask]
+    return {"E": slope(np.asarray(axial_strain)[mask], stress),
+            "E_gauge": slope(-np.asarray(local_axial)[mask], stress),
+            "nu": -slope(np.asarray(local_axial)[mask], np.asarray(local_lateral)[mask])}
+
+
+def elastic_constants(axial_strain, stress, local_axial, local_lateral, cracked_fraction, high=WINDOW_HIGH,
+                      n_bonds=None):
+    """Initial E (Pa, platens), E_gauge (Pa, central gauge) and ν from a compression curve, with
+    the window used (compression positive in ``axial_strain``; local strains signed, so the
+    gauge's axial strain is negative in compression)."""
+    mask = elastic_window(stress, cracked_fraction, high, n_bonds)
+    out = _moduli(mask, axial_strain, stress, local_axial, local_lateral)
+    out.update({"window_samples": int(mask.sum()),
+                "window_stress_Pa": [float(np.min(np.asarray(stress)[mask])),
+                                     float(np.max(np.asarray(stress)[mask]))],
+                "window_cracked_fraction": float(np.max(np.asarray(cracked_fraction)[mask]))})
+    return out
+
+
+def tangent_constants(axial_strain, stress, local_axial, local_lateral, band=TANGENT_BAND):
+    """E50 (Pa) and ν50: the slopes of the module doc over the pre-peak samples whose stress lies
+    in ``band`` of the peak (NaN when fewer than two samples lie there)."""
+    stress = np.asarray(stress, float)
+    ipeak = int(np.argmax(stress))
+    mask = np.zeros(len(stress), bool)
+    pre = stress[:ipeak + 1]
+    mask[:ipeak + 1] = (pre >= band[0] * stress[ipeak]) & (pre <= band[1] * stress[ipeak])
+    out = _moduli(mask, axial_strain, stress, local_axial, local_lateral)
+    return {"E50": out["E"], "nu50": out["nu"], "tangent_samples": int(mask.sum())}
+
+
+def post_peak_modulus(axial_strain, stress) -> float:
+    """Secant slope (Pa) from the peak to the last sample; NaN if the curve ends at its peak."""
+    stress = np.asarray(stress, float)
+    strain = np.asarray(axial_strain, float)
+    ipeak = int(np.argmax(stress))
+    if ipeak == len(stress) - 1 or strain[-1] == strain[ipeak]:
+        return float("nan")
+    return float((stress[-1] - stress[ipeak]) / (strain[-1] - strain[ipeak]))
+
+
+def main_crack_height(crack_y, ymin, ymax, bin_height) -> float:
+    """Height of the main crack as a fraction of the specimen's (0 bottom, 1 top): the centre of
+    the horizontal band, ``bin_height`` high, that holds the most cracks."""
+    y = np.asarray(crack_y, float)
+    if len(y) == 0:
+        return float("nan")
+    bins = max(1, int(round((ymax - ymin) / bin_height)))
+    counts, edges = np.histogram(y, bins=bins, range=(ymin, ymax))
+    k = int(np.argmax(counts))
+    return float((0.5 * (edges[k] + edges[k + 1]) - ymin) / (ymax - ymin))
 
 
 def stability_indicators(curve: dict, size) -> dict:

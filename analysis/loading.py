@@ -69,3 +69,27 @@ def sampling_strain_step(largest: float, bond_strength: float, e_star: float) ->
     or finer for weak bonds, so that at least SAMPLES_TO_FAILURE samples come before the bonds'
     failure strain S/E* (S = t in tension, c in compression; any consistent units)."""
     return min(largest, bond_strength / e_star / SAMPLES_TO_FAILURE)
+
+
+# A drop below the stop fraction is taken for failure only once the strain has gone this far past
+# the peak (as a fraction of the strain at the peak): a crack that relieves the stress for a
+# moment, before the specimen carries more again, does not stop the test (chosen in
+# results/stop_rule/, from curves followed down to half their peak).
+PEAK_CONFIRM_STRAIN = 0.2
+
+
+def stop_fraction(inputs: dict) -> float:
+    """Fraction of the peak at which a test stops: POST_PEAK when the user follows the softening
+    branch, else STOP_FRACTION."""
+    post = float(inputs.get("POST_PEAK", 0.0) or 0.0)
+    return post if post > 0 else float(inputs["STOP_FRACTION"])
+
+
+def failure_confirmed(stress, strain, peak, strain_at_peak, any_broken, fraction,
+                      confirm=None) -> bool:
+    """The stop rule: the stress has fallen below ``fraction`` of the peak, bonds have broken
+    (not a wobble of the elastic stage), and the strain has gone ``confirm`` times the strain
+    at the peak beyond the peak (PEAK_CONFIRM_STRAIN unless given)."""
+    confirm = PEAK_CONFIRM_STRAIN if confirm is None else confirm
+    return (stress < fraction * peak and any_broken
+            and strain - strain_at_peak >= confirm * strain_at_peak)

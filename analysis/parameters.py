@@ -71,7 +71,10 @@ SPECS = {s.name: s for s in [
     Spec("C_BOND", 40.0, "MPa", 0.0, 1e5, low_open=True, meaning="bond cohesion c"),
     Spec("PHI_B", 35.0, "deg", 0.0, 90.0, high_open=True, meaning="local friction angle phi_b"),
     Spec("MU", 0.5, "", 0.0, 10.0, meaning="residual friction coefficient of broken bonds"),
-    Spec("G0", 1e-4, "m", 0.0, 1e-2, meaning="installation gap g0: pairs closer than this are bonded"),
+    Spec("G0", 1e-4, "m", 0.0, 1e-2, meaning="installation gap g0: pairs closer than this are bonded "
+                                            "(a fixed length; used when G0_RATIO is 0)"),
+    Spec("G0_RATIO", 1.0 / 6.0, "", 0.0, 2.0, meaning="installation gap over the nominal mean radius w/(2 w/d) "
+                                                     "(1/6: the paper's 1e-4 m at w/d 45); 0: the fixed gap G0 instead"),
     # specimen, Table 3
     Spec("WD", 45.0, "", 4.0, 200.0, meaning="specimen width over median particle diameter w/d"),
     Spec("SEED", 1, "", 0, 2**31 - 1, integer=True, meaning="random seed of the packing"),
@@ -100,25 +103,33 @@ SPECS = {s.name: s for s in [
          meaning="1: switch on every effect (gravity, energy tracking, side walls, sampling every check) to measure their cost"),
     Spec("MAX_STRAIN", 0.03, "", 0.0, 1.0, low_open=True,
          meaning="stop in any case at this axial strain"),
+    Spec("POST_PEAK", 0.0, "", 0.0, 1.0, high_open=True,
+         meaning="follow the softening branch down to this fraction of the peak (0: stop by STOP_FRACTION)"),
+    Spec("PICTURE", 1, "", 0, 1, integer=True,
+         meaning="1: save a picture of the failed specimen (cracks by mode) beside the curve"),
+    Spec("VTK", 0, "", 0, 1, integer=True,
+         meaning="1: also write YADE's VTK files of the final state (spheres, bonds) for ParaView"),
 ]}
 
 # Inputs of each lab test, in the order they are listed in records.
-MICRO = ["E_STAR", "K_STAR", "T_BOND", "C_BOND", "PHI_B", "MU", "G0"]
+MICRO = ["E_STAR", "K_STAR", "T_BOND", "C_BOND", "PHI_B", "MU", "G0", "G0_RATIO"]
 SPECIMEN = ["WD", "SEED", "POROSITY", "RMAX_RMIN", "WIDTH", "HEIGHT"]
-LOADING = ["V_PLATEN", "RATE_SCALED", "DENSITY_SCALING", "DT_SAFETY", "DAMPING", "STOP_FRACTION", "KE_TARGET", "MAX_STRAIN", "ELASTIC_ONLY", "ALL_EFFECTS"]
+LOADING = ["V_PLATEN", "RATE_SCALED", "DENSITY_SCALING", "DT_SAFETY", "DAMPING", "STOP_FRACTION", "KE_TARGET", "MAX_STRAIN", "POST_PEAK", "ELASTIC_ONLY", "ALL_EFFECTS", "PICTURE", "VTK"]
 ALL = MICRO + SPECIMEN + LOADING
 
 REAL_DENSITY = 2650.0  # kg/m3, a quartz-rich rock grain
 
 
 # Loading defaults of each lab test where they differ from the common ones above, chosen by the
-# accuracy/time study (``make cost-accuracy``, results/cost_accuracy/chosen.json).
-# UCS: the common defaults, stopping once the stress has fallen 5 % below the peak (setting
-# "stop0.95": E, ν, UCS within 0.2 % of the reference at 70k steps, 260 s at w/d 45).
+# accuracy/time study (``make cost-accuracy``, results/cost_accuracy/chosen.json), except the
+# stop fraction, which the stop-rule study sets (``make stop-rule``, results/stop_rule/chosen.json).
+# UCS: the common loading defaults; stop once the stress has fallen to 70 % of the peak, at least
+# 20 % of the peak strain past it (analysis.loading.PEAK_CONFIRM_STRAIN): the cheapest rule that
+# found the peak of every test followed down to half its peak.
 # DTT: real density and grips at 0.0025 m/s (setting "v0.0025_ds1": TS within 0.4 % of the slowest
 # DTT); at the paper's 0.02 m/s the DTT, which fails at ~30 times less strain, is dynamic and TS
 # comes out 10-18 % high.
-TEST_DEFAULTS = {"ucs": {"STOP_FRACTION": 0.95},
+TEST_DEFAULTS = {"ucs": {"STOP_FRACTION": 0.7},
                  "dtt": {"DENSITY_SCALING": 1.0, "V_PLATEN": 0.0025}}
 TESTS = tuple(TEST_DEFAULTS)
 

@@ -26,6 +26,57 @@ def git_commit() -> str:
         return "unknown"
 
 
+# The model a record comes from.  Bump it whenever the law, a scene or a measurement changes what
+# a lab test reports; analyses refuse to mix records of different versions.
+#   1  (records without the field) bonds broken in tension erased, platens 0.75 x a bond's kn,
+#      stop at the first 5 % drop, E and ν up to the first broken bond
+#   2  broken flat joints kept (analysis.flatjoint), platens 100 x, stop rule confirmed past the
+#      peak, initial window to 0.2 % broken bonds, E_gauge / E50 / ν50, free-sided DTT grips
+MODEL_VERSION = 2
+OLD_MODEL_VERSION = 1   # what a record without ``model_version`` is
+
+
+class MixedModelVersions(ValueError):
+    """Records of more than one model version were given to one analysis."""
+
+
+def model_version(record: dict) -> int:
+    value = record.get("model_version")
+    try:
+        return OLD_MODEL_VERSION if value is None or value != value else int(value)
+    except (TypeError, ValueError):
+        return OLD_MODEL_VERSION
+
+
+def require_one_version(rows, names=None) -> int:
+    """The one model version of ``rows`` (records as dicts, or a DataFrame of them); raise
+    MixedModelVersions naming the records not of the newest version when there are several.
+
+    ``names``: how to name each record (default its ``job`` column, else its position)."""
+    if hasattr(rows, "to_dict"):
+        rows = rows.to_dict("records")
+    rows = list(rows)
+    versions = [model_version(r) for r in rows]
+    if len(set(versions)) <= 1:
+        return versions[0] if versions else MODEL_VERSION
+    newest = max(versions)
+    stale = [(names[k] if names is not None else r.get("job", k), v)
+             for k, (r, v) in enumerate(zip(rows, versions)) if v != newest]
+    shown = ", ".join(f"{n} (v{v})" for n, v in stale[:8]) + (" ..." if len(stale) > 8 else "")
+    raise MixedModelVersions(
+        f"records of model versions {sorted(set(versions))} cannot be analysed together: "
+        f"{len(stale)} of {len(rows)} are older than v{newest}: {shown}; delete the stale records "
+        f"and re-run them with the current scenes (the campaign target resumes with exactly those)")
+
+
+def read_runs(path: str):
+    """A campaign's runs.csv as a DataFrame, refused (MixedModelVersions) if it mixes model versions."""
+    import pandas as pd
+    runs = pd.read_csv(path)
+    require_one_version(runs)
+    return runs
+
+
 # how a lab test that never saw its stress fall past STOP_FRACTION of the peak is marked: it
 # stopped at MAX_STRAIN, so its "peak" is a lower bound on the strength
 NO_PEAK = "max_strain"

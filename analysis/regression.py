@@ -353,7 +353,7 @@ def report(coefficients: dict, n_sets: int) -> str:
 def main(argv=None) -> int:
     from analysis import campaign_tables
     folder = os.path.join(records.REPO, "results", "regression")
-    table = paired(pd.read_csv(os.path.join(folder, "runs.csv")))
+    table = paired(records.read_runs(os.path.join(folder, "runs.csv")))
     if len(table) < 12:
         print(f"error: {len(table)} complete parameter sets in results/regression/runs.csv; at least 12 are "
               "needed for the fits (run `make regression`)", file=sys.stderr)

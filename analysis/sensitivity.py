@@ -206,7 +206,7 @@ def plot(table: pd.DataFrame, path: str):
 
 def main(argv=None) -> int:
     folder = os.path.join(records.REPO, "results", "sensitivity")
-    runs = pd.read_csv(os.path.join(folder, "runs.csv"))
+    runs = records.read_runs(os.path.join(folder, "runs.csv"))
     table = settings(runs)
     ours = table5(table)
     paper = paper_table5()
@@ -225,7 +225,7 @@ def main(argv=None) -> int:
     lines += claims(ours, paper)
     fixed_csv = os.path.join(records.REPO, "results", "sensitivity_fixed_speed", "runs.csv")
     if os.path.exists(fixed_csv):
-        fixed = pd.read_csv(fixed_csv)
+        fixed = records.read_runs(fixed_csv)
         is_slow = fixed["job"].str.endswith("_slow")
         effect = rate_effect(table, fixed[~is_slow])
         effect.to_csv(os.path.join(folder, "rate_effect.csv"), index=False, float_format="%.5g")

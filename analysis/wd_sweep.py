@@ -185,7 +185,7 @@ def report(runs: pd.DataFrame, table: pd.DataFrame) -> str:
 
 def main(argv=None) -> int:
     folder = os.path.join(records.REPO, "results", "wd_sweep")
-    runs = pd.read_csv(os.path.join(folder, "runs.csv"))
+    runs = records.read_runs(os.path.join(folder, "runs.csv"))
     table = per_ratio(runs)
     text = report(runs, table)          # everything computed before the first file is written
     table.to_csv(os.path.join(folder, "table.csv"), float_format="%.5g")

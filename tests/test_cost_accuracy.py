@@ -53,5 +53,6 @@ def test_lab_test_defaults_are_the_ones_the_study_chose():
     for test in ("ucs", "dtt"):
         assert chosen[test] is not None, f"the study found no setting for {test}"
         d = parameters.defaults(test)
-        for knob in ("DENSITY_SCALING", "V_PLATEN", "DT_SAFETY", "DAMPING", "STOP_FRACTION", "KE_TARGET"):
+        # the stop fraction is the stop-rule study's (tests/test_stop_rule.py)
+        for knob in ("DENSITY_SCALING", "V_PLATEN", "DT_SAFETY", "DAMPING", "KE_TARGET"):
             assert d[knob] == pytest.approx(chosen[test][knob]), (test, knob)

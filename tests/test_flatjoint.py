@@ -48,3 +48,21 @@ def test_new_contacts_match_flat_joint_stiffness_at_mean_radius():
 
 def test_macro_stress_is_force_over_width_times_thickness():
     assert flatjoint.stress_from_force(54e3, 0.054) == pytest.approx(1e6 / flatjoint.THICKNESS)
+
+
+def test_intact_time_step_of_a_bonded_pair_is_its_rotational_bound():
+    """Two equal disks, one bond: K = kn, Kr = ks R² + kr; with kr = kn (2R)²/12 and k* = 2 the
+    rotation (I = m R²/2) limits the step: √(I/Kr) = √(m / (2 kn (1/2 + 1/3)))."""
+    m, r = 2.0, 1e-3
+    a = flatjoint.bond_attributes([r], [r], micro())
+    dt = flatjoint.intact_time_step([r, r], [m, m], [[0, 1]], a["kn"], a["ks"], a["kr"], 0.4)
+    kn = a["kn"][0]
+    assert dt == pytest.approx(0.4 * math.sqrt(2) * math.sqrt(m / (2 * kn * (0.5 + 1 / 3))))
+    assert dt < 0.4 * math.sqrt(2) * math.sqrt(m / kn)
+
+
+def test_the_installation_gap_follows_the_resolution_unless_fixed():
+    p = dict(defaults(), WD=45)
+    assert flatjoint.installation_gap(p) == pytest.approx(1e-4)            # R̄/6 at w/d 45
+    assert flatjoint.installation_gap(dict(p, WD=10)) == pytest.approx(4.5e-4)
+    assert flatjoint.installation_gap(dict(p, WD=10, G0_RATIO=0, G0=1e-4)) == 1e-4

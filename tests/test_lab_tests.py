@@ -92,7 +92,7 @@ def test_yade_batch_runs_a_parameter_table(tmp_path, cache_dir):
 def test_elastic_only_probe_measures_E_and_nu_without_breaking_the_specimen(scene):
     full, probe = scene(UCS), scene(UCS, ELASTIC_ONLY=1)
     assert probe["measures"] == ["E", "nu"] and probe["UCS_MPa"] is None
-    assert probe["stopped_by"] == "first_crack"
+    assert probe["stopped_by"] == "initial_window_end"
     assert probe["E_GPa"] == pytest.approx(full["E_GPa"], rel=1e-3)
     assert probe["nu"] == pytest.approx(full["nu"], rel=1e-3)
     assert probe["steps"] < full["steps"] / 3

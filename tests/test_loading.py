@@ -1,5 +1,6 @@
 """The loading-speed rule: every parameter set fails after as many wave transits as the base."""
 import math
+import numpy as np
 
 import pytest
 
@@ -38,3 +39,35 @@ def test_sampling_step_is_finer_for_weak_bonds_only():
     assert loading.sampling_strain_step(2e-5, 40e6, 20e9) == 2e-5
     # hard case t = c = 0.1 MPa: failure strain 5e-6, so 20 samples need 2.5e-7
     assert loading.sampling_strain_step(2e-5, 0.1e6, 20e9) == pytest.approx(2.5e-7)
+
+
+def _stop_index(strain, stress, fraction, confirm):
+    peak = peak_strain = 0.0
+    for k, (e, s) in enumerate(zip(strain, stress)):
+        if s > peak:
+            peak, peak_strain = s, e
+        if loading.failure_confirmed(s, e, peak, peak_strain, e > 0.001, fraction, confirm):
+            return k
+    return len(stress) - 1
+
+
+def test_the_stop_rule_does_not_stop_on_a_pre_peak_dip():
+    """A curve that drops by 12 % at 0.3 % strain (a crack relieving the load), recovers, and peaks
+    at 0.45 %: the old rule (first 5 % drop) reported the dip as the UCS, the confirmed one does not."""
+    strain = np.linspace(0, 0.008, 801)
+    stress = 1e10 * strain - 1.1e12 * strain ** 2
+    dip = (strain > 0.0030) & (strain < 0.0033)
+    stress = np.where(dip, stress * 0.88, stress)
+    stress = np.where(strain > 0.0045, stress.max() - 2e10 * (strain - 0.0045), stress)
+    true_peak = stress.max()
+    old = _stop_index(strain, stress, 0.95, 0.0)
+    assert stress[:old + 1].max() < 0.9 * true_peak                  # stopped at the dip
+    new = _stop_index(strain, stress, loading.stop_fraction(parameters.defaults("ucs")),
+                      loading.PEAK_CONFIRM_STRAIN)
+    assert stress[:new + 1].max() == true_peak and new < len(stress) - 1   # found the peak, then stopped
+
+
+def test_post_peak_follows_the_softening_branch():
+    p = parameters.validate({"POST_PEAK": 0.5}, "ucs")
+    assert loading.stop_fraction(p) == 0.5
+    assert loading.stop_fraction(parameters.defaults("ucs")) == parameters.defaults("ucs")["STOP_FRACTION"]

@@ -41,3 +41,50 @@ def test_specimen_key_ignores_the_contact_law():
     a = dict(WD=45, SEED=1, POROSITY=0.16, RMAX_RMIN=1.66, WIDTH=0.054, HEIGHT=0.108)
     assert packing.specimen_key(dict(a, E_STAR=1, G0=1e-4)) == packing.specimen_key(dict(a, E_STAR=9, G0=0))
     assert packing.specimen_key(a) != packing.specimen_key(dict(a, SEED=2))
+
+
+def test_one_early_isolated_crack_does_not_change_E_or_nu():
+    """A bond broken at the first sample (as in w/d 35 seed 2 of the old sweep) used to end the
+    window after three samples; the initial window now runs to 0.2 % broken bonds."""
+    strain = np.linspace(0, 0.004, 201)
+    rng = np.random.default_rng(3)
+    stress = 10e9 * strain * (1 + 2e-3 * rng.standard_normal(len(strain)))
+    eyy, exx = -strain, 0.2 * strain
+    n_bonds = 10000
+    clean = np.where(strain > 0.002, 0.01, 0.0)               # cracking starts at 20 MPa
+    early = np.where(strain > 0.0, 1.0 / n_bonds, 0.0) + clean  # plus one bond at the first sample
+    a = lm.elastic_constants(strain, stress, eyy, exx, clean, n_bonds=n_bonds)
+    b = lm.elastic_constants(strain, stress, eyy, exx, early, n_bonds=n_bonds)
+    assert b["E"] == a["E"] and b["nu"] == a["nu"] and b["window_samples"] == a["window_samples"] > 50
+    assert a["E"] == pytest.approx(10e9, rel=2e-3)
+    # the old rule (window ends at the first broken bond) kept three samples
+    assert lm.elastic_constants(strain, stress, eyy, exx, early)["window_samples"] == 3
+
+
+def test_gauge_modulus_from_the_central_strain():
+    strain = np.linspace(0, 0.002, 50)
+    stress = 20e9 * strain
+    out = lm.elastic_constants(strain, stress, -0.98 * strain, 0.25 * 0.98 * strain, np.zeros(50))
+    assert out["E"] == pytest.approx(20e9) and out["E_gauge"] == pytest.approx(20e9 / 0.98)
+    assert out["nu"] == pytest.approx(0.25)
+
+
+def test_tangent_modulus_and_poisson_ratio_at_half_the_strength():
+    """σ = A ε - B ε² up to the peak at ε_p = A / 2B: the tangent at σ = UCS / 2 is A √(1/2)."""
+    A, B = 20e9, 2.5e12
+    eps_p = A / (2 * B)
+    strain = np.linspace(0, 1.3 * eps_p, 4001)
+    stress = np.where(strain <= eps_p, A * strain - B * strain ** 2, A * eps_p - B * eps_p ** 2 - 5e9 * (strain - eps_p))
+    # lateral strain with a tangent Poisson's ratio 0.2 + 100 ε (dilatancy grows with strain)
+    exx = 0.2 * strain + 50 * strain ** 2
+    out = lm.tangent_constants(strain, stress, -strain, exx)
+    eps50 = (A - np.sqrt(A * A - 2 * B * (A * eps_p - B * eps_p ** 2))) / (2 * B)
+    assert out["E50"] == pytest.approx(A - 2 * B * eps50, rel=0.01)
+    assert out["E50"] == pytest.approx(A * np.sqrt(0.5), rel=0.01)
+    assert out["nu50"] == pytest.approx(0.2 + 100 * eps50, rel=0.02)
+    assert lm.post_peak_modulus(strain, stress) == pytest.approx(-5e9, rel=3e-3)
+
+
+def test_main_crack_height_is_the_band_with_most_cracks():
+    y = np.r_[np.full(40, 0.071), np.random.default_rng(1).uniform(0, 0.108, 30)]
+    assert lm.main_crack_height(y, 0.0, 0.108, 0.0024) == pytest.approx(0.071 / 0.108, abs=0.02)

@@ -10,6 +10,7 @@ counted as floaters.
 from __future__ import annotations
 
 import __main__
+import time
 
 import numpy as np
 
@@ -26,40 +27,121 @@ from analysis import flatjoint, packing as geometry
 from analysis.parameters import REAL_DENSITY
 
 O = yade.wrapper.Omega()
+# unpMax of an intact bond's CohFrictPhys: negative (YADE: no limit on plastic opening) and
+# different from the -1 of broken interfaces and the 0 of fresh contacts, so the keeper can tell
+# whether an interaction still holds the bond's own physics
+BOND_MARK = -2.0
 
 
 class BondKeeper:
-    """Turns freshly shear-broken bonds into flat, sliding interfaces (friction μ, rolling r̄|Fn|).
+    """Keeps every broken bond as a broken flat joint (rule and equations: ``analysis.flatjoint``).
 
-    YADE keeps tan φb on a bond broken in shear; every BROKEN_BOND_UPDATE_STEPS steps this switches
-    it to μ and gives the broken interface its rotational resistance.  Bonds broken in tension are
-    erased by YADE itself.
+    ``update()`` runs every BROKEN_BOND_UPDATE_STEPS steps.  It finds the bonds broken since its
+    last pass (erased by YADE in tension, ``cohesionBroken`` in shear), turns each into a broken
+    interface between the same two particles, and switches every broken interface between open
+    (nothing carried) and closed (compression from its installed position, friction μ, rolling
+    limit r̄ Fn).  The crack counts and where each crack formed are kept here, so nothing has to
+    walk all interactions to count them.
     """
 
-    def __init__(self, bonds, micro):
-        self.watch = bonds            # list of (phys, r̄) of bonds not yet seen broken
-        self.mu = micro.mu
-        self.n_bonds = len(bonds)
+    def __init__(self, interactions, attrs, pairs, micro):
+        self.watch = [(i, i.phys, k) for k, i in enumerate(interactions)]   # bonds not yet seen broken
+        self.pairs = [(int(a), int(b)) for a, b in pairs]
+        self.unp0 = [float(i.phys.unp) for i in interactions]
+        self.stiff = list(zip(*(attrs[n].tolist() for n in ("kn", "ks", "kr"))))
+        self.rbar = attrs["broken_maxRollPl"].tolist()
+        self.common = flatjoint.broken_interface_attributes(micro)
+        self.broken = []              # [geom, phys, k, is_open] of every broken interface
+        self.n_bonds = len(interactions)
         self.shear_cracks = 0
+        self.tensile_cracks = 0
+        self.cracks = []              # (k, mode, step) in the order found
+        self.elapsed = 0.0            # s spent in update(): the cost of the broken-interface rule
 
     def update(self):
+        start = time.perf_counter()
+        self._update()
+        self.elapsed += time.perf_counter() - start
+
+    def _update(self):
         still = []
-        for phys, rbar in self.watch:
-            if phys.cohesionBroken:
-                phys.tangensOfFrictionAngle = self.mu
-                phys.maxRollPl = rbar
-                self.shear_cracks += 1
+        for entry in self.watch:
+            i, phys, k = entry
+            if not phys.cohesionBroken:
+                if i.isReal:
+                    still.append(entry)
+                    continue
+                mode = "tensile"      # YADE erased it
             else:
-                still.append((phys, rbar))
+                mode = "shear"        # (possibly erased since, by a tension after the slip)
+            self._keep_broken(self._interface(i, k), k, mode)
         self.watch = still
+        for entry in self.broken:
+            geom, phys, k, is_open = entry
+            if geom.penetrationDepth < self.unp0[k]:
+                if not is_open:
+                    self._open(phys, k)
+                    entry[3] = True
+            elif is_open:
+                phys.kn, phys.ks, phys.kr = self.stiff[k]
+                phys.unp = self.unp0[k]
+                entry[3] = False
+            else:
+                phys.unp = self.unp0[k]   # undo YADE's plastic shift if it opened and closed between passes
+
+    def _interface(self, i, k):
+        """The interaction that becomes bond k's broken interface: the bond itself if YADE kept it,
+        a fresh contact if the particles touch again, else a new one between the same particles."""
+        if i.isReal and i.phys.unpMax == BOND_MARK:
+            return i
+        a, b = self.pairs[k]
+        if O.interactions.has(a, b):
+            j = O.interactions[a, b]
+            if j.isReal:
+                return j
+            O.interactions.erase(a, b)
+        return utils.createInteraction(a, b)
+
+    def _keep_broken(self, i, k, mode):
+        phys = i.phys
+        for name, value in self.common.items():
+            setattr(phys, name, value)
+        phys.kn, phys.ks, phys.kr = self.stiff[k]
+        phys.ktw = 0.0
+        phys.maxRollPl = self.rbar[k]
+        phys.unp = self.unp0[k]
+        if mode == "tensile":
+            phys.shearForce = Vector3(0, 0, 0)
+            phys.moment_bending = Vector3(0, 0, 0)
+            self.tensile_cracks += 1
+        else:
+            self.shear_cracks += 1
+        self.cracks.append((k, mode, O.iter))
+        is_open = i.geom.penetrationDepth < self.unp0[k]
+        if is_open:
+            self._open(phys, k)
+        self.broken.append([i.geom, phys, k, is_open])
+
+    def _open(self, phys, k):
+        phys.kn = phys.ks = phys.kr = 0.0
+        phys.unp = self.unp0[k]
+        phys.shearForce = Vector3(0, 0, 0)
+        phys.moment_bending = Vector3(0, 0, 0)
 
     def counts(self):
-        """Intact bonds, shear cracks and tensile cracks now (walks the interactions once)."""
+        """Intact bonds, shear and tensile cracks now."""
         self.update()
-        intact = sum(1 for i in O.interactions
-                     if i.isReal and isinstance(i.phys, yade.wrapper.CohFrictPhys) and not i.phys.cohesionBroken)
-        return {"intact_bonds": intact, "shear_cracks": self.shear_cracks,
-                "tensile_cracks": self.n_bonds - intact - self.shear_cracks}
+        return {"intact_bonds": len(self.watch), "shear_cracks": self.shear_cracks,
+                "tensile_cracks": self.tensile_cracks}
+
+    def crack_positions(self):
+        """(x, y, mode) of every crack: the midpoint of its two particles now."""
+        out = []
+        for k, mode, _ in self.cracks:
+            a, b = self.pairs[k]
+            pa, pb = O.bodies[a].state.pos, O.bodies[b].state.pos
+            out.append((0.5 * (pa[0] + pb[0]), 0.5 * (pa[1] + pb[1]), mode))
+        return out
 
 
 def build(inputs: dict, specimen: dict, platens: bool):
@@ -122,24 +204,28 @@ def build(inputs: dict, specimen: dict, platens: bool):
     O.step()
     attrs = flatjoint.bond_attributes(radii[pairs[:, 0]], radii[pairs[:, 1]], micro)
     names = ("kn", "ks", "kr", "normalAdhesion", "shearAdhesion", "tangensOfFrictionAngle", "maxRollPl")
-    bonds = []
     for k, i in enumerate(interactions):
         phys = i.phys
         for name in names:
             setattr(phys, name, float(attrs[name][k]))
         phys.ktw = 0.0
+        phys.unpMax = BOND_MARK
         phys.unp = i.geom.penetrationDepth
         phys.shearForce = Vector3(0, 0, 0)
         phys.moment_bending = Vector3(0, 0, 0)
-        bonds.append((phys, float(attrs["broken_maxRollPl"][k])))
     for b in O.bodies:
         b.state.vel = b.state.angVel = Vector3(0, 0, 0)
+    dt_max = flatjoint.intact_time_step(radii, masses, pairs, attrs["kn"], attrs["ks"], attrs["kr"],
+                                        inputs["DT_SAFETY"])
+    for e in O.engines:
+        if isinstance(e, GlobalStiffnessTimeStepper):
+            e.maxDt = dt_max
     O.dt = 1e-12
     O.step()                                  # let the time stepper see the bond stiffnesses
     if O.interactions.countReal() < len(pairs):
         raise RuntimeError("bonds were lost at installation: %d of %d remain" % (O.interactions.countReal(), len(pairs)))
 
-    keeper = BondKeeper(bonds, micro)
+    keeper = BondKeeper(interactions, attrs, pairs, micro)
     __main__._fjm_bond_keeper = keeper        # PyRunner commands run in __main__'s namespace
     O.engines = O.engines[:-1] + [PyRunner(iterPeriod=flatjoint.BROKEN_BOND_UPDATE_STEPS,
                                            command="_fjm_bond_keeper.update()", label="bond_keeper"),
@@ -149,6 +235,7 @@ def build(inputs: dict, specimen: dict, platens: bool):
     return {
         "micro": micro,
         "keeper": keeper,
+        "material": mat,
         "ids": np.arange(len(radii)),
         "positions": positions,
         "radii": radii,
@@ -162,6 +249,7 @@ def build(inputs: dict, specimen: dict, platens: bool):
             "floaters_lt3_bonds": int(np.sum(bonds_of < 3)),
             "mean_radius_m": float(np.mean(radii)),
             "mean_bond_kn_N_per_m": float(np.mean(attrs["kn"])),   # for Chang & Misra's Eq 18
+            "intact_time_step_s": dt_max,
             "porosity": float(specimen["info"]["porosity"]),
             "locked_in_stress_Pa": float(specimen["info"]["locked_in_stress_Pa"]),
             "specimen_key": specimen["info"]["key"],
@@ -170,6 +258,58 @@ def build(inputs: dict, specimen: dict, platens: bool):
     }
 
 
-def platen_material(micro):
-    """Frictionless, much stiffer than the particles: wall-sphere kn ≈ 2 Y R (Ip2's harmonic mean)."""
-    return FrictMat(young=1e3 * micro.E_star, poisson=1.0, frictionAngle=0.0, density=0.0)
+class Platens:
+    """Two rigid, frictionless platens at the specimen's ends (rule: ``analysis.flatjoint``, "Platens").
+
+    A particle a platen touches is driven with it along the axis (y blocked, velocity the
+    platen's) and left free sideways and in rotation: an infinitely stiff, frictionless platen.
+    The walls only notice the first touch; their own contact (soft, about a bond's kn) acts for at
+    most the steps until the next ``update()``.  A particle the specimen pulls away from its
+    platen is released.  Platen forces are the walls' own plus the reactions of the particles they
+    drive.
+    """
+
+    def __init__(self, spec: dict):
+        micro = spec["micro"]
+        mat = O.materials.append(FrictMat(young=1e3 * micro.E_star, poisson=1.0, frictionAngle=0.0, density=0.0))
+        self.bottom = O.bodies.append(utils.wall(spec["ymin"], axis=1, sense=1, material=mat))
+        self.top = O.bodies.append(utils.wall(spec["ymax"], axis=1, sense=-1, material=mat))
+        self.sense = {self.bottom: 1.0, self.top: -1.0}     # inward normal of each platen (y)
+        self.driven = {self.bottom: set(), self.top: set()}
+        self.speed = 0.0
+        spec["info"]["platen_contact"] = "kinematic (infinitely stiff)"
+
+    def set_speed(self, speed: float):
+        """Each platen moves inward at ``speed`` (m/s), and so does every particle it drives."""
+        self.speed = speed
+        for wall, sense in self.sense.items():
+            O.bodies[wall].state.vel = Vector3(0, sense * speed, 0)
+            for i in self.driven[wall]:
+                st = O.bodies[i].state
+                st.vel = Vector3(st.vel[0], sense * speed, 0)
+
+    def update(self):
+        """Drive the particles a platen touches now; release those the specimen pulls off it."""
+        for wall, sense in self.sense.items():
+            driven = self.driven[wall]
+            touching = {}
+            for i in O.bodies[wall].intrs():
+                if i.isReal:
+                    touching[i.id1 if i.id2 == wall else i.id2] = i.phys.normalForce.norm()
+            for pid in list(driven):
+                # the specimen's pull on the particle, along the inward normal (> 0: away from the platen)
+                if sense * (O.forces.f(pid)[1] - sense * touching.get(pid, 0.0)) > 0:
+                    driven.discard(pid)
+                    O.bodies[pid].state.blockedDOFs = "zXY"
+            for pid in touching:
+                if pid not in driven:
+                    driven.add(pid)
+                    st = O.bodies[pid].state
+                    st.blockedDOFs = "yzXY"
+                    st.vel = Vector3(st.vel[0], sense * self.speed, 0)
+
+    def force(self, wall: int) -> float:
+        """Compressive force of a platen on the specimen (N): its walls' contacts plus the
+        reactions that hold its driven particles on their prescribed motion."""
+        sense = self.sense[wall]
+        return -sense * (O.forces.f(wall)[1] + sum(O.forces.f(i)[1] for i in self.driven[wall]))

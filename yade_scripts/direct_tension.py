@@ -3,8 +3,11 @@ and pulled apart.
 
 Standalone:  yade -n -x yade_scripts/direct_tension.py   (FJM_<NAME> env overrides)
 Batch:       yade-batch table.txt yade_scripts/direct_tension.py
-Records TS (peak tensile stress) and the curve.  No walls, no gravity; the grip bands are
-GRIP_DEPTH median diameters deep and move rigidly, reaching their speed over two elastic wave
+Records TS (peak tensile stress), the height of the main crack and the curve.  No walls, no
+gravity; the grip bands are GRIP_DEPTH median diameters deep; their particles are driven along the
+axis (infinitely stiff grips) but free to move sideways and to rotate, so that the gripped zones
+contract laterally like the rest of the specimen instead of being held at their initial width
+(a glued, frictionless end cap); they reach their speed over two elastic wave
 transits (V_PLATEN scaled with t and E*, analysis.loading); samples every STRAIN_STEP of strain
 (finer for weak bonds); stops once the post-peak stress has fallen to STOP_FRACTION of the peak.
 """
@@ -19,7 +22,7 @@ import numpy as np
 import yade
 from yade.minieigenHP import Vector3
 
-from analysis import loading
+from analysis import lab_measurements, loading
 from analysis.flatjoint import stress_from_force
 from analysis.parameters import REAL_DENSITY
 from yade_scripts import bonded_specimen, scene_io, specimen_genesis
@@ -40,19 +43,21 @@ def main():
     top = [int(i) for i in spec["ids"][y > spec["ymax"] - depth]]
     bottom = [int(i) for i in spec["ids"][y < spec["ymin"] + depth]]
     for i in top + bottom:
-        O.bodies[i].state.blockedDOFs = "xyzXYZ"         # rigid grip: prescribed motion
+        O.bodies[i].state.blockedDOFs = "yzXY"           # driven along y, free sideways and in rotation
     ramp = loading.ramp_time(spec["ymax"] - spec["ymin"], spec["micro"].E_star, REAL_DENSITY * inputs["DENSITY_SCALING"])
 
     def set_grip_speed():
         velocity = v * min(1.0, O.time / ramp)
         for ids, sense in ((top, 1.0), (bottom, -1.0)):
             for i in ids:
-                O.bodies[i].state.vel = Vector3(0, sense * velocity, 0)
+                st = O.bodies[i].state
+                st.vel = Vector3(st.vel[0], sense * velocity, 0)   # sideways motion stays free
     gauge = float(np.min(y[top]) - np.max(y[bottom]))   # distance between the grips' inner rows
     width = spec["xmax"] - spec["xmin"]
     n_bonds = spec["info"]["n_bonds"]
     curve = []
-    state = {"peak": 0.0, "next": 0.0}
+    state = {"peak": 0.0, "peak_strain": 0.0, "next": 0.0}
+    fraction = loading.stop_fraction(inputs)
     micro = spec["micro"]
     strain_step = loading.sampling_strain_step(STRAIN_STEP, micro.t, micro.E_star)
 
@@ -71,17 +76,22 @@ def main():
         curve.append({"step": O.iter, "time_s": O.time, "axial_strain": strain, "stress_Pa": stress,
                       "cracked_fraction": 1.0 - counts["intact_bonds"] / n_bonds,
                       "shear_cracks": counts["shear_cracks"], "tensile_cracks": counts["tensile_cracks"]})
-        state["peak"] = max(state["peak"], stress)
-        failed = stress < inputs["STOP_FRACTION"] * state["peak"] and counts["intact_bonds"] < n_bonds
-        return failed or strain > inputs["MAX_STRAIN"]
+        if stress > state["peak"]:
+            state["peak"], state["peak_strain"] = stress, strain
+        return loading.failure_confirmed(stress, strain, state["peak"], state["peak_strain"],
+                                         counts["intact_bonds"] < n_bonds, fraction) \
+            or strain > inputs["MAX_STRAIN"]
 
     scene_io.run_sampled(sample, CONTROL_STEPS)
     s = scene_io.columns(curve)
     ipeak = int(np.argmax(s["stress_Pa"]))
+    crack_y = [y for _, y, _ in spec["keeper"].crack_positions()]
     record = scene_io.outcome("direct_tension", inputs, spec, s, ipeak, start,
                               measures=["TS"], TS_MPa=float(s["stress_Pa"][ipeak]) / 1e6,
+                              main_crack_height=lab_measurements.main_crack_height(
+                                  crack_y, spec["ymin"], spec["ymax"], inputs["WIDTH"] / inputs["WD"]),
                               grip_particles=[len(bottom), len(top)], platen_speed_m_s=v)
-    scene_io.finish(out, record, curve)
+    scene_io.finish(out, record, curve, spec)
 
 
 main()

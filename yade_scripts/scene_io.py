@@ -16,7 +16,7 @@ import time
 import yade
 from yade import utils
 
-from analysis import parameters, records
+from analysis import failure_picture, loading, parameters, records
 
 REPO = records.REPO
 
@@ -107,14 +107,21 @@ def outcome(test: str, inputs: dict, spec: dict, s: dict, ipeak: int, start_time
     omega = yade.wrapper.Omega()
     record = dict(inputs)
     record["test"] = test
+    record["model_version"] = records.MODEL_VERSION
+    fraction = loading.stop_fraction(inputs)
     record.update({
+        "g0_m": spec["micro"].g0,
         "strain_at_peak": float(s["axial_strain"][ipeak]),
-        "stopped_by": "post_peak_drop" if s["stress_Pa"][-1] < inputs["STOP_FRACTION"] * s["stress_Pa"][ipeak]
+        "stopped_by": "post_peak_drop" if s["stress_Pa"][-1] < fraction * s["stress_Pa"][ipeak]
                       else records.NO_PEAK,
         "steps": int(omega.iter),
         "dt_s": float(omega.dt),
         "final_cracks": {"shear": int(s["shear_cracks"][-1]), "tensile": int(s["tensile_cracks"][-1])},
         "engines": engines_run(),
+        "bond_keeper_time_s": round(spec["keeper"].elapsed, 3),
+        # where the first cracks formed (0 bottom, 1 top): seating at a platen or the specimen's body
+        "first_crack_heights": [round((y - spec["ymin"]) / (spec["ymax"] - spec["ymin"]), 3)
+                                for _, y, _ in spec["keeper"].crack_positions()[:10]],
         **spec["info"],
     })
     record.update(specific)   # the test's own outputs (and overrides, e.g. why it stopped)
@@ -122,7 +129,25 @@ def outcome(test: str, inputs: dict, spec: dict, s: dict, ipeak: int, start_time
     return record
 
 
-def finish(out: str, record: dict, curve: list[dict]):
+def finish(out: str, record: dict, curve: list[dict], spec: dict):
+    """Write the picture (PICTURE=1) and VTK files (VTK=1) of the final state, then the record."""
+    omega = yade.wrapper.Omega()
+    if record.get("PICTURE"):
+        ids = spec["ids"]
+        xy = [[omega.bodies[int(i)].state.pos[0], omega.bodies[int(i)].state.pos[1]] for i in ids]
+        os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+        failure_picture.draw(failure_picture.picture_path(out), xy, spec["radii"],
+                             spec["keeper"].crack_positions(),
+                             title="{} w/d {:g} seed {}".format(record["test"], record["WD"], record["SEED"]))
+        record["picture_png"] = os.path.basename(failure_picture.picture_path(out))
+    if record.get("VTK"):
+        from yade import export
+        folder = os.path.splitext(out)[0] + "_vtk"
+        os.makedirs(folder, exist_ok=True)
+        vtk = export.VTKExporter(os.path.join(folder, "final"))
+        vtk.exportSpheres(ids=[int(i) for i in spec["ids"]])
+        vtk.exportInteractions(what={"normalForce": "i.phys.normalForce.norm()"})
+        record["vtk_folder"] = os.path.basename(folder)
     records.write(out, record, curve)
     print("result: " + " ".join(f"{k}={record[k]:.4g}" for k in ("E_GPa", "nu", "UCS_MPa", "TS_MPa")
                                   if isinstance(record.get(k), (int, float))) + f" -> {out}", flush=True)

@@ -6,7 +6,7 @@ Records E (fit of the elastic window), ν (central-region strains), UCS (peak) a
 No gravity, no lateral walls; samples every STRAIN_STEP of axial strain (finer for bonds so weak
 that they fail sooner); stops once the
 post-peak stress has fallen to STOP_FRACTION of the peak (or at MAX_STRAIN); with ELASTIC_ONLY=1
-it measures E and ν only and stops at the first broken bond.
+it measures E and ν only and stops once the initial window has ended (a few broken bonds).
 
 Platen speed: reached smoothly over two elastic wave transits, then fixed at V_PLATEN scaled so
 that the specimen fails after as many wave transits as at the Table 4 base (analysis.loading;
@@ -58,11 +58,10 @@ def main():
     inputs, out = scene_io.read_inputs("ucs")
     spec = bonded_specimen.build(inputs, specimen_genesis.packing(inputs), platens=True)
     v = loading.platen_speed("ucs", inputs)
-    wall_mat = O.materials.append(bonded_specimen.platen_material(spec["micro"]))
-    bottom = O.bodies.append(utils.wall(spec["ymin"], axis=1, sense=1, material=wall_mat))
-    top = O.bodies.append(utils.wall(spec["ymax"], axis=1, sense=-1, material=wall_mat))
+    platens = bonded_specimen.Platens(spec)
+    bottom, top = platens.bottom, platens.top
     if inputs["ALL_EFFECTS"]:
-        switch_on_every_effect(spec, wall_mat)
+        switch_on_every_effect(spec, O.bodies[top].material)
     height0 = spec["ymax"] - spec["ymin"]
     width = spec["xmax"] - spec["xmin"]
     ymid = 0.5 * (spec["ymin"] + spec["ymax"])
@@ -71,21 +70,22 @@ def main():
     n_bonds = spec["info"]["n_bonds"]
     curve = []
     adaptive = inputs["KE_TARGET"] > 0
-    state = {"peak": 0.0, "next": 0.0, "work": 0.0, "approach": 0.0,
+    state = {"peak": 0.0, "peak_strain": 0.0, "next": 0.0, "work": 0.0, "approach": 0.0,
              "speed": 0.1 if adaptive else 1.0}
+    fraction = loading.stop_fraction(inputs)
+    crack_limit = lab_measurements.window_crack_limit(n_bonds)
 
     strain_step = loading.sampling_strain_step(STRAIN_STEP, spec["micro"].c, spec["micro"].E_star)
     ramp = loading.ramp_time(height0, spec["micro"].E_star, REAL_DENSITY * inputs["DENSITY_SCALING"])
 
     def set_speed(fraction):
         state["speed"] = fraction
-        velocity = v * fraction * min(1.0, O.time / ramp)
-        O.bodies[bottom].state.vel = Vector3(0, velocity, 0)
-        O.bodies[top].state.vel = Vector3(0, -velocity, 0)
+        platens.set_speed(v * fraction * min(1.0, O.time / ramp))
 
     def control():
         approach = O.bodies[bottom].state.displ()[1] - O.bodies[top].state.displ()[1]
-        force = 0.5 * (abs(O.forces.f(top)[1]) + abs(O.forces.f(bottom)[1]))
+        force = 0.5 * (platens.force(top) + platens.force(bottom))
+        platens.update()
         state["work"] += force * (approach - state["approach"])   # both platens: F times approach
         state["approach"] = approach
         speed = state["speed"]
@@ -115,32 +115,44 @@ def main():
                       "kinetic_energy_J": utils.kineticEnergy(), "platen_work_J": state["work"],
                       "extent_x_m": extent[0], "extent_y_m": extent[1],
                       "platen_speed_m_s": v * state["speed"]})
-        state["peak"] = max(state["peak"], stress)
-        if inputs["ELASTIC_ONLY"]:   # E and ν are known once the first bond breaks
-            return (counts["intact_bonds"] < n_bonds and len(curve) > lab_measurements.MIN_SAMPLES) \
-                or strain > inputs["MAX_STRAIN"]
-        # failure, not a wobble of the elastic stage: the drop must come with broken bonds
-        failed = stress < inputs["STOP_FRACTION"] * state["peak"] and counts["intact_bonds"] < n_bonds
-        return failed or strain > inputs["MAX_STRAIN"]
+        if stress > state["peak"]:
+            state["peak"], state["peak_strain"] = stress, strain
+        if inputs["ELASTIC_ONLY"]:   # E and ν are known once the initial window has ended
+            return (curve[-1]["cracked_fraction"] > crack_limit * (1 + 1e-9)
+                    and len(curve) > lab_measurements.MIN_SAMPLES) or strain > inputs["MAX_STRAIN"]
+        return loading.failure_confirmed(stress, strain, state["peak"], state["peak_strain"],
+                                         counts["intact_bonds"] < n_bonds, fraction) \
+            or strain > inputs["MAX_STRAIN"]
 
     scene_io.run_sampled(control, CONTROL_STEPS)
     s = scene_io.columns(curve)
     elastic = lab_measurements.elastic_constants(s["axial_strain"], s["stress_Pa"], s["local_strain_yy"],
                                                  s["local_strain_xx"], s["cracked_fraction"],
-                                                 high=1.0 if inputs["ELASTIC_ONLY"] else lab_measurements.WINDOW_HIGH)
+                                                 high=1.0 if inputs["ELASTIC_ONLY"] else lab_measurements.WINDOW_HIGH,
+                                                 n_bonds=n_bonds)
+    tangent = lab_measurements.tangent_constants(s["axial_strain"], s["stress_Pa"], s["local_strain_yy"],
+                                                 s["local_strain_xx"])
     ipeak = int(np.argmax(s["stress_Pa"]))
+    full = not inputs["ELASTIC_ONLY"]
     record = scene_io.outcome(
         "uniaxial_compression", inputs, spec, s, ipeak, start,
         E_GPa=elastic["E"] / 1e9,
+        E_gauge_GPa=elastic["E_gauge"] / 1e9,
         nu=elastic["nu"],
+        E50_GPa=tangent["E50"] / 1e9 if full else None,
+        nu50=tangent["nu50"] if full else None,
+        tangent_samples=tangent["tangent_samples"] if full else None,
+        post_peak_modulus_GPa=lab_measurements.post_peak_modulus(s["axial_strain"], s["stress_Pa"]) / 1e9
+        if full else None,
         measures=["E", "nu"] if inputs["ELASTIC_ONLY"] else ["E", "nu", "UCS"],
-        **({"stopped_by": "first_crack"} if inputs["ELASTIC_ONLY"] and s["cracked_fraction"][-1] > 0 else {}),
+        **({"stopped_by": "initial_window_end"} if inputs["ELASTIC_ONLY"] and s["cracked_fraction"][-1] > crack_limit else {}),
         UCS_MPa=None if inputs["ELASTIC_ONLY"] else float(s["stress_Pa"][ipeak]) / 1e6,
         platen_speed_m_s=v,
         elastic_window_samples=elastic["window_samples"],
         elastic_window_stress_MPa=[x / 1e6 for x in elastic["window_stress_Pa"]],
+        elastic_window_cracked_fraction=elastic["window_cracked_fraction"],
         **lab_measurements.stability_indicators(s, (width, height0)))
-    scene_io.finish(out, record, curve)
+    scene_io.finish(out, record, curve, spec)
 
 
 main()
