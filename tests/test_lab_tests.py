@@ -99,15 +99,16 @@ def test_elastic_only_probe_measures_E_and_nu_without_breaking_the_specimen(scen
 
 
 def test_rate_scaled_loading_keeps_a_stiff_weak_specimen_quasi_static(scene):
-    """c 10 MPa, E* 40 GPa at the base's fixed 0.02 m/s fails after ~6 times fewer wave transits
-    than the base: its UCS comes out high.  The scaled speed (analysis.loading) is as accurate as a
-    run four times slower."""
-    weak = dict(T_BOND=1.0, C_BOND=10.0, E_STAR=40.0)
+    """c 5 MPa, t 0.5 MPa, E* 80 GPa at the base's fixed 0.02 m/s fails after ~16 times fewer wave
+    transits than the base: its UCS comes out high.  The scaled speed (analysis.loading) is as
+    accurate as a run four times slower.  (With broken flat joints kept, c 10 / E* 40 is no
+    longer dynamic enough at the fixed speed to tell the two apart at w/d 10.)"""
+    weak = dict(T_BOND=0.5, C_BOND=5.0, E_STAR=80.0)
     fixed = scene("uniaxial_compression", RATE_SCALED=0, **weak)["UCS_MPa"]
     scaled_run = scene("uniaxial_compression", **weak)
     slow = scene("uniaxial_compression", V_PLATEN=0.005, **weak)["UCS_MPa"]
     scaled = scaled_run["UCS_MPa"]
-    assert scaled_run["platen_speed_m_s"] == pytest.approx(0.02 * (10 / 40) * (20 / 40) ** 0.5)
+    assert scaled_run["platen_speed_m_s"] == pytest.approx(0.02 * (0.5 / 4) * (20 / 80) ** 0.5)
     assert abs(scaled - slow) / slow < 0.03
     assert abs(fixed - slow) > 2 * abs(scaled - slow)
     assert fixed > slow          # the dynamic run overestimates the strength
