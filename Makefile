@@ -18,7 +18,8 @@ PARAM_ENV = $(foreach p,$(PARAM_NAMES),FJM_$(p)='$($(p))') FJM_OUT='$(OUT)'
 # yade's banner lines go to stdout; keep the scene's own output
 QUIET_YADE := grep -v -E "^(Welcome to Yade|Using python version|TCP python prompt|XMLRPC info provider|Running script)" || true
 
-.PHONY: setup ucs dtt test clean-cache cost-accuracy benchmark sensitivity wd-sweep regression calibrate validate
+.PHONY: setup ucs dtt test clean-cache cost-accuracy benchmark sensitivity wd-sweep regression calibrate validate \
+        model-change stop-rule g0-rule
 JOBS ?= 2
 # the main job's rock when none is named (neither ROCK= nor NAME=)
 ROCK ?= $(if $(NAME),,granite)
@@ -58,6 +59,21 @@ cost-accuracy: setup
 ## benchmark: defaults vs a naive scene and vs every effect on, timed in one run (WD=45 default)
 benchmark: setup
 	WD='$(WD)' $(PY) -m analysis.benchmark_loading
+
+## model-change: the corrected model at the Table 4 base, w/d 45, seeds 1-3, against the old one's records
+model-change: setup
+	$(PY) -m analysis.campaign_runner campaigns/model_change.table -j $(JOBS)
+	$(PY) -m analysis.model_change
+
+## stop-rule: w/d 10 tests by the default rule and followed to half their peak; every candidate rule replayed
+stop-rule: setup
+	$(PY) -m analysis.campaign_runner campaigns/stop_rule.table -j $(JOBS)
+	$(PY) -m analysis.stop_rule
+
+## g0-rule: g0 = R/6 against the fixed 1e-4 m at w/d 20 and 30 (w/d 45 from model-change)
+g0-rule: setup model-change
+	$(PY) -m analysis.campaign_runner campaigns/g0_rule.table -j $(JOBS)
+	$(PY) -m analysis.g0_rule
 
 ## sensitivity: one-at-a-time campaign at w/d 45 (resumable), Table 5, Fig 8, the rate effect and the report
 sensitivity: setup

@@ -131,6 +131,7 @@ def main(argv=None, folder=None, coefficients_path=None) -> int:
                   "current fit)."]
     if missing:
         lines += ["", f"Not yet calibrated: {', '.join(missing)}."]
+    lines += ["", moduli_markdown(results)]
     lines += ["", "![Fig 12](fig12.png)"]
     with open(os.path.join(folder, "validation.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
@@ -139,6 +140,28 @@ def main(argv=None, folder=None, coefficients_path=None) -> int:
 
 
 LABELS = {"UCS_MPa": "UCS (MPa)", "TS_MPa": "TS (MPa)", "E_GPa": "E (GPa)", "nu": "ν"}
+
+
+def moduli_markdown(results: dict) -> str:
+    """Initial against tangent-at-50 % moduli of each calibrated rock's final UCS tests."""
+    lines = ["Initial and tangent (at 50 % of the UCS) moduli of the final UCS tests (mean of the seeds); "
+             "`MODULUS` says which pair was matched to the lab's E and ν.", "",
+             "| rock | MODULUS | E (GPa) | E50 (GPa) | E50 / E | ν | ν50 |", "|---|---|---|---|---|---|---|"]
+    older = []
+    for rock, r in results.items():
+        m = r.get("moduli")
+        if not m or "E50_GPa" not in m:
+            older.append(rock)
+            continue
+        e, e50, nu, nu50 = (m[k]["mean"] for k in ("E_GPa", "E50_GPa", "nu", "nu50"))
+        lines.append(f"| {rock} | {r.get('modulus', 'initial')} | {e:.4g} | {e50:.4g} | {e50 / e:.3f} | "
+                     f"{nu:.3f} | {nu50:.3f} |")
+    if len(older) == len(results):
+        lines = lines[:1]
+    if older:
+        lines += ["", f"Not recorded for {', '.join(older)}: calibrated with model version 1, before the "
+                  "records carried E50 and ν50 (the re-run of the study recalibrates them)."]
+    return "\n".join(lines)
 
 
 def fit_check(result: dict, coefficients) -> dict:

@@ -191,3 +191,22 @@ def test_reuse_keeps_a_finished_calibration_of_the_same_target_without_simulatin
     assert cr.main(["NAME=r", "UCS=100", "TS=8", "E=30", "NU=0.6", "REUSE=1"]) == 2
     assert cr.main(rock + ["REUSE=2"]) == 2
     assert "REUSE=2: must be an integer in [0, 1]" in capsys.readouterr().err
+
+
+def test_modulus_option_chooses_which_moduli_meet_the_targets(tmp_path, cache_dir, monkeypatch, capsys):
+    """MODULUS=tangent50 matches E50 and ν50 of the UCS tests (no elastic probes, which measure
+    initial moduli only); both pairs are kept in the result so that validation can compare them."""
+    from analysis import calibrate_rock as cr
+    rec = {"E_GPa": 20.0, "E50_GPa": 17.0, "nu": 0.2, "nu50": 0.5, "UCS_MPa": 70.0}
+    assert cr.measured(rec, "E_GPa") == 20.0 and cr.measured(rec, "E_GPa", "tangent50") == 17.0
+    assert cr.measured(rec, "nu", "tangent50") == 0.5 and cr.measured(rec, "UCS_MPa", "tangent50") == 70.0
+    assert cr.main(["ROCK=granite", "MODULUS=secant"]) == 2
+    assert "MODULUS=secant: must be one of initial, tangent50" in capsys.readouterr().err
+    monkeypatch.setenv("FJM_CACHE_DIR", cache_dir)
+    result = cr.calibrate(cal.Target("tiny", 60.0, 2.5, 15.0, 0.17), paper_coefficients(), wd=8, seeds=(1,),
+                          max_iter=1, elastic_iter=2, jobs=2, work=str(tmp_path / "work"), echo=lambda s: None,
+                          modulus="tangent50")
+    assert result["simulations_by_kind"] == {"elastic": 0, "ucs": 1, "dtt": 1} and result["modulus"] == "tangent50"
+    m = result["moduli"]
+    assert result["achieved"]["E_GPa"]["mean"] == pytest.approx(m["E50_GPa"]["mean"])
+    assert m["E50_GPa"]["mean"] < m["E_GPa"]["mean"]          # cracking softens the specimen by half the UCS

@@ -1,0 +1,46 @@
+"""The stop rule the scenes use is the one the stop-rule study chose, and it finds the peak."""
+import json
+import os
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from analysis import loading, parameters, stop_rule
+from conftest import REPO
+
+FOLDER = os.path.join(REPO, "results", "stop_rule")
+
+
+def test_a_replayed_rule_sees_the_peak_a_dip_hides_from_the_old_rule():
+    strain = np.linspace(0, 0.008, 401)
+    stress = 1e10 * strain - 1.1e12 * strain ** 2
+    stress = np.where((strain > 0.003) & (strain < 0.0032), 0.85 * stress, stress)
+    stress = np.where(strain > 0.0045, stress.max() - 2e10 * (strain - 0.0045), stress)
+    curve = pd.DataFrame({"stress_Pa": stress, "axial_strain": strain, "cracked_fraction": strain > 0.001,
+                          "step": np.arange(len(strain)) * 10})
+    seen_old, _ = stop_rule.replay(curve, 0.95, 0.0)
+    seen_new, steps = stop_rule.replay(curve, 0.7, 0.2)
+    assert seen_old < 0.9 * stress.max() and seen_new == stress.max() and steps < curve["step"].iloc[-1]
+
+
+def committed(name):
+    path = os.path.join(FOLDER, name)
+    if not os.path.exists(path):
+        pytest.skip("stop-rule study not committed")
+    return path
+
+
+def test_the_scenes_use_the_chosen_rule():
+    chosen = json.load(open(committed("chosen.json")))
+    assert parameters.defaults("ucs")["STOP_FRACTION"] == chosen["ucs"]["fraction"]
+    assert loading.PEAK_CONFIRM_STRAIN == chosen["ucs"]["confirm"]
+    assert parameters.defaults("dtt")["STOP_FRACTION"] == chosen["dtt"]["fraction"]
+    assert chosen["dtt"]["right_on_every_curve"]
+
+
+def test_ten_wd10_seeds_give_the_peak_of_the_run_followed_to_half_of_it():
+    pairs = pd.read_csv(committed("pairs.csv"), index_col="job")
+    ucs = pairs[pairs.index.str.startswith("ucs_wd10")]
+    assert len(ucs) == 10 and ucs["diff_pct"].abs().max() <= 0.5
+    assert (pairs["steps_default"] < pairs["steps_half"]).mean() > 0.5     # and it stops sooner
