@@ -6,7 +6,7 @@ PY := /usr/bin/python3
 YADE := yade -n -x
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 DEBIAN_PACKAGES := yade python3-numpy python3-scipy python3-pandas python3-statsmodels \
-                   python3-matplotlib python3-pytest
+                   python3-matplotlib python3-pytest slurmctld slurmd slurm-client munge
 
 # Lab-test inputs (paper's units); empty means the default of analysis/parameters.py
 # (Table 3/4 of the paper).
@@ -19,8 +19,14 @@ PARAM_ENV = $(foreach p,$(PARAM_NAMES),FJM_$(p)='$($(p))') FJM_OUT='$(OUT)'
 QUIET_YADE := grep -v -E "^(Welcome to Yade|Using python version|TCP python prompt|XMLRPC info provider|Running script)" || true
 
 .PHONY: setup ucs dtt test clean-cache cost-accuracy benchmark sensitivity wd-sweep regression calibrate validate \
-        model-change stop-rule g0-rule
+        model-change stop-rule g0-rule slurm-local benchmark-executors
 JOBS ?= 2
+# where campaign jobs and calibration runs execute: local (yade-batch, JOBS at a time) or slurm
+# (one job array; PARTITION, ACCOUNT, TIME per task, CPUS_PER_TASK, SBATCH_ARGS)
+EXECUTOR ?= local
+SLURM_ARGS = --partition '$(PARTITION)' --account '$(ACCOUNT)' --time '$(TIME)' \
+             --cpus-per-task '$(or $(CPUS_PER_TASK),1)' --sbatch-args '$(SBATCH_ARGS)'
+RUNNER = $(PY) -m analysis.campaign_runner --executor '$(EXECUTOR)' $(SLURM_ARGS) -j $(JOBS)
 # the main job's rock when none is named (neither ROCK= nor NAME=)
 ROCK ?= $(if $(NAME),,granite)
 
@@ -33,6 +39,14 @@ setup:
 	  $(SUDO) apt-get update && \
 	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y --no-install-recommends $(DEBIAN_PACKAGES); \
 	fi
+
+## slurm-local: a single-node SLURM on this machine (root; idempotent), to try EXECUTOR=slurm
+slurm-local: setup
+	$(PY) -m analysis.executors.slurm_local
+
+## benchmark-executors: the same small campaign through yade-batch and through SLURM, timed in one run
+benchmark-executors: slurm-local
+	$(PY) -m analysis.benchmark_executors
 
 ## ucs: one uniaxial compression test (record: OUT, default results/ucs/ucs_wd<WD>_seed<SEED>.json)
 ucs: setup
@@ -53,7 +67,7 @@ clean-cache:
 
 ## cost-accuracy: the accuracy/time campaign (resumable) and its table, plot and chosen defaults
 cost-accuracy: setup
-	$(PY) -m analysis.campaign_runner campaigns/cost_accuracy.table -j $(JOBS)
+	$(RUNNER) campaigns/cost_accuracy.table
 	$(PY) -m analysis.cost_accuracy
 
 ## benchmark: defaults vs a naive scene and vs every effect on, timed in one run (WD=45 default)
@@ -62,44 +76,48 @@ benchmark: setup
 
 ## model-change: the corrected model at the Table 4 base, w/d 45, seeds 1-3, against the old one's records
 model-change: setup
-	$(PY) -m analysis.campaign_runner campaigns/model_change.table -j $(JOBS)
+	$(RUNNER) campaigns/model_change.table
 	$(PY) -m analysis.model_change
 
 ## stop-rule: w/d 10 tests by the default rule and followed to half their peak; every candidate rule replayed
 stop-rule: setup
-	$(PY) -m analysis.campaign_runner campaigns/stop_rule.table -j $(JOBS)
+	$(RUNNER) campaigns/stop_rule.table
 	$(PY) -m analysis.stop_rule
 
 ## g0-rule: g0 = R/6 against the fixed 1e-4 m at w/d 20 and 30 (w/d 45 from model-change)
 g0-rule: setup model-change
-	$(PY) -m analysis.campaign_runner campaigns/g0_rule.table -j $(JOBS)
+	$(RUNNER) campaigns/g0_rule.table
 	$(PY) -m analysis.g0_rule
 
 ## sensitivity: one-at-a-time campaign at w/d 45 (resumable), Table 5, Fig 8, the rate effect and the report
 sensitivity: setup
-	$(PY) -m analysis.campaign_runner campaigns/sensitivity.table -j $(JOBS)
-	$(PY) -m analysis.campaign_runner campaigns/sensitivity_fixed_speed.table -j $(JOBS)
+	$(RUNNER) campaigns/sensitivity.table
+	$(RUNNER) campaigns/sensitivity_fixed_speed.table
 	$(PY) -m analysis.sensitivity
 
 ## wd-sweep: 11 ratios x 10 seeds of UCS tests (resumable), Fig 7, COV table and report
 wd-sweep: setup
-	$(PY) -m analysis.campaign_runner campaigns/wd_sweep.table -j $(JOBS)
+	$(RUNNER) campaigns/wd_sweep.table
 	$(PY) -m analysis.wd_sweep
 
 ## regression: the 100-set campaign (90 Sobol + 10 weak-rock; resumable), fits of Eqs 15/17/19/20, coefficients.json, report
 ##   FIT_ONLY=1 fits the records already there without running more jobs (a partial campaign is
 ##   marked as such in coefficients.json and the report)
 regression: setup
-	if [ -z '$(FIT_ONLY)' ]; then $(PY) -m analysis.campaign_runner campaigns/regression.table -j $(JOBS); fi
+	if [ -z '$(FIT_ONLY)' ]; then $(RUNNER) campaigns/regression.table; fi
 	$(PY) -m analysis.regression
 
 ## calibrate: micro-parameters for ROCK=<name in campaigns/rocks.csv>, or NAME= UCS= TS= E= NU=
 calibrate: setup
 	$(PY) -m analysis.calibrate_rock ROCK='$(ROCK)' NAME='$(NAME)' UCS='$(UCS)' TS='$(TS)' E='$(E)' NU='$(NU)' \
-	    PHI_B='$(PHI_B)' SEEDS='$(SEEDS)' MAX_ITER='$(MAX_ITER)' ELASTIC_ITER='$(ELASTIC_ITER)' WD='$(WD)' JOBS='$(JOBS)' MODULUS='$(MODULUS)'
+	    PHI_B='$(PHI_B)' SEEDS='$(SEEDS)' MAX_ITER='$(MAX_ITER)' ELASTIC_ITER='$(ELASTIC_ITER)' WD='$(WD)' JOBS='$(JOBS)' MODULUS='$(MODULUS)' \
+	    EXECUTOR='$(EXECUTOR)' PARTITION='$(PARTITION)' ACCOUNT='$(ACCOUNT)' TIME='$(TIME)' \
+	    CPUS_PER_TASK='$(CPUS_PER_TASK)' SBATCH_ARGS='$(SBATCH_ARGS)'
 
 ## validate: calibrate every rock of the table (keeping results already there), then Tables 6-7, R2, AAREP, Fig 12
 validate: setup
 	for rock in $$(tail -n +2 campaigns/rocks.csv | cut -d, -f1); do \
-	  $(PY) -m analysis.calibrate_rock ROCK=$$rock JOBS='$(JOBS)' REUSE=1 || exit 1; done
+	  $(PY) -m analysis.calibrate_rock ROCK=$$rock JOBS='$(JOBS)' REUSE=1 EXECUTOR='$(EXECUTOR)' \
+	    PARTITION='$(PARTITION)' ACCOUNT='$(ACCOUNT)' TIME='$(TIME)' CPUS_PER_TASK='$(CPUS_PER_TASK)' \
+	    SBATCH_ARGS='$(SBATCH_ARGS)' || exit 1; done
 	$(PY) -m analysis.validation

@@ -43,6 +43,7 @@ import numpy as np
 
 from analysis import calibration as cal
 from analysis import parameters, records
+from analysis.executors import slurm as slurm_executor
 
 REPO = records.REPO
 ROCKS = os.path.join(REPO, "campaigns", "rocks.csv")
@@ -113,6 +114,22 @@ OPTIONS = {"SEEDS": (3, 1, 10), "MAX_ITER": (6, 1, 20), "ELASTIC_ITER": (3, 0, 1
 def options(opts: dict, wd_default: float) -> dict:
     """The driver options, checked (name and allowed range in the message) before any simulation."""
     out = {}
+    executor = opts.get("EXECUTOR", "local")
+    if executor not in ("local", "slurm"):
+        raise cal.CalibrationError(f"EXECUTOR={executor}: must be one of local, slurm")
+    out["SLURM"] = None
+    if executor == "slurm":
+        try:
+            cpus = int(opts.get("CPUS_PER_TASK", 1))
+        except ValueError:
+            raise cal.CalibrationError(f"CPUS_PER_TASK={opts['CPUS_PER_TASK']}: must be an integer") from None
+        out["SLURM"] = slurm_executor.SlurmOptions(partition=opts.get("PARTITION", ""), account=opts.get("ACCOUNT", ""),
+                                                   time_limit=opts.get("TIME", ""), cpus_per_task=cpus,
+                                                   extra=opts.get("SBATCH_ARGS", ""))
+        try:
+            slurm_executor.check(out["SLURM"])
+        except slurm_executor.SlurmError as err:
+            raise cal.CalibrationError(str(err)) from None
     modulus = opts.get("MODULUS", "initial")
     if modulus not in MODULI:
         raise cal.CalibrationError(f"MODULUS={modulus}: must be one of {', '.join(MODULI)}")
@@ -145,15 +162,25 @@ def already_done(path, target, o) -> bool:
             and old.get("modulus", "initial") == o["MODULUS"])
 
 
+def scene_inputs(kind, micro, wd, seed) -> tuple[str, dict]:
+    scene, extra = SCENES[kind]
+    return scene, dict(micro, WD=wd, SEED=seed, **extra)
+
+
+def reusable(out, inputs) -> bool:
+    """Whether ``out`` is a finished verification of these very inputs, by the current model."""
+    if not os.path.exists(out):
+        return False
+    old = records.read(out)
+    return records.model_version(old) == records.MODEL_VERSION and \
+        all(math.isclose(float(old.get(k, math.nan)), float(v), rel_tol=1e-9) for k, v in inputs.items())
+
+
 def run_scene(kind, micro, wd, seed, folder) -> dict:
     out = os.path.join(folder, f"{kind}_seed{seed}.json")
-    scene, extra = SCENES[kind]
-    inputs = dict(micro, WD=wd, SEED=seed, **extra)
-    if os.path.exists(out):   # resumable: a finished verification of these very inputs is not run twice
-        old = records.read(out)
-        if records.model_version(old) == records.MODEL_VERSION and \
-                all(math.isclose(float(old.get(k, math.nan)), float(v), rel_tol=1e-9) for k, v in inputs.items()):
-            return old
+    scene, inputs = scene_inputs(kind, micro, wd, seed)
+    if reusable(out, inputs):   # resumable: a finished verification of these very inputs is not run twice
+        return records.read(out)
     env = dict(os.environ, FJM_OUT=out, **{f"FJM_{k}": repr(float(v)) for k, v in inputs.items()})
     proc = subprocess.run(["yade", "-n", "-x", scene], cwd=REPO, env=env, capture_output=True, text=True)
     if proc.returncode != 0 or not os.path.exists(out):
@@ -161,9 +188,28 @@ def run_scene(kind, micro, wd, seed, folder) -> dict:
     return records.read(out)
 
 
-def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initial") -> tuple[dict, list]:
-    """Run ``kinds`` on every seed; mean, sd and values of each property they measure.  Each run
-    is announced to ``echo`` as it finishes (what it measured, how long it took)."""
+def run_on_slurm(tasks, micro, wd, folder, slurm, echo=None) -> list[dict]:
+    """All runs of one iteration as one SLURM job array; their records, in the order of ``tasks``."""
+    jobs, inputs_of = [], {}
+    for kind, seed in tasks:
+        scene, inputs = scene_inputs(kind, micro, wd, seed)
+        name = f"{kind}_seed{seed}"
+        inputs_of[name] = inputs
+        jobs.append(slurm_executor.Task(name, scene, {k: repr(float(v)) for k, v in inputs.items()},
+                                        os.path.join(folder, name + ".json")))
+    failed = slurm_executor.run(jobs, os.path.join(folder, "slurm"), "calibration", slurm,
+                                finished=lambda t: reusable(t.out, inputs_of[t.name]),
+                                echo=echo or (lambda s: None))
+    if failed:
+        raise RuntimeError(f"{', '.join(failed)} failed on SLURM: logs in "
+                           f"{os.path.join(folder, 'slurm', 'logs')}")
+    return [records.read(j.out) for j in jobs]
+
+
+def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initial", slurm=None) -> tuple[dict, list]:
+    """Run ``kinds`` on every seed (on SLURM as one job array when ``slurm`` options are given);
+    mean, sd and values of each property they measure.  Each run is announced to ``echo`` as it
+    finishes (what it measured, how long it took)."""
     os.makedirs(folder, exist_ok=True)
     tasks = [(kind, seed) for seed in seeds for kind in kinds]
 
@@ -177,8 +223,11 @@ def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initi
                        else " WARNING: no peak before MAX_STRAIN, UCS is a lower bound")
             echo(f"    {kind} seed {seed}: {shown} ({time.time() - start:.0f} s){warning}")
         return rec
-    with ThreadPoolExecutor(max_workers=jobs) as pool:
-        results = list(pool.map(one, tasks))
+    if slurm is not None:
+        results = run_on_slurm(tasks, micro, wd, folder, slurm, echo)
+    else:
+        with ThreadPoolExecutor(max_workers=jobs) as pool:
+            results = list(pool.map(one, tasks))
     values = {}
     for (kind, seed), rec in zip(tasks, results):
         for key in MEASURES[kind]:
@@ -197,7 +246,7 @@ def _log(echo, micro, label, seeds):
 
 
 def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds=(1, 2, 3), max_iter=6,
-              jobs=2, work=None, echo=print, elastic_iter=3, modulus="initial") -> dict:
+              jobs=2, work=None, echo=print, elastic_iter=3, modulus="initial", slurm=None) -> dict:
     start = time.time()
     if modulus != "initial":
         elastic_iter = 0   # the probes measure initial moduli only
@@ -212,7 +261,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
     for it in range(elastic_iter):             # stage 1: k* and E* from cheap elastic probes
         _log(echo, micro, f"elastic probe {it}", seeds)
         achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"elastic{it}"), jobs, kinds=("elastic",),
-                               echo=echo)
+                               echo=echo, slurm=slurm)
         runs["elastic"] += len(recs)
         sim_seconds += sum(r.get("wall_time_s", 0.0) for r in recs)
         mean = {k: achieved[k]["mean"] for k in cal.ELASTIC}
@@ -227,7 +276,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         _log(echo, micro, f"iteration {it}", seeds)
         achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"iter{it}" if modulus == "initial"
                                                           else f"{modulus}_iter{it}"), jobs, echo=echo,
-                                modulus=modulus)
+                                modulus=modulus, slurm=slurm)
         for kind in FULL:
             runs[kind] += len(seeds)
         sim_seconds += sum(r.get("wall_time_s", 0.0) for r in recs)
@@ -315,6 +364,7 @@ def main(argv=None) -> int:
                   "loop still decides", flush=True)
         result = calibrate(target, coefficients, phi_b=o["PHI_B"], wd=o["WD"], seeds=tuple(range(1, o["SEEDS"] + 1)),
                            max_iter=o["MAX_ITER"], elastic_iter=o["ELASTIC_ITER"], jobs=o["JOBS"], modulus=o["MODULUS"],
+                           slurm=o["SLURM"],
                            echo=lambda s: print(s, flush=True))
     except cal.CalibrationError as err:
         print(f"error: {err}", file=sys.stderr)

@@ -13,7 +13,13 @@ atomically, so a killed campaign resumes with no finished record lost and none d
 rest with ``yade-batch`` (one job per core), shows jobs done / total and the time left, lists the
 failed jobs with their logs, and collects all records into ``results/<campaign>/runs.csv``.
 
+With ``executor="slurm"`` the jobs run on a SLURM cluster instead, as one job array
+(``analysis.executors.slurm``: resumable the same way, and a runner started again follows the
+array it had submitted instead of submitting it twice).
+
 Command line:  /usr/bin/python3 -m analysis.campaign_runner campaigns/<name>.table [-j N]
+                   [--executor local|slurm] [--partition P] [--account A] [--time HH:MM:SS]
+                   [--cpus-per-task N] [--sbatch-args "..."]
 """
 from __future__ import annotations
 
@@ -27,6 +33,7 @@ import sys
 import time
 
 from analysis import parameters, records
+from analysis.executors import slurm as slurm_executor
 
 REPO = records.REPO
 SCENES = ("yade_scripts/uniaxial_compression.py", "yade_scripts/direct_tension.py")
@@ -108,9 +115,30 @@ def _log_dir(table_path: str) -> str:
     return os.path.join(REPO, "cache", "logs", campaign_name(table_path))
 
 
-def run(table_path: str, jobs: int = 2, collect_to: str | None = None, echo=print) -> dict:
+EXECUTORS = ("local", "slurm")
+
+
+def slurm_folder(table_path: str) -> str:
+    return os.path.join(REPO, "cache", "slurm", campaign_name(table_path))
+
+
+def as_task(row: dict) -> slurm_executor.Task:
+    inputs = {k: v for k, v in row.items() if k not in SPECIAL and not k.startswith("_")}
+    return slurm_executor.Task(row["description"], row["!SCRIPT"], inputs, record_file(row))
+
+
+def run(table_path: str, jobs: int = 2, collect_to: str | None = None, echo=print, executor: str = "local",
+        slurm: slurm_executor.SlurmOptions | None = None) -> dict:
+    if executor not in EXECUTORS:
+        raise CampaignError(f"EXECUTOR={executor}: must be one of {', '.join(EXECUTORS)}")
     rows = read_table(table_path)
     check(rows, table_path)
+    if executor == "slurm":
+        slurm = slurm or slurm_executor.SlurmOptions()
+        try:
+            slurm_executor.check(slurm)
+        except slurm_executor.SlurmError as err:
+            raise CampaignError(str(err)) from None
     todo = [r for r in rows if not finished(r)]
     stale = sum(1 for r in todo if os.path.exists(record_file(r)))
     for r in todo:   # leftovers of a job killed while writing
@@ -123,7 +151,13 @@ def run(table_path: str, jobs: int = 2, collect_to: str | None = None, echo=prin
     logs = _log_dir(table_path)
     os.makedirs(logs, exist_ok=True)
     runs_csv = collect_to or default_runs_csv(table_path)
-    if todo:
+    if todo and executor == "slurm":
+        by_name = {r["description"]: r for r in rows}
+        logs = os.path.join(slurm_folder(table_path), "logs")
+        slurm_executor.run([as_task(r) for r in rows], slurm_folder(table_path), campaign_name(table_path), slurm,
+                           finished=lambda t: finished(by_name[t.name]), echo=echo,
+                           on_done=lambda: collect(rows, runs_csv), weight=lambda t: cost_weight(by_name[t.name]))
+    elif todo:
         # runs.csv is refreshed after every finished job: a campaign stopped at any point leaves a
         # table that matches its records
         _run_batch(table_path, todo, jobs, logs, len(rows), skipped, echo, on_done=lambda: collect(rows, runs_csv))
@@ -243,14 +277,35 @@ def _cell(value) -> str:
     return str(value)
 
 
+def add_slurm_arguments(ap):
+    ap.add_argument("--partition", default="")
+    ap.add_argument("--account", default="")
+    ap.add_argument("--time", default="", help="time limit of each task (sbatch --time)")
+    ap.add_argument("--cpus-per-task", default="1")
+    ap.add_argument("--sbatch-args", default="", help="further sbatch arguments")
+    ap.add_argument("--poll", default="5", help="seconds between two looks at the queue")
+
+
+def slurm_options(args) -> slurm_executor.SlurmOptions:
+    try:
+        cpus, poll = int(args.cpus_per_task or 1), float(args.poll or 5)
+    except ValueError:
+        raise SystemExit(f"error: CPUS_PER_TASK={args.cpus_per_task!r} / POLL={args.poll!r}: must be numbers")
+    return slurm_executor.SlurmOptions(partition=args.partition, account=args.account, time_limit=args.time,
+                                       cpus_per_task=cpus, extra=args.sbatch_args, poll_s=poll)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("table")
     ap.add_argument("-j", "--jobs", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--runs-csv", default=None)
+    ap.add_argument("--executor", default="local")
+    add_slurm_arguments(ap)
     args = ap.parse_args(argv)
     try:
-        summary = run(args.table, args.jobs, args.runs_csv, echo=lambda s: print(s, flush=True))
+        summary = run(args.table, args.jobs, args.runs_csv, echo=lambda s: print(s, flush=True),
+                      executor=args.executor or "local", slurm=slurm_options(args))
     except CampaignError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
