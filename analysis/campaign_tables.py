@@ -205,8 +205,8 @@ def _job(scene: str, tag: str, name: str, campaign: str, **inputs) -> dict:
 
 # The stop rule (issue: a peak that is really the peak): tests run by the default rule and the
 # same tests followed down to half their peak (POST_PEAK=0.5).  The w/d 10 specimens are where
-# pre-peak dips happen; three w/d 45 curves followed to half the peak tell what each candidate rule
-# costs at the study's resolution.
+# pre-peak dips happen (with g0 = R/6 and with the fixed 1e-4 m); three w/d 45 curves followed to
+# half the peak tell what each candidate rule costs at the study's resolution.
 STOP_RULE_SEEDS = range(1, 11)
 STOP_RULE_WD45_SEEDS = range(1, 4)
 
@@ -220,6 +220,11 @@ def stop_rule() -> list[dict]:
                              PICTURE=0))
     for seed in STOP_RULE_WD45_SEEDS:
         jobs.append(_job(UCS, "ucs", f"wd45_seed{seed}_half", "stop_rule", WD=45, SEED=seed, POST_PEAK=0.5))
+    # appended: w/d 10 specimens with the paper's fixed gap (fewer bonds per particle) dip more
+    # before their peak; a rule must be right on them too
+    for seed in STOP_RULE_SEEDS:
+        jobs.append(_job(UCS, "ucs", f"wd10_seed{seed}_fixedg0_half", "stop_rule", WD=10, SEED=seed, G0_RATIO=0,
+                         G0=1e-4, POST_PEAK=0.5, PICTURE=0))
     return jobs
 
 

@@ -75,7 +75,7 @@ def sampling_strain_step(largest: float, bond_strength: float, e_star: float) ->
 # the peak (as a fraction of the strain at the peak): a crack that relieves the stress for a
 # moment, before the specimen carries more again, does not stop the test (chosen in
 # results/stop_rule/, from curves followed down to half their peak).
-PEAK_CONFIRM_STRAIN = 0.2
+PEAK_CONFIRM_STRAIN = 0.1
 
 
 def stop_fraction(inputs: dict) -> float:

@@ -26,6 +26,21 @@ QUANTITIES = ["E_GPa", "E_gauge_GPa", "E50_GPa", "nu", "nu50", "UCS_MPa", "TS_MP
               "ucs_steps", "ucs_wall_time_s", "keeper_share_pct"]
 
 
+COMMON_DROP = 0.95   # the old model's curves end there: both models' softening is measured to that point
+
+
+def secant_after_peak(strain, stress, fraction) -> float:
+    """Secant slope (Pa) from the peak to the first later sample below ``fraction`` of it."""
+    stress = np.asarray(stress, float)
+    strain = np.asarray(strain, float)
+    ipeak = int(np.argmax(stress))
+    below = np.nonzero(stress[ipeak:] < fraction * stress[ipeak])[0]
+    if len(below) == 0:
+        return float("nan")
+    k = ipeak + int(below[0])
+    return float((stress[k] - stress[ipeak]) / (strain[k] - strain[ipeak]))
+
+
 def ucs_row(rec: dict, curve: pd.DataFrame) -> dict:
     """What the table needs from one UCS record and its curve (measured on the curve if absent)."""
     s = {k: curve[k].to_numpy() for k in curve.columns}
@@ -38,7 +53,7 @@ def ucs_row(rec: dict, curve: pd.DataFrame) -> dict:
             "E50_GPa": rec.get("E50_GPa") or tan["E50"] / 1e9,
             "nu": rec["nu"], "nu50": rec.get("nu50") or tan["nu50"],
             "UCS_MPa": rec["UCS_MPa"], "strain_at_peak_pct": 100 * rec["strain_at_peak"],
-            "post_peak_modulus_GPa": lm.post_peak_modulus(s["axial_strain"], s["stress_Pa"]) / 1e9,
+            "post_peak_modulus_GPa": secant_after_peak(s["axial_strain"], s["stress_Pa"], COMMON_DROP) / 1e9,
             "tensile_cracks_at_peak": int(s["tensile_cracks"][ipeak]), "shear_cracks_at_peak": int(s["shear_cracks"][ipeak]),
             "ucs_steps": rec["steps"], "ucs_wall_time_s": rec["wall_time_s"],
             "keeper_share_pct": 100 * rec["bond_keeper_time_s"] / rec["wall_time_s"]
@@ -98,10 +113,10 @@ def report(table: pd.DataFrame, old: pd.DataFrame, new: pd.DataFrame) -> str:
              f"- UCS {t.loc['UCS_MPa', 'change_pct']:+.1f} %, TS {t.loc['TS_MPa', 'change_pct']:+.1f} %, "
              f"UCS/TS {t.loc['UCS_over_TS', 'old_mean']:.1f} → {t.loc['UCS_over_TS', 'new_mean']:.1f}. Broken "
              "interfaces that push back, slide with μ and resist rolling matter after the peak more than "
-             f"before it: the post-peak secant modulus is {t.loc['post_peak_modulus_GPa', 'new_mean']:.1f} GPa "
-             f"(old {t.loc['post_peak_modulus_GPa', 'old_mean']:.1f} GPa, down to {100 * 0.95:.0f} % of the peak only).",
+             f"before it: the secant from the peak to {100 * COMMON_DROP:.0f} % of it is "
+             f"{t.loc['post_peak_modulus_GPa', 'new_mean']:.1f} GPa (old {t.loc['post_peak_modulus_GPa', 'old_mean']:.1f} GPa).",
              f"- The UCS test costs {t.loc['ucs_steps', 'new_mean']:.0f} steps instead of "
-             f"{t.loc['ucs_steps', 'old_mean']:.0f}: the stop rule now follows the softening to 70 % of the peak "
+             f"{t.loc['ucs_steps', 'old_mean']:.0f}: the stop rule now follows the softening to 80 % of the peak, 10 % of the peak strain past it "
              "(results/stop_rule/) and the time step is capped at the intact specimen's, whose bending "
              "stiffness YADE's stepper leaves out.",
              f"- Cost per step: {step_new:.2f} ms (old {step_old:.2f} ms); the broken-interface keeper takes "

@@ -123,13 +123,13 @@ REAL_DENSITY = 2650.0  # kg/m3, a quartz-rich rock grain
 # Loading defaults of each lab test where they differ from the common ones above, chosen by the
 # accuracy/time study (``make cost-accuracy``, results/cost_accuracy/chosen.json), except the
 # stop fraction, which the stop-rule study sets (``make stop-rule``, results/stop_rule/chosen.json).
-# UCS: the common loading defaults; stop once the stress has fallen to 70 % of the peak, at least
-# 20 % of the peak strain past it (analysis.loading.PEAK_CONFIRM_STRAIN): the cheapest rule that
-# found the peak of every test followed down to half its peak.
+# UCS: the common loading defaults; stop once the stress has fallen to 80 % of the peak, at least
+# 10 % of the peak strain past it (analysis.loading.PEAK_CONFIRM_STRAIN): the cheapest rule that
+# found the peak of every test followed down to half its peak, with a margin of one grid step.
 # DTT: real density and grips at 0.0025 m/s (setting "v0.0025_ds1": TS within 0.4 % of the slowest
 # DTT); at the paper's 0.02 m/s the DTT, which fails at ~30 times less strain, is dynamic and TS
 # comes out 10-18 % high.
-TEST_DEFAULTS = {"ucs": {"STOP_FRACTION": 0.7},
+TEST_DEFAULTS = {"ucs": {"STOP_FRACTION": 0.8},
                  "dtt": {"DENSITY_SCALING": 1.0, "V_PLATEN": 0.0025}}
 TESTS = tuple(TEST_DEFAULTS)
 

@@ -70,11 +70,28 @@ def summary(cands: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
+def less_strict(fraction: float, confirm: float) -> list[tuple]:
+    """The next rules on the grid that stop sooner: the next higher fraction, the next shorter
+    confirmation."""
+    out = []
+    f = sorted(FRACTIONS)
+    c = sorted(CONFIRMS)
+    if f.index(fraction) + 1 < len(f):
+        out.append((f[f.index(fraction) + 1], confirm))
+    if c.index(confirm) > 0:
+        out.append((fraction, c[c.index(confirm) - 1]))
+    return out
+
+
 def choose(table: pd.DataFrame, test: str) -> dict | None:
-    """The right rule (no curve wrong) with the fewest steps at the largest w/d; ties: the higher
-    fraction (stops sooner on specimens not in the campaign)."""
-    ok = table.loc[test]
-    ok = ok[ok["wrong"] == 0].reset_index()
+    """The cheapest rule (fewest steps at the largest w/d) that is right on every curve and whose
+    less strict neighbours on the grid are right too: a margin of one grid step for specimens
+    the campaign does not hold (the cheapest right rule always borders a wrong one).  Ties: the
+    higher fraction."""
+    t = table.loc[test]
+    right = {(f, c) for (f, c), w in t["wrong"].items() if w == 0}
+    ok = t[[(f, c) in right and len(less_strict(f, c)) == 2 and all(n in right for n in less_strict(f, c))
+            for f, c in t.index]].reset_index()
     if ok.empty:
         return None
     best = ok.sort_values(["mean_steps_largest_wd", "fraction", "confirm"], ascending=[True, False, True]).iloc[0]
@@ -95,6 +112,14 @@ def pairs(runs: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows).set_index("job")
 
 
+def cheapest_note(table: pd.DataFrame) -> str:
+    t = table.loc["ucs"]
+    right = t[t["wrong"] == 0].sort_values("mean_steps_largest_wd")
+    f, c = right.index[0]
+    return (f"The cheapest right rule without that margin is ({f:g}, {c:g}) at "
+            f"{right.iloc[0]['mean_steps_largest_wd']:.0f} steps, next to wrong ones.")
+
+
 def report(table: pd.DataFrame, chosen: dict, pair: pd.DataFrame) -> str:
     ucs, dtt = chosen["ucs"], chosen["dtt"]
     defaults = {t: parameters.defaults(t)["STOP_FRACTION"] for t in ("ucs", "dtt")}
@@ -107,7 +132,9 @@ def report(table: pd.DataFrame, chosen: dict, pair: pd.DataFrame) -> str:
              markdown_table(table.reset_index().set_index("test"), digits=4), "",
              "## Chosen", "",
              f"- UCS: stop below {ucs['fraction']:g} of the peak once the strain is {ucs['confirm']:g} × the "
-             f"peak strain past it ({ucs['mean_steps_largest_wd']:.0f} steps at w/d 45). The old rule "
+             f"peak strain past it ({ucs['mean_steps_largest_wd']:.0f} steps at w/d 45): the cheapest rule right "
+             "on every curve whose next less strict rules (a higher fraction, a shorter confirmation) are "
+             f"right too. {cheapest_note(table)} The old rule "
              f"(0.95, no confirmation) got {int(old['wrong'])} of {int(old['curves'])} curves wrong (worst "
              f"{old['worst_error_pct']:.1f} %) at {old['mean_steps_largest_wd']:.0f} steps.",
              f"- Direct tension: below {dtt['fraction']:g} of the peak, confirmation {dtt['confirm']:g} "

@@ -111,6 +111,7 @@ def outcome(test: str, inputs: dict, spec: dict, s: dict, ipeak: int, start_time
     fraction = loading.stop_fraction(inputs)
     record.update({
         "g0_m": spec["micro"].g0,
+        "peak_confirm_strain": loading.PEAK_CONFIRM_STRAIN,
         "strain_at_peak": float(s["axial_strain"][ipeak]),
         "stopped_by": "post_peak_drop" if s["stress_Pa"][-1] < fraction * s["stress_Pa"][ipeak]
                       else records.NO_PEAK,
