@@ -19,7 +19,7 @@ elastic probes and every iteration is a full one, corrected with the same fitted
 Procedure: first guess from the fitted relationships (analysis.calibration.first_guess).  Then two
 stages, both on every seed:
   elastic   E and ν do not depend on the bond strengths, so k* and E* are settled first with
-            elastic probes (the UCS scene with ELASTIC_ONLY=1, stopped at the first broken bond,
+            elastic probes (the UCS scene with ELASTIC_ONLY=1, stopped once its initial window has ended,
             about a sixth of a full test); t and c follow them through Eqs 19-20
             (analysis.calibration.correct_elastic), at most ELASTIC_ITER probes;
   full      a UCS test and a DTT on each seed, corrected (analysis.calibration.correct) until

@@ -98,7 +98,7 @@ SPECS = {s.name: s for s in [
     Spec("KE_TARGET", 0.0, "", 0.0, 1.0,
          meaning="adaptive loading: kinetic energy over platen work the platen speed is governed to (0: fixed speed)"),
     Spec("ELASTIC_ONLY", 0, "", 0, 1, integer=True,
-         meaning="1: UCS scene measures E and nu only and stops at the first broken bond"),
+         meaning="1: UCS scene measures E and nu only and stops once its initial window has ended (0.2 % of the bonds broken)"),
     Spec("ALL_EFFECTS", 0, "", 0, 1, integer=True,
          meaning="1: switch on every effect (gravity, energy tracking, side walls, sampling every check) to measure their cost"),
     Spec("MAX_STRAIN", 0.03, "", 0.0, 1.0, low_open=True,
