@@ -52,3 +52,14 @@ def test_a_pair_broken_in_shear_is_a_shear_crack_with_the_same_interface():
     assert (shear["shear_cracks"], shear["tensile_cracks"]) == (1, 0)
     assert shear["moment_N_m"] == pytest.approx(shear["moment_limit_N_m"], rel=1e-6)
     assert shear["normal_force_N"] == pytest.approx(shear["kn_times_overlap_N"], rel=1e-6)
+
+
+def test_the_platens_add_no_compliance_to_a_bonded_column():
+    """Two bonded particles between the platens: force over approach is the bond's own kn, so each
+    platen contact is far stiffer than 100 x a bond (in series, two contacts of 100 kn would
+    give 0.98 kn)."""
+    column = two_particles("platen")
+    assert column["driven"] == [1, 1]                      # each platen drives the particle it touches
+    assert column["stiffness_N_per_m"] == pytest.approx(column["bond_kn"], rel=1e-6)
+    assert column["stiffness_N_per_m"] > column["bond_kn"] / (1 + 2 / 100.0)
+    assert column["force_bottom_N"] == pytest.approx(column["force_top_N"], rel=1e-9)

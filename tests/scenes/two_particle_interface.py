@@ -1,6 +1,7 @@
 """Two bonded particles driven kinematically: break the bond in tension (or shear), then close the
-interface again and rotate it.  Prints one JSON line (``result: {...}``) with what the broken
-flat joint did.  Run by tests/test_broken_interface.py with ``yade -n -x``; MODE=tension|shear.
+interface again and rotate it; or (MODE=platen) a column of the two pressed between the rigid
+platens.  Prints one JSON line (``result: {...}``) with what happened.  Run by
+tests/test_broken_interface.py with ``yade -n -x``; MODE=tension|shear|platen.
 """
 import json
 import os
@@ -19,10 +20,34 @@ O = yade.wrapper.Omega()
 R, GAP = 1e-3, 5e-5
 MODE = os.environ.get("MODE", "tension")
 SPEED = 1e-2            # m/s of the driven particle (2e-10 m a step)
-inputs = parameters.validate({"G0": 1e-4, "T_BOND": 4, "C_BOND": 40, "MU": 0.5}, "ucs")
-specimen = {"positions": np.array([[0.0, 0.0], [2 * R + GAP, 0.0]]), "radii": np.array([R, R]),
-            "info": {"porosity": 0.0, "locked_in_stress_Pa": 0.0, "key": "two-particles"}}
-spec = bonded_specimen.build(inputs, specimen, platens=False)
+inputs = parameters.validate({"G0": 1e-4, "G0_RATIO": 0, "T_BOND": 4, "C_BOND": 40, "MU": 0.5}, "ucs")
+column = MODE == "platen"
+specimen = {"positions": np.array([[0.0, 0.0], [0.0, 2 * R + GAP] if column else [2 * R + GAP, 0.0]]),
+            "radii": np.array([R, R]), "info": {"porosity": 0.0, "locked_in_stress_Pa": 0.0, "key": "two-particles"}}
+spec = bonded_specimen.build(inputs, specimen, platens=column)
+if column:
+    # the column pressed by the platens: force over approach is the bond's kn alone if the
+    # platen contacts add no compliance (a platen 100 x stiffer than the bond would give 0.98 kn)
+    platens = bonded_specimen.Platens(spec)
+    for e in O.engines:
+        if isinstance(e, yade.wrapper.GlobalStiffnessTimeStepper):
+            e.dead = True
+    O.dt = 1e-8
+    platens.set_speed(1e-3)
+    for _ in range(50):
+        O.step()
+        platens.update()
+    f0 = platens.force(platens.top)
+    d0 = O.bodies[platens.bottom].state.displ()[1] - O.bodies[platens.top].state.displ()[1]
+    for _ in range(2000):
+        O.step()
+        platens.update()
+    f1 = platens.force(platens.top)
+    d1 = O.bodies[platens.bottom].state.displ()[1] - O.bodies[platens.top].state.displ()[1]
+    print("result: " + json.dumps({"stiffness_N_per_m": (f1 - f0) / (d1 - d0), "bond_kn": spec["keeper"].stiff[0][0],
+                                   "driven": [len(v) for v in platens.driven.values()],
+                                   "force_bottom_N": platens.force(platens.bottom), "force_top_N": f1}), flush=True)
+    sys.exit(0)
 keeper = spec["keeper"]
 for b in O.bodies:
     b.state.blockedDOFs = "xyzXYZ"          # both driven: forces are the interface's alone
