@@ -85,7 +85,7 @@ def start(timeout: float = 60.0) -> str:
     if _run(["pgrep", "-x", "munged"]).returncode != 0:
         os.makedirs("/run/munge", exist_ok=True)
         shutil.chown("/run/munge", "munge", "munge")
-        _run(["runuser", "-u", "munge", "--", "/usr/sbin/munged"], check=True)
+        _run(["runuser", "-u", "munge", "--", "/usr/sbin/munged", "--force"], check=True)   # --force: a stale socket of a killed munged
     env = dict(os.environ, SLURM_CONF=CONF)
     for daemon in ("slurmctld", "slurmd"):
         if _run(["pgrep", "-x", daemon]).returncode != 0:
