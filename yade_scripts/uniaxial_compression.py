@@ -2,11 +2,13 @@
 
 Standalone:  yade -n -x yade_scripts/uniaxial_compression.py   (FJM_<NAME> env overrides)
 Batch:       yade-batch table.txt yade_scripts/uniaxial_compression.py
-Records E (fit of the elastic window), ν (central-region strains), UCS (peak) and the curve.
-No gravity, no lateral walls; samples every STRAIN_STEP of axial strain (finer for bonds so weak
-that they fail sooner); stops once the
-post-peak stress has fallen to STOP_FRACTION of the peak (or at MAX_STRAIN); with ELASTIC_ONLY=1
-it measures E and ν only and stops once the initial window has ended (a few broken bonds).
+Records E and E_gauge (platens and central gauge over the initial window), ν, E50 and ν50
+(tangents at half the UCS), UCS (peak), the curve and a picture of the failed specimen.  The
+platens are rigid and frictionless (bonded_specimen.Platens).  No gravity, no lateral walls;
+samples every STRAIN_STEP of axial strain (finer for bonds so weak that they fail sooner); stops
+once the stress has fallen below STOP_FRACTION of the peak, PEAK_CONFIRM_STRAIN of the peak strain
+past it (analysis.loading; POST_PEAK follows the softening further), or at MAX_STRAIN; with
+ELASTIC_ONLY=1 it measures E and ν only and stops once the initial window has ended.
 
 Platen speed: reached smoothly over two elastic wave transits, then fixed at V_PLATEN scaled so
 that the specimen fails after as many wave transits as at the Table 4 base (analysis.loading;
