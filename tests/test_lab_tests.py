@@ -112,3 +112,11 @@ def test_rate_scaled_loading_keeps_a_stiff_weak_specimen_quasi_static(scene):
     assert abs(scaled - slow) / slow < 0.03
     assert abs(fixed - slow) > 2 * abs(scaled - slow)
     assert fixed > slow          # the dynamic run overestimates the strength
+
+
+def test_a_failed_specimen_is_pictured_and_vtk_is_written_on_request(tmp_path, cache_dir):
+    record, _ = run_scene(UCS, tmp_path / "v.json", cache_dir, WD=8, VTK=1)
+    assert (tmp_path / record["picture_png"]).stat().st_size > 5000
+    files = os.listdir(tmp_path / record["vtk_folder"])
+    assert any("spheres" in f for f in files) and any("intrs" in f for f in files)
+    assert record["final_cracks"]["tensile"] > record["final_cracks"]["shear"] > 0   # cracks by mode
