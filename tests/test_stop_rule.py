@@ -43,4 +43,5 @@ def test_ten_wd10_seeds_give_the_peak_of_the_run_followed_to_half_of_it():
     pairs = pd.read_csv(committed("pairs.csv"), index_col="job")
     ucs = pairs[pairs.index.str.startswith("ucs_wd10")]
     assert len(ucs) == 10 and ucs["diff_pct"].abs().max() <= 0.5
-    assert (pairs["steps_default"] < pairs["steps_half"]).mean() > 0.5     # and it stops sooner
+    assert (pairs["steps_default"] <= pairs["steps_half"]).all()            # and never later,
+    assert ucs["steps_default"].sum() < 0.95 * ucs["steps_half"].sum()      # sooner for the UCS tests
