@@ -74,7 +74,8 @@ def test_a_killed_task_is_run_again_by_the_next_call_and_nothing_else(cluster, t
     proc = subprocess.Popen([sys.executable, "-c", (
         "import sys; from analysis import campaign_runner as cr; from analysis.executors import slurm as sx;"
         f"cr.slurm_folder = lambda t: {str(tmp_path / 'slurm')!r};"
-        f"cr.run({str(table)!r}, echo=print, executor='slurm', slurm=sx.SlurmOptions(poll_s=0.5, "
+        f"cr.run({str(table)!r}, collect_to={str(tmp_path / 'runs.csv')!r}, echo=print, executor='slurm', "
+        f"slurm=sx.SlurmOptions(poll_s=0.5, "
         f"env={{'FJM_CACHE_DIR': {cache_dir!r}}}))")], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
         text=True)
     assert wait_for(arrays.exists)
@@ -100,11 +101,11 @@ def test_a_runner_killed_and_restarted_follows_its_array_instead_of_submitting_a
     folder = cr.slurm_folder(str(table))
     if os.path.exists(os.path.join(folder, "arrays.json")):
         os.remove(os.path.join(folder, "arrays.json"))
-    first = runner(table, cache_dir)
+    first = runner(table, cache_dir, "--runs-csv", str(tmp_path / "runs.csv"))
     assert wait_for(lambda: os.path.exists(os.path.join(folder, "arrays.json")))
     first.send_signal(signal.SIGKILL)
     first.wait()
-    second = runner(table, cache_dir)
+    second = runner(table, cache_dir, "--runs-csv", str(tmp_path / "runs.csv"))
     out = second.communicate(timeout=300)[0]
     assert second.returncode == 0, out
     assert "following" in out and "submitted" not in out
@@ -134,9 +135,11 @@ def test_one_calibration_iteration_is_one_job_array(cluster, tmp_path, cache_dir
 def test_bad_slurm_configuration_fails_before_anything_is_submitted(cluster, tmp_path, monkeypatch):
     table = tmp_path / "t.table"
     cr.write_table(str(table), smoke_jobs(tmp_path, levels=(4,)))
+    csv = str(tmp_path / "runs.csv")
     with pytest.raises(cr.CampaignError, match="PARTITION=nope: unknown partition; known: local"):
-        cr.run(str(table), executor="slurm", slurm=sx.SlurmOptions(partition="nope"))
+        cr.run(str(table), collect_to=csv, executor="slurm", slurm=sx.SlurmOptions(partition="nope"))
     monkeypatch.setenv("PATH", str(tmp_path))
     with pytest.raises(cr.CampaignError, match="`sbatch` is not on PATH"):
-        cr.run(str(table), executor="slurm")
+        cr.run(str(table), collect_to=csv, executor="slurm")
+    assert not os.path.exists(csv)
     assert not os.path.exists(cr.slurm_folder(str(table)))
