@@ -58,7 +58,7 @@ dtt: setup
 	@$(PY) -m analysis.parameters dtt $(PARAM_ARGS)
 	@$(PARAM_ENV) $(YADE) yade_scripts/direct_tension.py 2>&1 | $(QUIET_YADE)
 
-## test: the test suite (tiny specimens, about 3 minutes)
+## test: the test suite (tiny specimens and a real single-node SLURM, about 4 minutes)
 test: setup
 	$(PY) -m pytest -q tests
 
