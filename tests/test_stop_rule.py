@@ -45,3 +45,18 @@ def test_ten_wd10_seeds_give_the_peak_of_the_run_followed_to_half_of_it():
     assert len(ucs) == 10 and ucs["diff_pct"].abs().max() <= 0.5
     assert (pairs["steps_default"] <= pairs["steps_half"]).all()            # and never later,
     assert ucs["steps_default"].sum() < 0.95 * ucs["steps_half"].sum()      # sooner for the UCS tests
+
+
+def test_the_chosen_rule_keeps_one_grid_step_of_margin():
+    """On a grid where (0.9, 0.1) is the cheapest right rule but (0.95, 0.1) and (0.9, 0) are
+    wrong, the choice is the cheapest rule whose less strict neighbours are right."""
+    rows = []
+    for f in stop_rule.FRACTIONS:
+        for c in stop_rule.CONFIRMS:
+            wrong = int(f >= 0.95 and c <= 0.2 or (f == 0.9 and c == 0.0))
+            rows.append({"test": "ucs", "fraction": f, "confirm": c, "wrong": wrong,
+                         "mean_steps_largest_wd": 1000 * (1 - f) + 1000 * c})
+    table = pd.DataFrame(rows).set_index(["test", "fraction", "confirm"])
+    chosen = stop_rule.choose(table, "ucs")
+    assert (chosen["fraction"], chosen["confirm"]) == (0.8, 0.1)
+    assert stop_rule.less_strict(0.8, 0.1) == [(0.9, 0.1), (0.8, 0.0)]
