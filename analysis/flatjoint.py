@@ -48,10 +48,12 @@ YADE's law is plastic in tension (it moves unp with the opening), so the scene's
 * sets kn = ks = kr = 0 (and zeroes F_s, M) on an interface found open, keeping unp = u_n0, and
   restores them when the interface is found closed again; on a closed one it resets unp = u_n0.
 
-Contacts between particles that were never bonded are what PFC's flat-jointed material gives
-them: a linear contact with the flat joint's deformability (kn of a mean-radius pair, ks =
-kn / k*), friction μ and no rolling resistance, erased when the particles separate
-(``new_contact_material``).
+Contacts between particles that were never bonded are linear frictional contacts with the flat
+joint's deformability (kn of a mean-radius pair, ks = kn / k*), friction μ and no rolling
+resistance, erased when the particles separate (``new_contact_material``): what PFC's
+flat-jointed material gives them as far as we could establish (its contact-model documentation
+we could read describes the flat joint only; the material-modeling package assigns the linear
+model to other contacts), not checked against PFC itself.
 
 Platens
 -------
