@@ -134,10 +134,11 @@ class BondKeeper:
         return {"intact_bonds": len(self.watch), "shear_cracks": self.shear_cracks,
                 "tensile_cracks": self.tensile_cracks}
 
-    def crack_positions(self):
-        """(x, y, mode) of every crack: the midpoint of its two particles now."""
+    def crack_positions(self, first=None):
+        """(x, y, mode) of every crack (or of the ``first`` ones found): the midpoint of its two
+        particles now."""
         out = []
-        for k, mode, _ in self.cracks:
+        for k, mode, _ in self.cracks[:first]:
             a, b = self.pairs[k]
             pa, pb = O.bodies[a].state.pos, O.bodies[b].state.pos
             out.append((0.5 * (pa[0] + pb[0]), 0.5 * (pa[1] + pb[1]), mode))

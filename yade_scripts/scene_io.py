@@ -122,7 +122,7 @@ def outcome(test: str, inputs: dict, spec: dict, s: dict, ipeak: int, start_time
         "bond_keeper_time_s": round(spec["keeper"].elapsed, 3),
         # where the first cracks formed (0 bottom, 1 top): seating at a platen or the specimen's body
         "first_crack_heights": [round((y - spec["ymin"]) / (spec["ymax"] - spec["ymin"]), 3)
-                                for _, y, _ in spec["keeper"].crack_positions()[:10]],
+                                for _, y, _ in spec["keeper"].crack_positions(first=10)],
         **spec["info"],
     })
     record.update(specific)   # the test's own outputs (and overrides, e.g. why it stopped)
