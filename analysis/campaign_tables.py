@@ -99,7 +99,16 @@ def cost_accuracy() -> list[dict]:
         for tag, scene in (("ucs", UCS), ("dtt", DTT)):
             jobs += _settings_of_seed(scene, tag, "cost_accuracy", seed, COST_ACCURACY_BASELINE[tag],
                                       COST_ACCURACY_SETTINGS[tag])
+    for seed in COST_ACCURACY_SEEDS:          # settings added while the campaign ran: at the end, so
+        for tag, scene in (("ucs", UCS),):    # that the line numbers of running jobs do not move
+            jobs += _settings_of_seed(scene, tag, "cost_accuracy", seed, COST_ACCURACY_BASELINE[tag],
+                                      COST_ACCURACY_LATE_SETTINGS[tag])
     return jobs
+
+
+# added once three seeds put v0.01 1.8 % and inertia1.7 3.6 % above the reference (the default
+# 4.8 %): both savings together, about 1.55 x the default's steps against ds1_inertia1.7's 2.45 x
+COST_ACCURACY_LATE_SETTINGS = {"ucs": {"v0.01_inertia1.7": dict(V_PLATEN=0.01, INERTIA_SCALING=1.7)}}
 
 
 # One-at-a-time levels around the Table 4 base (k* 2, E* 20 GPa, t 4 MPa, c 40 MPa, φb 35°).
