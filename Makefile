@@ -8,7 +8,7 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 DEBIAN_PACKAGES := yade python3-numpy python3-scipy python3-pandas python3-statsmodels \
                    python3-matplotlib python3-pytest slurmctld slurmd slurm-client munge
 
-# Lab-test inputs (paper's units); empty means the default of analysis/parameters.py
+# Lab-test inputs (paper's units); empty means the default of analysis/model/parameters.py
 # (Table 3/4 of the paper).
 PARAM_NAMES := E_STAR K_STAR T_BOND C_BOND PHI_B MU BROKEN_ROLLING G0 G0_RATIO WD SEED POROSITY RMAX_RMIN WIDTH HEIGHT \
                V_PLATEN RATE_SCALED DENSITY_SCALING INERTIA_SCALING KEEPER_STEPS DT_SAFETY DAMPING STOP_FRACTION KE_TARGET MAX_STRAIN POST_PEAK \
@@ -26,7 +26,7 @@ JOBS ?= 2
 EXECUTOR ?= local
 SLURM_ARGS = --partition '$(PARTITION)' --account '$(ACCOUNT)' --time '$(TIME)' \
              --cpus-per-task '$(or $(CPUS_PER_TASK),1)' --sbatch-args '$(SBATCH_ARGS)'
-RUNNER = $(PY) -m analysis.campaign_runner --executor '$(EXECUTOR)' $(SLURM_ARGS) -j $(JOBS)
+RUNNER = $(PY) -m analysis.campaign.campaign_runner --executor '$(EXECUTOR)' $(SLURM_ARGS) -j $(JOBS)
 # the main job's rock when none is named (neither ROCK= nor NAME=)
 ROCK ?= $(if $(NAME),,granite)
 
@@ -42,31 +42,31 @@ setup:
 
 ## slurm-local: a single-node SLURM on this machine (root; idempotent), to try EXECUTOR=slurm
 slurm-local: setup
-	$(PY) -m analysis.executors.slurm_local
+	$(PY) -m analysis.campaign.executors.slurm_local
 
 ## benchmark-executors: the same small campaign through yade-batch and through SLURM, timed in one run
 benchmark-executors: slurm-local
-	$(PY) -m analysis.benchmark_executors
+	$(PY) -m analysis.studies.benchmark_executors
 
 ## ucs: one uniaxial compression test (record: OUT, default results/ucs/ucs_wd<WD>_seed<SEED>.json)
 ucs: setup
-	@$(PY) -m analysis.parameters ucs $(PARAM_ARGS)
+	@$(PY) -m analysis.model.parameters ucs $(PARAM_ARGS)
 	@$(PARAM_ENV) $(YADE) yade_scripts/uniaxial_compression.py 2>&1 | $(QUIET_YADE)
 
 ## biaxial: one confined compression test at SIGMA3 (MPa) (record: OUT, default results/biaxial/biaxial_s3-<SIGMA3>_wd<WD>_seed<SEED>.json)
 biaxial: setup
-	@$(PY) -m analysis.parameters biaxial $(PARAM_ARGS)
+	@$(PY) -m analysis.model.parameters biaxial $(PARAM_ARGS)
 	@$(PARAM_ENV) $(YADE) yade_scripts/confined_compression.py 2>&1 | $(QUIET_YADE)
 
 ## brazilian: one Brazilian (diametral compression) test of a disc of DIAMETER (m, default 54 mm) carved at resolution WD
 ##   (record: OUT, default results/brazilian/brazilian_wd<WD>_seed<SEED>.json)
 brazilian: setup
-	@$(PY) -m analysis.parameters brazilian $(PARAM_ARGS)
+	@$(PY) -m analysis.model.parameters brazilian $(PARAM_ARGS)
 	@$(PARAM_ENV) $(YADE) yade_scripts/brazilian.py 2>&1 | $(QUIET_YADE)
 
 ## dtt: one direct tension test (record: OUT, default results/dtt/dtt_wd<WD>_seed<SEED>.json)
 dtt: setup
-	@$(PY) -m analysis.parameters dtt $(PARAM_ARGS)
+	@$(PY) -m analysis.model.parameters dtt $(PARAM_ARGS)
 	@$(PARAM_ENV) $(YADE) yade_scripts/direct_tension.py 2>&1 | $(QUIET_YADE)
 
 ## test: the test suite (tiny specimens and a real single-node SLURM, about 4 minutes)
@@ -79,48 +79,48 @@ clean-cache:
 ## cost-accuracy: the accuracy/time campaign (resumable) and its table, plot and chosen defaults
 cost-accuracy: setup
 	$(RUNNER) campaigns/cost_accuracy.table
-	$(PY) -m analysis.cost_accuracy
+	$(PY) -m analysis.studies.cost_accuracy
 
 ## benchmark: defaults vs a naive scene and vs every effect on, timed in one run (WD=45 default)
 benchmark: setup
-	WD='$(WD)' $(PY) -m analysis.benchmark_loading
+	WD='$(WD)' $(PY) -m analysis.studies.benchmark_loading
 
 ## model-change: the corrected model at the Table 4 base, w/d 45, seeds 1-3, against the old one's records
 model-change: setup
 	$(RUNNER) campaigns/model_change.table
-	$(PY) -m analysis.model_change
+	$(PY) -m analysis.studies.model_change
 
 ## stop-rule: w/d 10 tests by the default rule and followed to half their peak; every candidate rule replayed
 stop-rule: setup
 	$(RUNNER) campaigns/stop_rule.table
-	$(PY) -m analysis.stop_rule
+	$(PY) -m analysis.studies.stop_rule
 
 ## g0-rule: g0 = R/6 against the fixed 1e-4 m at w/d 20 and 30 (w/d 45 from model-change)
 g0-rule: setup model-change
 	$(RUNNER) campaigns/g0_rule.table
-	$(PY) -m analysis.g0_rule
+	$(PY) -m analysis.studies.g0_rule
 
 ## sensitivity: one-at-a-time campaign at w/d 45 (resumable), Table 5, Fig 8, the rate effect and the report
 sensitivity: setup
 	$(RUNNER) campaigns/sensitivity.table
 	$(RUNNER) campaigns/sensitivity_fixed_speed.table
-	$(PY) -m analysis.sensitivity
+	$(PY) -m analysis.studies.sensitivity
 
 ## wd-sweep: 11 ratios x 10 seeds of UCS tests (resumable), Fig 7, COV table and report
 wd-sweep: setup
 	$(RUNNER) campaigns/wd_sweep.table
-	$(PY) -m analysis.wd_sweep
+	$(PY) -m analysis.studies.wd_sweep
 
 ## regression: the 100-set campaign (90 Sobol + 10 weak-rock; resumable), fits of Eqs 15/17/19/20, coefficients.json, report
 ##   FIT_ONLY=1 fits the records already there without running more jobs (a partial campaign is
 ##   marked as such in coefficients.json and the report)
 regression: setup
 	if [ -z '$(FIT_ONLY)' ]; then $(RUNNER) campaigns/regression.table; fi
-	$(PY) -m analysis.regression
+	$(PY) -m analysis.fits.regression
 
 ## calibrate: micro-parameters for ROCK=<name in campaigns/rocks.csv>, or NAME= UCS= TS= E= NU=
 calibrate: setup
-	$(PY) -m analysis.calibrate_rock ROCK='$(ROCK)' NAME='$(NAME)' UCS='$(UCS)' TS='$(TS)' E='$(E)' NU='$(NU)' \
+	$(PY) -m analysis.calibration.calibrate_rock ROCK='$(ROCK)' NAME='$(NAME)' UCS='$(UCS)' TS='$(TS)' E='$(E)' NU='$(NU)' \
 	    PHI_B='$(PHI_B)' SEEDS='$(SEEDS)' MAX_ITER='$(MAX_ITER)' ELASTIC_ITER='$(ELASTIC_ITER)' WD='$(WD)' JOBS='$(JOBS)' MODULUS='$(MODULUS)' \
 	    EXECUTOR='$(EXECUTOR)' PARTITION='$(PARTITION)' ACCOUNT='$(ACCOUNT)' TIME='$(TIME)' \
 	    CPUS_PER_TASK='$(CPUS_PER_TASK)' SBATCH_ARGS='$(SBATCH_ARGS)'
@@ -129,7 +129,7 @@ calibrate: setup
 ##   LEVELS confinements from 0 to UCS/2 x SEEDS confined tests (resumable), Mohr-Coulomb and Hoek-Brown fits,
 ##   results/envelope/<rock>.json, .png, _failures.png
 envelope: setup
-	$(PY) -m analysis.envelope_study ROCK='$(if $(NAME),,$(ROCK))' NAME='$(NAME)' UCS='$(UCS)' MI='$(MI)' \
+	$(PY) -m analysis.studies.envelope_study ROCK='$(if $(NAME),,$(ROCK))' NAME='$(NAME)' UCS='$(UCS)' MI='$(MI)' \
 	    E_STAR='$(E_STAR)' K_STAR='$(K_STAR)' T_BOND='$(T_BOND)' C_BOND='$(C_BOND)' PHI_B='$(PHI_B)' MU='$(MU)' \
 	    WD='$(WD)' SEEDS='$(SEEDS)' LEVELS='$(LEVELS)' JOBS='$(JOBS)' FIT_ONLY='$(FIT_ONLY)' ANY_MODEL='$(ANY_MODEL)' \
 	    EXECUTOR='$(EXECUTOR)' PARTITION='$(PARTITION)' ACCOUNT='$(ACCOUNT)' TIME='$(TIME)' \
@@ -139,34 +139,34 @@ envelope: setup
 ##   boundaries at 10 MPa (resumable); results/biaxial_cost/ table, plot, chosen loading, report
 biaxial-cost: setup
 	$(RUNNER) campaigns/biaxial_cost.table
-	$(PY) -m analysis.cost_accuracy biaxial_cost
+	$(PY) -m analysis.studies.cost_accuracy biaxial_cost
 
 ## envelope-sweep: phi_b, mu and the broken interfaces' rotation limit at the base, 4 confinements x 3 seeds, w/d 30
 ##   (resumable); results/envelope_sweep/ table (phi, c, m_i per point), figure, report
 envelope-sweep: setup
 	$(RUNNER) campaigns/envelope_sweep.table
-	$(PY) -m analysis.envelope_sweep
+	$(PY) -m analysis.studies.envelope_sweep
 
 ## brazilian-rate: the Brazilian test's loading settings at the base x 3 seeds (w/d 45; resumable); results/brazilian_rate/
 brazilian-rate: setup
 	$(RUNNER) campaigns/brazilian_rate.table
-	$(PY) -m analysis.cost_accuracy brazilian_rate
+	$(PY) -m analysis.studies.cost_accuracy brazilian_rate
 
 ## bts-ratio: a Brazilian test and a DTT at the base and a few points of k*, t, phi_b x 3 seeds (w/d 45; resumable);
 ##   results/bts_ratio/ table.csv, report.md
 bts-ratio: setup
 	$(RUNNER) campaigns/bts_ratio.table
-	$(PY) -m analysis.bts_ratio
+	$(PY) -m analysis.studies.bts_ratio
 
 ## findings: what the corrected model changed in the paper's findings (Table 5, Eqs 15-20, UCS/TS, size effect),
 ##   old model (from git history) against new; results/model_change/findings.json, findings.md
 findings: setup
-	$(PY) -m analysis.findings OLD='$(OLD)'
+	$(PY) -m analysis.studies.findings OLD='$(OLD)'
 
 ## validate: calibrate every rock of the table (keeping results already there), then Tables 6-7, R2, AAREP, Fig 12
 validate: setup
 	for rock in $$(tail -n +2 campaigns/rocks.csv | cut -d, -f1); do \
-	  $(PY) -m analysis.calibrate_rock ROCK=$$rock JOBS='$(JOBS)' REUSE=1 EXECUTOR='$(EXECUTOR)' \
+	  $(PY) -m analysis.calibration.calibrate_rock ROCK=$$rock JOBS='$(JOBS)' REUSE=1 EXECUTOR='$(EXECUTOR)' \
 	    PARTITION='$(PARTITION)' ACCOUNT='$(ACCOUNT)' TIME='$(TIME)' CPUS_PER_TASK='$(CPUS_PER_TASK)' \
 	    SBATCH_ARGS='$(SBATCH_ARGS)' || exit 1; done
-	$(PY) -m analysis.validation
+	$(PY) -m analysis.calibration.validation

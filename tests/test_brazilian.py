@@ -29,7 +29,7 @@ def test_impossible_discs_are_refused_before_anything_runs(tmp_path, cache_dir, 
 
 def test_bts_ratio_pairs_each_disc_with_its_direct_tension_test():
     import pandas as pd
-    from analysis import bts_ratio
+    from analysis.studies import bts_ratio
     rows = []
     for point, t, factor in (("base", 4.0, 1.25), ("t8", 8.0, 1.5)):
         for seed in (1, 2, 3):

@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from analysis import calibration as cal
-from analysis.regression import PAPER
+from analysis.calibration import inversion as cal
+from analysis.fits.regression import PAPER
 
 
 def paper_coefficients():
@@ -94,7 +94,7 @@ def test_an_elastic_probe_corrects_k_star_and_e_star_and_rederives_the_strengths
 
 
 def test_calibration_loop_runs_real_simulations_and_logs_each_iteration(tmp_path, cache_dir, monkeypatch):
-    from analysis import calibrate_rock as cr
+    from analysis.calibration import calibrate_rock as cr
     monkeypatch.setenv("FJM_CACHE_DIR", cache_dir)
     target = cal.Target("tiny", 60.0, 2.5, 15.0, 0.17)
     said = []
@@ -122,7 +122,7 @@ def test_calibration_loop_runs_real_simulations_and_logs_each_iteration(tmp_path
 
 
 def test_command_line_refusals_before_any_simulation(capsys):
-    from analysis import calibrate_rock as cr
+    from analysis.calibration import calibrate_rock as cr
     assert cr.main(["ROCK=basalt"]) == 2
     assert "ROCK=basalt: not in" in capsys.readouterr().err
     assert cr.main(["NAME=x", "UCS=100", "TS=5"]) == 2
@@ -136,7 +136,7 @@ def test_command_line_refusals_before_any_simulation(capsys):
 
 
 def test_a_verification_record_is_reused_only_for_the_same_inputs(tmp_path, cache_dir, monkeypatch):
-    from analysis import calibrate_rock as cr
+    from analysis.calibration import calibrate_rock as cr
     monkeypatch.setenv("FJM_CACHE_DIR", cache_dir)
     micro = {"K_STAR": 2.0, "E_STAR": 20.0, "T_BOND": 4.0, "C_BOND": 40.0, "PHI_B": 35.0}
     first = cr.run_scene("elastic", micro, 8, 1, str(tmp_path))
@@ -176,12 +176,12 @@ def test_a_curved_eq15_is_inverted_on_its_monotonic_branch():
 
 def test_reuse_keeps_a_finished_calibration_of_the_same_target_without_simulating(tmp_path, monkeypatch, capsys):
     import json
-    from analysis import calibrate_rock as cr
+    from analysis.calibration import calibrate_rock as cr
     monkeypatch.setattr(cr, "REPO", str(tmp_path))
     (tmp_path / "results" / "regression").mkdir(parents=True)
     (tmp_path / "results" / "calibration").mkdir(parents=True)
     (tmp_path / "results" / "regression" / "coefficients.json").write_text(json.dumps(paper_coefficients()))
-    from analysis import records
+    from analysis.campaign import records
     done = {"target": {"UCS_MPa": 100.0, "TS_MPa": 8.0, "E_GPa": 30.0, "nu": 0.22}, "wd": 45.0, "seeds": [1, 2, 3],
             "micro_parameters": {"PHI_B": 35.0}, "model_version": records.MODEL_VERSION,
             "coefficients_sha256": cr.file_sha256(str(tmp_path / "results" / "regression" / "coefficients.json"))}
@@ -209,7 +209,7 @@ def test_reuse_keeps_a_finished_calibration_of_the_same_target_without_simulatin
 def test_modulus_option_chooses_which_moduli_meet_the_targets(tmp_path, cache_dir, monkeypatch, capsys):
     """MODULUS=tangent50 matches E50 and ν50 of the UCS tests (no elastic probes, which measure
     initial moduli only); both pairs are kept in the result so that validation can compare them."""
-    from analysis import calibrate_rock as cr
+    from analysis.calibration import calibrate_rock as cr
     rec = {"E_GPa": 20.0, "E50_GPa": 17.0, "nu": 0.2, "nu50": 0.5, "UCS_MPa": 70.0}
     assert cr.measured(rec, "E_GPa") == 20.0 and cr.measured(rec, "E_GPa", "tangent50") == 17.0
     assert cr.measured(rec, "nu", "tangent50") == 0.5 and cr.measured(rec, "UCS_MPa", "tangent50") == 70.0

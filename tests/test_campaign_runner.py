@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from analysis import campaign_runner as cr
+from analysis.campaign import campaign_runner as cr
 from conftest import REPO
 
 UCS, DTT, BIAXIAL, BRAZILIAN = cr.SCENES
@@ -50,7 +50,7 @@ def test_killed_campaign_resumes_with_exactly_one_record_per_job(tmp_path):
     jobs = smoke_jobs(tmp_path)
     table = tmp_path / "smoke.table"
     cr.write_table(str(table), jobs, comment="smoke campaign")
-    cmd = [sys.executable, "-m", "analysis.campaign_runner", str(table), "-j", "2",
+    cmd = [sys.executable, "-m", "analysis.campaign.campaign_runner", str(table), "-j", "2",
            "--runs-csv", str(tmp_path / "runs.csv")]
     env = dict(os.environ, FJM_CACHE_DIR=str(tmp_path / "cache"))
     first = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -82,9 +82,9 @@ def test_killed_campaign_resumes_with_exactly_one_record_per_job(tmp_path):
 
 def test_smoke_sensitivity_and_wd_sweep_campaigns(tmp_path):
     """Both campaigns at smoke size (w/d 8, two levels) run through the runner and their analyses."""
-    from analysis import campaign_tables as ct
-    from analysis import sensitivity as sa
-    from analysis import wd_sweep as ws
+    from analysis.campaign import campaign_tables as ct
+    from analysis.studies import sensitivity as sa
+    from analysis.studies import wd_sweep as ws
     levels = {k: [v[0], v[-1]] for k, v in ct.SENSITIVITY_LEVELS.items()}
     jobs = ct.sensitivity(wd=8, levels_of=levels, campaign="smoke")
     jobs += ct.wd_sweep(ratios=[6, 8], seeds=[1, 2], campaign="smoke_wd", fixed_ratios=[8], fixed_seeds=[1])
@@ -93,7 +93,7 @@ def test_smoke_sensitivity_and_wd_sweep_campaigns(tmp_path):
     table = tmp_path / "smoke.table"
     cr.write_table(str(table), jobs)
     env = dict(os.environ, FJM_CACHE_DIR=str(tmp_path / "cache"))
-    proc = subprocess.run([sys.executable, "-m", "analysis.campaign_runner", str(table), "-j", "2",
+    proc = subprocess.run([sys.executable, "-m", "analysis.campaign.campaign_runner", str(table), "-j", "2",
                            "--runs-csv", str(tmp_path / "runs.csv")], cwd=REPO, env=env,
                           capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stdout[-3000:]
@@ -117,7 +117,7 @@ def test_smoke_sensitivity_and_wd_sweep_campaigns(tmp_path):
 @pytest.mark.parametrize("name", ["cost_accuracy", "sensitivity", "sensitivity_fixed_speed", "wd_sweep", "regression",
                                   "biaxial_cost", "envelope_sweep", "brazilian_rate", "bts_ratio"])
 def test_committed_campaign_tables_are_what_their_specs_generate(tmp_path, name):
-    from analysis import campaign_tables as ct
+    from analysis.campaign import campaign_tables as ct
     make, comment = ct.CAMPAIGNS[name]
     fresh = tmp_path / f"{name}.table"
     cr.write_table(str(fresh), make(), comment=comment)

@@ -5,7 +5,7 @@ import os
 import pandas as pd
 import pytest
 
-from analysis import sensitivity, wd_sweep
+from analysis.studies import sensitivity, wd_sweep
 from conftest import REPO
 
 RESULTS = os.path.join(REPO, "results")

@@ -64,7 +64,7 @@ def test_bad_confinement_is_refused_before_anything_runs(tmp_path, cache_dir, pa
 
 def test_sigma3_is_refused_for_the_ucs_test():
     """`make ucs SIGMA3=10` stops before YADE: σ3 belongs to the confined test only."""
-    proc = subprocess.run([sys.executable, "-m", "analysis.parameters", "ucs", "SIGMA3=10"], cwd=REPO,
+    proc = subprocess.run([sys.executable, "-m", "analysis.model.parameters", "ucs", "SIGMA3=10"], cwd=REPO,
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert "SIGMA3 is an input of the biaxial test only" in proc.stderr

@@ -3,7 +3,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from analysis import cost_accuracy as ca
+from analysis.studies import cost_accuracy as ca
 
 KNOBS = dict(DENSITY_SCALING=10, V_PLATEN=0.02, INERTIA_SCALING=1, KEEPER_STEPS=10, DT_SAFETY=0.4, DAMPING=0.5,
              WD=45)
@@ -89,7 +89,7 @@ def test_lab_test_defaults_are_the_ones_the_study_chose():
     """results/cost_accuracy/chosen.json (made by `make cost-accuracy`) is what the scenes use."""
     import json
     import os
-    from analysis import parameters
+    from analysis.model import parameters
     from conftest import REPO
     chosen = json.load(open(os.path.join(REPO, "results", "cost_accuracy", "chosen.json")))
     state = chosen.get("campaign", {"complete": True})
@@ -106,7 +106,7 @@ def test_lab_test_defaults_are_the_ones_the_study_chose():
 
 
 def test_keeper_default_is_the_flat_joint_rule_period():
-    from analysis import flatjoint, parameters
+    from analysis.model import flatjoint, parameters
     assert parameters.SPECS["KEEPER_STEPS"].default == flatjoint.BROKEN_BOND_UPDATE_STEPS
 
 

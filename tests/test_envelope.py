@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from analysis import envelope
+from analysis.fits import envelope
 
 
 def test_mohr_coulomb_recovers_phi_and_c():
@@ -70,7 +70,7 @@ def test_envelope_campaign_resumes_after_kill_and_fits_rising_peaks(tmp_path):
     import sys
     import time
     from conftest import REPO
-    cmd = [sys.executable, "-m", "analysis.envelope_study", "NAME=killtest", "WD=8", "SEEDS=1", "LEVELS=3",
+    cmd = [sys.executable, "-m", "analysis.studies.envelope_study", "NAME=killtest", "WD=8", "SEEDS=1", "LEVELS=3",
            "UCS=40", "JOBS=2", f"OUT_DIR={tmp_path}"]
     env = dict(os.environ, FJM_CACHE_DIR=str(tmp_path / "cache"))
     records = tmp_path / "results" / "envelope" / "killtest" / "records"
@@ -110,7 +110,7 @@ def test_envelope_study_refuses_bad_input_before_running(tmp_path):
                          (["NAME=x", "SEEDS=0"], "SEEDS=0 is out of range"),
                          (["NAME=x", "E_STAR=-3"], "E_STAR=-3 is out of range"),
                          (["NAME=x", "UCS=5000", "E_STAR=20"], "UCS=5000 MPa: the confinements up to 2500 MPa")):
-        proc = subprocess.run([sys.executable, "-m", "analysis.envelope_study", *args, f"OUT_DIR={tmp_path}"],
+        proc = subprocess.run([sys.executable, "-m", "analysis.studies.envelope_study", *args, f"OUT_DIR={tmp_path}"],
                               cwd=REPO, capture_output=True, text=True)
         assert proc.returncode == 2 and needle in proc.stderr, (args, proc.stderr)
     assert not (tmp_path / "results").exists() and not (tmp_path / "campaigns").exists()
@@ -120,7 +120,7 @@ def test_envelope_sweep_fits_each_point_and_finds_the_trends():
     """Synthetic sweep: φ rises with φb by construction; the analysis recovers the slope and the
     Hoek-Brown m_i of each point."""
     import pandas as pd
-    from analysis import envelope_sweep as es
+    from analysis.studies import envelope_sweep as es
     rows = []
     points = {"base": (35, 0.5, 1), "phib0": (0, 0.5, 1), "phib60": (60, 0.5, 1), "mu0.1": (35, 0.1, 1),
               "mu1": (35, 1.0, 1), "norolling": (35, 0.5, 0)}

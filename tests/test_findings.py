@@ -1,7 +1,7 @@
 """The findings comparison on synthetic result trees: rankings, UCS/TS, regressions, size effect."""
 import json
 
-from analysis import findings
+from analysis.studies import findings
 
 
 def tree(ucs, ts, e_cov):

@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from analysis import flatjoint
-from analysis.parameters import defaults
+from analysis.model import flatjoint
+from analysis.model.parameters import defaults
 
 
 def micro(**changes):

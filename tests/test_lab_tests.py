@@ -100,7 +100,7 @@ def test_elastic_only_probe_measures_E_and_nu_without_breaking_the_specimen(scen
 
 def test_rate_scaled_loading_keeps_a_stiff_weak_specimen_quasi_static(scene):
     """c 5 MPa, t 0.5 MPa, E* 80 GPa at the base's fixed 0.02 m/s fails after ~16 times fewer wave
-    transits than the base: its UCS comes out high.  The scaled speed (analysis.loading) is as
+    transits than the base: its UCS comes out high.  The scaled speed (analysis.lab.loading) is as
     accurate as a run four times slower.  (With broken flat joints kept, c 10 / E* 40 is no
     longer dynamic enough at the fixed speed to tell the two apart at w/d 10.)"""
     weak = dict(T_BOND=0.5, C_BOND=5.0, E_STAR=80.0)

@@ -4,7 +4,8 @@ import numpy as np
 
 import pytest
 
-from analysis import loading, parameters
+from analysis.lab import loading
+from analysis.model import parameters
 
 
 def transits_to_failure(test, inputs):

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from analysis import lab_measurements as lm
-from analysis import packing
+from analysis.lab import lab_measurements as lm
+from analysis.model import packing
 
 
 def test_affine_strain_recovers_a_homogeneous_deformation():

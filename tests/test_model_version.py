@@ -4,8 +4,8 @@ import json
 import pandas as pd
 import pytest
 
-from analysis import campaign_runner as cr
-from analysis import records
+from analysis.campaign import campaign_runner as cr
+from analysis.campaign import records
 
 
 def test_a_record_without_the_field_is_of_the_old_model():

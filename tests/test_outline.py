@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from analysis import outline as ol
+from analysis.model import outline as ol
 
 
 def test_disc_and_rectangle_contain_what_they_should():

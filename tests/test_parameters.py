@@ -3,7 +3,7 @@ import subprocess
 
 import pytest
 
-from analysis import parameters
+from analysis.model import parameters
 from conftest import REPO
 
 

@@ -3,7 +3,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from analysis import regression as rg
+from analysis.fits import regression as rg
 
 
 def synthetic(n=90, with_k_in_ucs=True, seed=3):

@@ -3,8 +3,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from analysis import campaign_tables as ct
-from analysis import sensitivity as sa
+from analysis.campaign import campaign_tables as ct
+from analysis.studies import sensitivity as sa
 
 
 def fake_runs():

@@ -9,9 +9,9 @@ import time
 
 import pytest
 
-from analysis import campaign_runner as cr
-from analysis import records
-from analysis.executors import slurm as sx
+from analysis.campaign import campaign_runner as cr
+from analysis.campaign import records
+from analysis.campaign.executors import slurm as sx
 from conftest import REPO
 from test_campaign_runner import smoke_jobs
 
@@ -23,7 +23,7 @@ PROVENANCE = {"wall_time_s", "host", "threads", "git_commit", "bond_keeper_time_
 def cluster():
     if os.geteuid() != 0:
         pytest.skip("a local SLURM needs root (CI runs as root)")
-    from analysis.executors import slurm_local
+    from analysis.campaign.executors import slurm_local
     return slurm_local.start()
 
 
@@ -33,7 +33,7 @@ def options(cache_dir, **kw):
 
 def runner(table, cache_dir, *extra):
     """The runner as a user starts it, in its own process."""
-    return subprocess.Popen([sys.executable, "-m", "analysis.campaign_runner", str(table), "--executor", "slurm",
+    return subprocess.Popen([sys.executable, "-m", "analysis.campaign.campaign_runner", str(table), "--executor", "slurm",
                              "--poll", "0.5", *extra], cwd=REPO, env=dict(os.environ, FJM_CACHE_DIR=cache_dir),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
@@ -72,7 +72,7 @@ def test_a_killed_task_is_run_again_by_the_next_call_and_nothing_else(cluster, t
     cr.write_table(str(table), smoke_jobs(tmp_path, levels=(4, 8)))
     arrays = tmp_path / "slurm" / "arrays.json"
     proc = subprocess.Popen([sys.executable, "-c", (
-        "import sys; from analysis import campaign_runner as cr; from analysis.executors import slurm as sx;"
+        "import sys; from analysis import campaign_runner as cr; from analysis.campaign.executors import slurm as sx;"
         f"cr.slurm_folder = lambda t: {str(tmp_path / 'slurm')!r};"
         f"cr.run({str(table)!r}, collect_to={str(tmp_path / 'runs.csv')!r}, echo=print, executor='slurm', "
         f"slurm=sx.SlurmOptions(poll_s=0.5, "
@@ -123,7 +123,7 @@ def test_a_failed_task_is_listed_with_its_log(cluster, tmp_path, cache_dir):
 
 
 def test_one_calibration_iteration_is_one_job_array(cluster, tmp_path, cache_dir, monkeypatch):
-    from analysis import calibrate_rock as crk
+    from analysis.calibration import calibrate_rock as crk
     monkeypatch.setenv("FJM_CACHE_DIR", cache_dir)
     micro = {"K_STAR": 2.0, "E_STAR": 20.0, "T_BOND": 4.0, "C_BOND": 40.0, "PHI_B": 35.0}
     achieved, recs = crk.verify(micro, 8, (1, 2), str(tmp_path / "iter0"), 2, slurm=options(cache_dir))

@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from analysis import parameters
+from analysis.model import parameters
 
 HARD_CASES = {
     "k*=1": dict(K_STAR=1), "k*=20": dict(K_STAR=20),

@@ -6,7 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from analysis import loading, parameters, stop_rule
+from analysis.lab import loading
+from analysis.model import parameters
+from analysis.studies import stop_rule
 from conftest import REPO
 
 FOLDER = os.path.join(REPO, "results", "stop_rule")

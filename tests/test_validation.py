@@ -4,8 +4,8 @@ import json
 import pandas as pd
 import pytest
 
-from analysis import validation
-from analysis.calibrate_rock import PROPS
+from analysis.calibration import validation
+from analysis.calibration.calibrate_rock import PROPS
 
 
 def fake_result(name, target, achieved):
@@ -43,7 +43,7 @@ def test_tables_put_the_papers_numerical_values_beside_ours(tmp_path):
 
 
 def test_a_result_started_from_an_earlier_fit_is_named(tmp_path):
-    from analysis import calibration as cal
+    from analysis.calibration import inversion as cal
     coefficients_path = validation.os.path.join(validation.records.REPO, "results", "regression", "coefficients.json")
     coefficients = json.load(open(coefficients_path))
     lab = {"UCS_MPa": 192.0, "TS_MPa": 13.0, "E_GPa": 72.0, "nu": 0.2}
@@ -63,8 +63,8 @@ def test_a_result_started_from_an_earlier_fit_is_named(tmp_path):
 
 
 def test_fit_check_measures_the_fits_error_on_a_calibrated_rock():
-    from analysis import calibration as cal
-    from analysis.regression import PAPER
+    from analysis.calibration import inversion as cal
+    from analysis.fits.regression import PAPER
     coefficients = {name: {"terms": [k for k in coef if k not in ("const", "R2")],
                            "coefficients": {k: {"value": v} for k, v in coef.items() if k != "R2"}}
                     for name, coef in PAPER.items()}
@@ -83,7 +83,8 @@ def test_fit_check_measures_the_fits_error_on_a_calibrated_rock():
 
 def test_micro_parameters_moved_from_the_older_model_calibration(tmp_path):
     import json
-    from analysis import records, validation
+    from analysis.campaign import records
+    from analysis.calibration import validation
     (tmp_path / "model_v1").mkdir()
     (tmp_path / "model_v1" / "granite.json").write_text(json.dumps(
         {"micro_parameters": {"E_STAR": 80.0, "K_STAR": 2.5, "T_BOND": 20.0}}))

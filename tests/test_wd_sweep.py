@@ -3,7 +3,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from analysis import wd_sweep as ws
+from analysis.studies import wd_sweep as ws
 
 RATIOS = [5, 10, 20, 30, 45, 60]
 

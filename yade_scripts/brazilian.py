@@ -22,7 +22,7 @@ ten cracks all lay on it, three of them in the central third), the jaw particles
 picture.  BTS is the load at the split: the disc then carries more as a
 cracked structure (its halves and the broken interfaces still bear the jaws' compression; w/d 30:
 split at 3.1 MPa, a 13 % drop, then up to 11.8 MPa), so the test stops at the first confirmed drop
-(STOP_FRACTION 0.95 by default, analysis.loading's rule); POST_PEAK follows the rest.
+(STOP_FRACTION 0.95 by default, analysis.lab.loading's rule); POST_PEAK follows the rest.
 """
 import os
 import sys
@@ -37,11 +37,12 @@ import numpy as np
 import yade
 from yade.minieigenHP import Vector3
 
-from analysis import loading
-from analysis import outline as outlines
-from analysis.flatjoint import THICKNESS
-from analysis.parameters import REAL_DENSITY
-from yade_scripts import bonded_specimen, scene_io, specimen_genesis
+from analysis.lab import loading
+from analysis.model import outline as outlines
+from analysis.model.flatjoint import THICKNESS
+from analysis.model.parameters import REAL_DENSITY
+from yade_scripts.specimen import bonded_specimen, specimen_genesis
+from yade_scripts.lab import scene_io
 
 O = yade.wrapper.Omega()
 STRAIN_STEP = 2e-6   # largest platen approach over D between two samples (splitting comes at ~1e-4)

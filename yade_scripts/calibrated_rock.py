@@ -15,7 +15,7 @@ In a YADE script (run with ``yade -n -x your_scene.py`` from anywhere):
 What ``build`` does: carves the outline from a packed block (same porosity, radius ratio and
 bonding rules as the calibration's specimens; specimen_genesis.carved_packing), installs the
 flat-joint bonds with the rock's micro-parameters (bonded_specimen.build: every bond gets kn, ks,
-kr, t, c, φb, μ of the mapping in analysis.flatjoint), caps the time step at the intact bound and
+kr, t, c, φb, μ of the mapping in analysis.model.flatjoint), caps the time step at the intact bound and
 starts the bond keeper that turns broken bonds into broken interfaces.  With ``other_bodies`` (the
 default) the contact functors for walls and for plain frictional bodies (FrictMat spheres used as
 supports or loaders) are in the scene too; ``rock.frictionless_material(spec)`` gives such a material.
@@ -28,9 +28,9 @@ import json
 import os
 import sys
 
-from analysis import outline as outlines
-from analysis import parameters
-from analysis.outline import Disc, Polygon, Rectangle     # noqa: F401  (the outlines a user passes)
+from analysis.model import outline as outlines
+from analysis.model import parameters
+from analysis.model.outline import Disc, Polygon, Rectangle     # noqa: F401  (the outlines a user passes)
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MICRO = ("E_STAR", "K_STAR", "T_BOND", "C_BOND", "PHI_B", "MU")
@@ -52,7 +52,7 @@ def micro_parameters(rock: str = None, micro: dict = None, folder: str = None) -
             known = sorted(f[:-5] for f in os.listdir(folder) if f.endswith(".json")) if os.path.isdir(folder) else []
             raise RockError(f"rock={rock!r}: no calibration {path} (calibrated: {', '.join(known) or 'none'})")
         result = json.load(open(path))
-        from analysis import records
+        from analysis.campaign import records
         if records.model_version(result) != records.MODEL_VERSION:
             print(f"warning: {path} was calibrated with model version {records.model_version(result)}, not the "
                   f"current {records.MODEL_VERSION}; its micro-parameters may no longer give the rock's properties "
@@ -71,9 +71,9 @@ def build(outline, wd: float, rock: str = None, micro: dict = None, seed: int = 
     (bonded_specimen.build's dict: ids, positions, radii, micro, keeper, extents, info).
 
     ``wd``: resolution, the outline's width (or diameter) over the median particle diameter;
-    ``seed``: the packing's; ``loading``: any loading input of analysis.parameters (DAMPING,
+    ``seed``: the packing's; ``loading``: any loading input of analysis.model.parameters (DAMPING,
     DT_SAFETY, DENSITY_SCALING, ...), defaults otherwise."""
-    from yade_scripts import bonded_specimen, specimen_genesis
+    from yade_scripts.specimen import bonded_specimen, specimen_genesis
     if not hasattr(outline, "contains"):
         raise RockError(f"outline={outline!r}: give rock.Rectangle(w, h), rock.Disc(d) or rock.Polygon(vertices)")
     values = dict(micro_parameters(rock, micro), WD=wd, SEED=seed, WIDTH=outline.resolution_length(), **loading)

@@ -4,7 +4,7 @@ Standalone:  yade -n -x yade_scripts/confined_compression.py   (FJM_<NAME> env o
 Batch:       yade-batch table.txt yade_scripts/confined_compression.py
 Inputs: the UCS scene's, plus SIGMA3 (MPa) and RIGID_SIDES.  Two stages:
 
-1. isotropic: the sides (yade_scripts.confinement: a pressure on the outermost particles, or with
+1. isotropic: the sides (yade_scripts.lab.confinement: a pressure on the outermost particles, or with
    RIGID_SIDES=1 servo-controlled frictionless walls; that module says why the pressure is the
    default) and the platens (rigid, frictionless, kinematic: bonded_specimen.Platens, servoed on
    their force) bring the specimen to σ1 = σ3 = SIGMA3; the stage ends once both stresses have
@@ -19,7 +19,7 @@ stress, or the pressure over the strips that had a particle), ``sigma1_peak_MPa`
 ``q_peak_MPa``, E and ν (deviator against axial and local strains over the initial window, as the
 UCS scene), E50 and ν50, the volumetric strain (ε_a + ε_lateral from the sides' separation,
 compression positive) at the peak and the stress at which dilatancy starts (largest ε_v), the
-curve and the failure picture.  Stops as the UCS scene, judged on q (analysis.loading).
+curve and the failure picture.  Stops as the UCS scene, judged on q (analysis.lab.loading).
 SIGMA3=0 skips stage 1 and leaves the sides free: the UCS scene on the same specimen, step for
 step (walls servoed to zero still pushed up to 0.4 MPa near the peak, raising σ1 by 4 % at w/d 10).
 """
@@ -34,10 +34,11 @@ import numpy as np
 import yade
 from yade import utils
 
-from analysis import lab_measurements, loading
-from analysis.flatjoint import THICKNESS
-from analysis.parameters import REAL_DENSITY
-from yade_scripts import bonded_specimen, confinement, scene_io, specimen_genesis
+from analysis.lab import lab_measurements, loading
+from analysis.model.flatjoint import THICKNESS
+from analysis.model.parameters import REAL_DENSITY
+from yade_scripts.specimen import bonded_specimen, specimen_genesis
+from yade_scripts.lab import confinement, scene_io
 
 O = yade.wrapper.Omega()
 STRAIN_STEP = 2e-5       # largest axial strain between two samples of the curve

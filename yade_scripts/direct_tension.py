@@ -8,7 +8,7 @@ gravity; the grip bands are GRIP_DEPTH median diameters deep; their particles ar
 axis (infinitely stiff grips) but free to move sideways and to rotate, so that the gripped zones
 contract laterally like the rest of the specimen instead of being held at their initial width
 (a glued, frictionless end cap); they reach their speed over two elastic wave
-transits (V_PLATEN scaled with t and E*, analysis.loading); samples every STRAIN_STEP of strain
+transits (V_PLATEN scaled with t and E*, analysis.lab.loading); samples every STRAIN_STEP of strain
 (finer for weak bonds); stops once the post-peak stress has fallen to STOP_FRACTION of the peak.
 """
 import os
@@ -22,10 +22,11 @@ import numpy as np
 import yade
 from yade.minieigenHP import Vector3
 
-from analysis import lab_measurements, loading
-from analysis.flatjoint import stress_from_force
-from analysis.parameters import REAL_DENSITY
-from yade_scripts import bonded_specimen, scene_io, specimen_genesis
+from analysis.lab import lab_measurements, loading
+from analysis.model.flatjoint import stress_from_force
+from analysis.model.parameters import REAL_DENSITY
+from yade_scripts.specimen import bonded_specimen, specimen_genesis
+from yade_scripts.lab import scene_io
 
 O = yade.wrapper.Omega()
 STRAIN_STEP = 2e-6   # largest strain between two samples (tensile failure comes at ~1e-4)

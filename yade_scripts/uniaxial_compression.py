@@ -7,11 +7,11 @@ Records E and E_gauge (platens and central gauge over the initial window), ν, E
 platens are rigid and frictionless (bonded_specimen.Platens).  No gravity, no lateral walls;
 samples every STRAIN_STEP of axial strain (finer for bonds so weak that they fail sooner); stops
 once the stress has fallen below STOP_FRACTION of the peak, PEAK_CONFIRM_STRAIN of the peak strain
-past it (analysis.loading; POST_PEAK follows the softening further), or at MAX_STRAIN; with
+past it (analysis.lab.loading; POST_PEAK follows the softening further), or at MAX_STRAIN; with
 ELASTIC_ONLY=1 it measures E and ν only and stops once the initial window has ended.
 
 Platen speed: reached smoothly over two elastic wave transits, then fixed at V_PLATEN scaled so
-that the specimen fails after as many wave transits as at the Table 4 base (analysis.loading;
+that the specimen fails after as many wave transits as at the Table 4 base (analysis.lab.loading;
 RATE_SCALED=0: V_PLATEN as it is), or, with KE_TARGET > 0, governed by how far the specimen is from
 quasi-static: the ratio of its kinetic energy to the work done by the platens so far.  The speed
 is raised while the ratio stays below KE_TARGET and cut as soon as it exceeds it, never above
@@ -29,10 +29,12 @@ import yade
 from yade import utils
 from yade.minieigenHP import Vector3
 
-from analysis import lab_measurements, loading, parameters
-from analysis.flatjoint import stress_from_force
-from analysis.parameters import REAL_DENSITY
-from yade_scripts import bonded_specimen, scene_io, specimen_genesis
+from analysis.lab import lab_measurements, loading
+from analysis.model import parameters
+from analysis.model.flatjoint import stress_from_force
+from analysis.model.parameters import REAL_DENSITY
+from yade_scripts.specimen import bonded_specimen, specimen_genesis
+from yade_scripts.lab import scene_io
 
 O = yade.wrapper.Omega()
 STRAIN_STEP = 2e-5   # largest axial strain between two samples of the curve

@@ -13,8 +13,8 @@ import numpy as np
 import yade
 from yade.minieigenHP import Vector3
 
-from analysis import flatjoint, parameters
-from yade_scripts import bonded_specimen
+from analysis.model import flatjoint, parameters
+from yade_scripts.specimen import bonded_specimen
 
 O = yade.wrapper.Omega()
 R, GAP = 1e-3, 5e-5

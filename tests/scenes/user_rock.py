@@ -10,8 +10,8 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspa
 import numpy as np
 import yade
 
-from analysis import flatjoint
-from yade_scripts import bonded_specimen
+from analysis.model import flatjoint
+from yade_scripts.specimen import bonded_specimen
 from yade_scripts import calibrated_rock as rock
 
 O = yade.wrapper.Omega()

@@ -26,9 +26,9 @@ import numpy as np
 import yade
 from yade.minieigenHP import Vector3
 
-from analysis import loading
+from analysis.lab import loading
 from yade_scripts import calibrated_rock as rock
-from yade_scripts import scene_io
+from yade_scripts.lab import scene_io
 
 O = yade.wrapper.Omega()
 PARAMS = dict(ROCK="", WD=40.0, SEED=1, LENGTH=0.1, DEPTH=0.025, SPAN=0.08, NOTCH_DEPTH=0.3,   # notch: of DEPTH

@@ -1,0 +1,1 @@
+"""Calibration: the inversion maths, the verification loop and the validation tables."""

@@ -1,0 +1,1 @@
+"""Running campaigns: tables, the resumable runner, result records, executors (local, SLURM)."""

@@ -1,0 +1,339 @@
+"""Campaign runner: a yade-batch parameter table in, one result record per job out, resumable.
+
+A campaign is a table under ``campaigns/`` in yade-batch's format: a header line, then one job a
+line, with the columns
+  description  the job's name (unique; names its log),
+  !SCRIPT      the scene (yade_scripts/uniaxial_compression.py or yade_scripts/direct_tension.py),
+  OUT          the record the job writes (results/<campaign>/records/<description>.json),
+and any inputs of ``analysis.model.parameters`` (missing ones take their defaults).
+
+``run(table)`` checks the whole table before anything starts (unknown column, bad value, duplicate
+name: refused, nothing written), skips every job whose record exists (records are written
+atomically, so a killed campaign resumes with no finished record lost and none doubled), runs the
+rest with ``yade-batch`` (one job per core), shows jobs done / total and the time left, lists the
+failed jobs with their logs, and collects all records into ``results/<campaign>/runs.csv``.
+
+With ``executor="slurm"`` the jobs run on a SLURM cluster instead, as one job array
+(``analysis.campaign.executors.slurm``: resumable the same way, and a runner started again follows the
+array it had submitted instead of submitting it twice).
+
+Command line:  /usr/bin/python3 -m analysis.campaign.campaign_runner campaigns/<name>.table [-j N]
+                   [--executor local|slurm] [--partition P] [--account A] [--time HH:MM:SS]
+                   [--cpus-per-task N] [--sbatch-args "..."]
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import re
+import subprocess
+import sys
+import time
+
+from analysis.model import parameters
+from analysis.campaign import records
+from analysis.campaign.executors import slurm as slurm_executor
+
+REPO = records.REPO
+SCENES = ("yade_scripts/uniaxial_compression.py", "yade_scripts/direct_tension.py",
+          "yade_scripts/confined_compression.py", "yade_scripts/brazilian.py")
+TEST_OF_SCENE = dict(zip(SCENES, ("ucs", "dtt", "biaxial", "brazilian")))
+SPECIAL = ("description", "!SCRIPT", "OUT")
+
+
+class CampaignError(ValueError):
+    """The campaign table is malformed; nothing was run."""
+
+
+def test_of(script: str) -> str:
+    """The parameter-contract test ('ucs', 'dtt' or 'biaxial') a scene runs."""
+    for scene, test in TEST_OF_SCENE.items():
+        if script.endswith(os.path.basename(scene)):
+            return test
+    raise CampaignError(f"!SCRIPT {script} is none of {', '.join(SCENES)}")
+
+
+def campaign_name(table_path: str) -> str:
+    return os.path.splitext(os.path.basename(table_path))[0]
+
+
+def read_table(path: str) -> list[dict]:
+    """Rows as dicts of strings, each with its line number in the file (yade-batch's --lines)."""
+    rows, header = [], None
+    with open(path) as f:
+        for number, line in enumerate(f, start=1):
+            text = line.split("#", 1)[0].strip()
+            if not text:
+                continue
+            cells = text.split()
+            if header is None:
+                header = cells
+                continue
+            if len(cells) != len(header):
+                raise CampaignError(f"{path}:{number}: {len(cells)} values for {len(header)} columns")
+            rows.append(dict(zip(header, cells), _line=number))
+    if header is None:
+        raise CampaignError(f"{path}: empty table")
+    return rows
+
+
+def check(rows: list[dict], path: str = "table"):
+    """Refuse a table with a missing or unknown column, a bad value or a duplicate job."""
+    if not rows:
+        raise CampaignError(f"{path}: no jobs")
+    columns = [k for k in rows[0] if k != "_line"]
+    missing = [c for c in SPECIAL if c not in columns]
+    if missing:
+        raise CampaignError(f"{path}: missing column(s) {', '.join(missing)} (needed: {', '.join(SPECIAL)})")
+    unknown = [c for c in columns if c not in SPECIAL and c not in parameters.SPECS]
+    if unknown:
+        raise CampaignError(f"{path}: unknown column(s) {', '.join(unknown)}; "
+                            f"known inputs: {', '.join(parameters.ALL)}")
+    names = set()
+    for row in rows:
+        where = f"{path}:{row['_line']}"
+        if row["description"] in names:
+            raise CampaignError(f"{where}: duplicate description {row['description']}")
+        names.add(row["description"])
+        if row["!SCRIPT"] not in SCENES:
+            raise CampaignError(f"{where}: !SCRIPT must be one of {', '.join(SCENES)}")
+        try:
+            parameters.validate({c: row[c] for c in columns if c not in SPECIAL}, test_of(row["!SCRIPT"]))
+        except parameters.ParameterError as err:
+            raise CampaignError(f"{where}: {err}") from None
+
+
+def record_file(row: dict) -> str:
+    out = row["OUT"].strip("'\"")
+    return out if os.path.isabs(out) else os.path.join(REPO, out)
+
+
+def finished(row: dict) -> bool:
+    """A job is done when its record exists and comes from the current model version; a record
+    of an older model version is stale and its job runs again (the new record replaces it)."""
+    path = record_file(row)
+    return os.path.exists(path) and records.model_version(records.read(path)) == records.MODEL_VERSION
+
+
+def _log_dir(table_path: str) -> str:
+    return os.path.join(REPO, "cache", "logs", campaign_name(table_path))
+
+
+EXECUTORS = ("local", "slurm")
+
+
+def slurm_folder(table_path: str) -> str:
+    return os.path.join(REPO, "cache", "slurm", campaign_name(table_path))
+
+
+def as_task(row: dict) -> slurm_executor.Task:
+    inputs = {k: v for k, v in row.items() if k not in SPECIAL and not k.startswith("_")}
+    return slurm_executor.Task(row["description"], row["!SCRIPT"], inputs, record_file(row))
+
+
+def run(table_path: str, jobs: int = 2, collect_to: str | None = None, echo=print, executor: str = "local",
+        slurm: slurm_executor.SlurmOptions | None = None) -> dict:
+    if executor not in EXECUTORS:
+        raise CampaignError(f"EXECUTOR={executor}: must be one of {', '.join(EXECUTORS)}")
+    rows = read_table(table_path)
+    check(rows, table_path)
+    if executor == "slurm":
+        slurm = slurm or slurm_executor.SlurmOptions()
+        try:
+            slurm_executor.check(slurm)
+        except slurm_executor.SlurmError as err:
+            raise CampaignError(str(err)) from None
+    todo = [r for r in rows if not finished(r)]
+    stale = sum(1 for r in todo if os.path.exists(record_file(r)))
+    for r in todo:   # leftovers of a job killed while writing
+        for leftover in (record_file(r) + ".tmp", records.curve_path(record_file(r)) + ".tmp"):
+            if os.path.exists(leftover):
+                os.remove(leftover)
+    skipped = len(rows) - len(todo)
+    echo(f"campaign {campaign_name(table_path)}: {len(rows)} jobs, {skipped} already done, {len(todo)} to run"
+         + (f" ({stale} of them replace records of an older model version)" if stale else ""))
+    logs = _log_dir(table_path)
+    os.makedirs(logs, exist_ok=True)
+    runs_csv = collect_to or default_runs_csv(table_path)
+    if todo and executor == "slurm":
+        by_name = {r["description"]: r for r in rows}
+        logs = os.path.join(slurm_folder(table_path), "logs")
+        slurm_executor.run([as_task(r) for r in rows], slurm_folder(table_path), campaign_name(table_path), slurm,
+                           finished=lambda t: finished(by_name[t.name]), echo=echo,
+                           on_done=lambda: collect(rows, runs_csv), weight=lambda t: cost_weight(by_name[t.name]))
+    elif todo:
+        # runs.csv is refreshed after every finished job: a campaign stopped at any point leaves a
+        # table that matches its records
+        _run_batch(table_path, todo, jobs, logs, len(rows), skipped, echo, on_done=lambda: collect(rows, runs_csv))
+    failed = [r for r in todo if not finished(r)]
+    for r in failed:
+        echo(f"FAILED {r['description']}: log {os.path.join(logs, r['description'] + '.log')}")
+    ran = len(todo) - len(failed)
+    table_csv = collect(rows, runs_csv)
+    echo(f"summary: {ran} ran, {skipped} skipped, {len(failed)} failed; table {table_csv}")
+    return {"ran": ran, "skipped": skipped, "failed": [r["description"] for r in failed], "runs_csv": table_csv}
+
+
+def _run_batch(table_path, todo, jobs, logs, total, skipped, echo, on_done=lambda: None):
+    lines = ",".join(str(r["_line"]) for r in todo)
+    cmd = ["yade-batch", "-j", str(jobs), "--job-threads", "1", "--log", os.path.join(logs, "@.log"),
+           "--lines", lines, os.path.abspath(table_path)]
+    start = time.time()
+    done, remaining = [], {r["description"]: r for r in todo}
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    for line in proc.stdout:
+        name = finished_job(line, remaining)
+        if name is not None:
+            done.append(remaining.pop(name))
+            left = time_left(time.time() - start, done, list(remaining.values()))
+            echo(f"progress: {skipped + len(done)}/{total} jobs done, about {_duration(left)} left")
+            on_done()
+    proc.wait()
+
+
+def finished_job(line: str, names) -> str | None:
+    """The description of the job a yade-batch output line reports done, if any (and if one of ``names``).
+
+    yade-batch names a job of a table with a !SCRIPT column "<script>.<description>"."""
+    finished = re.search(r"^#\d+ \((.*?)\) done ", line)
+    if not finished:
+        return None
+    job_id = finished.group(1)
+    for name in names:
+        if job_id == name or job_id.endswith("." + name):
+            return name
+    return None
+
+
+def cost_weight(row: dict) -> float:
+    """Relative cost of a job: a specimen of w/d has ~(w/d)² particles and needs ~w/d times more
+    steps to load, so (w/d)³; jobs without a WD column weigh the same."""
+    wd = row.get("WD")
+    return float(wd) ** 3 if wd not in (None, "") else 1.0
+
+
+def time_left(elapsed: float, done: list, remaining: list) -> float:
+    """Seconds left: the time so far per unit of cost, times the cost still to run (so a sweep
+    that runs its small specimens first is not promised an early end)."""
+    spent = sum(cost_weight(r) for r in done)
+    return elapsed / spent * sum(cost_weight(r) for r in remaining) if spent > 0 else float("nan")
+
+
+def _duration(seconds: float) -> str:
+    if seconds != seconds:
+        return "unknown time"
+    seconds = int(round(seconds))
+    return f"{seconds // 3600}h{seconds % 3600 // 60:02d}m" if seconds >= 3600 else f"{seconds // 60}m{seconds % 60:02d}s"
+
+
+def default_runs_csv(table_path: str) -> str:
+    return os.path.join(REPO, "results", campaign_name(table_path), "runs.csv")
+
+
+def flatten(record: dict) -> dict:
+    """One row: scalars as they are, lists and dicts as JSON text."""
+    row = {}
+    for key, value in record.items():
+        row[key] = json.dumps(value) if isinstance(value, (list, dict)) else value
+    return row
+
+
+def collect(rows: list[dict], out_csv: str) -> str:
+    """Gather the campaign's existing records into one tidy CSV (one row per run), atomically."""
+    table = []
+    for r in rows:
+        path = record_file(r)
+        if os.path.exists(path):
+            table.append(dict(job=r["description"], **flatten(records.read(path))))
+    os.makedirs(os.path.dirname(out_csv), exist_ok=True)
+    columns = []
+    for row in table:
+        columns += [k for k in row if k not in columns]
+    tmp = out_csv + ".tmp"
+    with open(tmp, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=columns or ["job"])
+        writer.writeheader()
+        writer.writerows(table)
+    os.replace(tmp, out_csv)
+    return out_csv
+
+
+def write_table(path: str, jobs: list[dict], comment: str = ""):
+    """Write a campaign table from job dicts (description, !SCRIPT, OUT and inputs)."""
+    columns = list(SPECIAL)
+    for job in jobs:
+        columns += [k for k in job if k not in columns]
+    with open(path, "w") as f:
+        for line in comment.strip().splitlines():
+            f.write(f"# {line}\n")
+        f.write(" ".join(columns) + "\n")
+        for job in jobs:
+            # a cell the job leaves out takes its own test's default (the DTT's speed is not the UCS's)
+            own = parameters.defaults(test_of(job["!SCRIPT"]))
+            cells = [_cell(job.get(c, own.get(c, ""))) for c in columns]
+            cells[columns.index("OUT")] = f"'{job['OUT']}'"   # a path: quoted so yade reads it as text
+            f.write(" ".join(cells) + "\n")
+
+
+def _cell(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.12g}"
+    return str(value)
+
+
+def add_slurm_arguments(ap):
+    ap.add_argument("--partition", default="")
+    ap.add_argument("--account", default="")
+    ap.add_argument("--time", default="", help="time limit of each task (sbatch --time)")
+    ap.add_argument("--cpus-per-task", default="1")
+    ap.add_argument("--sbatch-args", default="", help="further sbatch arguments")
+    ap.add_argument("--poll", default="5", help="seconds between two looks at the queue")
+
+
+def slurm_options_from(opts: dict) -> slurm_executor.SlurmOptions:
+    """SLURM options from a study's KEY=VALUE inputs (PARTITION, ACCOUNT, TIME, CPUS_PER_TASK,
+    SBATCH_ARGS), checked against the scheduler before anything is submitted."""
+    try:
+        cpus = int(opts.get("CPUS_PER_TASK", 1))
+    except ValueError:
+        raise CampaignError(f"CPUS_PER_TASK={opts['CPUS_PER_TASK']}: must be an integer") from None
+    options = slurm_executor.SlurmOptions(partition=opts.get("PARTITION", ""), account=opts.get("ACCOUNT", ""),
+                                          time_limit=opts.get("TIME", ""), cpus_per_task=cpus,
+                                          extra=opts.get("SBATCH_ARGS", ""))
+    try:
+        slurm_executor.check(options)
+    except slurm_executor.SlurmError as err:
+        raise CampaignError(str(err)) from None
+    return options
+
+
+def slurm_options(args) -> slurm_executor.SlurmOptions:
+    try:
+        cpus, poll = int(args.cpus_per_task or 1), float(args.poll or 5)
+    except ValueError:
+        raise SystemExit(f"error: CPUS_PER_TASK={args.cpus_per_task!r} / POLL={args.poll!r}: must be numbers")
+    return slurm_executor.SlurmOptions(partition=args.partition, account=args.account, time_limit=args.time,
+                                       cpus_per_task=cpus, extra=args.sbatch_args, poll_s=poll)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("table")
+    ap.add_argument("-j", "--jobs", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--runs-csv", default=None)
+    ap.add_argument("--executor", default="local")
+    add_slurm_arguments(ap)
+    args = ap.parse_args(argv)
+    try:
+        summary = run(args.table, args.jobs, args.runs_csv, echo=lambda s: print(s, flush=True),
+                      executor=args.executor or "local", slurm=slurm_options(args))
+    except CampaignError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 1 if summary["failed"] else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,139 @@
+"""Result records: one JSON per run (inputs, outputs, provenance) and its curve as CSV.
+
+Both are written atomically (temporary file, then rename) and the curve first: a record that
+exists is a finished run, which is what the campaign runner relies on to resume.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import subprocess
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def git_commit() -> str:
+    try:
+        sha = subprocess.run(["git", "-C", REPO, "rev-parse", "HEAD"], capture_output=True, text=True,
+                             timeout=10).stdout.strip()
+        # results/ changes as records arrive; only code and tables make a run "dirty"
+        dirty = subprocess.run(["git", "-C", REPO, "status", "--porcelain", "--untracked-files=no", "--",
+                                ".", ":(exclude)results"], capture_output=True, text=True, timeout=10).stdout.strip()
+        return (sha or "unknown") + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+# The model a record comes from.  Bump it whenever the law, a scene or a measurement changes what
+# a lab test reports; analyses refuse to mix records of different versions.
+#   1  (records without the field) bonds broken in tension erased, platens 0.75 x a bond's kn,
+#      stop at the first 5 % drop, E and ν up to the first broken bond
+#   2  broken flat joints kept (analysis.model.flatjoint), platens 100 x, stop rule confirmed past the
+#      peak, initial window to 0.2 % broken bonds, E_gauge / E50 / ν50, free-sided DTT grips
+MODEL_VERSION = 2
+OLD_MODEL_VERSION = 1   # what a record without ``model_version`` is
+
+
+class MixedModelVersions(ValueError):
+    """Records of more than one model version were given to one analysis."""
+
+
+def model_version(record: dict) -> int:
+    value = record.get("model_version")
+    try:
+        return OLD_MODEL_VERSION if value is None or value != value else int(value)
+    except (TypeError, ValueError):
+        return OLD_MODEL_VERSION
+
+
+def require_one_version(rows, names=None) -> int:
+    """The one model version of ``rows`` (records as dicts, or a DataFrame of them); raise
+    MixedModelVersions naming the records not of the newest version when there are several.
+
+    ``names``: how to name each record (default its ``job`` column, else its position)."""
+    if hasattr(rows, "to_dict"):
+        rows = rows.to_dict("records")
+    rows = list(rows)
+    versions = [model_version(r) for r in rows]
+    if len(set(versions)) <= 1:
+        return versions[0] if versions else MODEL_VERSION
+    newest = max(versions)
+    stale = [(names[k] if names is not None else r.get("job", k), v)
+             for k, (r, v) in enumerate(zip(rows, versions)) if v != newest]
+    shown = ", ".join(f"{n} (v{v})" for n, v in stale[:8]) + (" ..." if len(stale) > 8 else "")
+    raise MixedModelVersions(
+        f"records of model versions {sorted(set(versions))} cannot be analysed together: "
+        f"{len(stale)} of {len(rows)} are older than v{newest}: {shown}; delete the stale records "
+        f"and re-run them with the current scenes (the campaign target resumes with exactly those)")
+
+
+def read_runs(path: str):
+    """A campaign's runs.csv as a DataFrame, refused (MixedModelVersions) if it mixes model versions."""
+    import pandas as pd
+    runs = pd.read_csv(path)
+    require_one_version(runs)
+    return runs
+
+
+# how a lab test that never saw its stress fall past STOP_FRACTION of the peak is marked: it
+# stopped at MAX_STRAIN, so its "peak" is a lower bound on the strength
+NO_PEAK = "max_strain"
+
+
+def peak_found(stopped_by) -> bool:
+    return stopped_by != NO_PEAK
+
+
+def curve_path(record_path: str) -> str:
+    root, _ = os.path.splitext(record_path)
+    return root + "_curve.csv"
+
+
+def clean(value):
+    """``value`` with every NaN or infinite float replaced by None (JSON has neither)."""
+    return _clean(value)
+
+
+def _clean(value):
+    """JSON has no NaN/inf: store them as null."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    return value
+
+
+def write(record_path: str, record: dict, curve: list[dict]):
+    """Write the curve CSV, then the record JSON, each atomically."""
+    os.makedirs(os.path.dirname(os.path.abspath(record_path)), exist_ok=True)
+    cpath = curve_path(record_path)
+    if curve:
+        tmp = cpath + ".tmp"
+        with open(tmp, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(curve[0].keys()))
+            writer.writeheader()
+            writer.writerows(curve)
+        os.replace(tmp, cpath)
+    record = dict(record, curve_csv=os.path.basename(cpath) if curve else None)
+    tmp = record_path + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(_clean(record), f, indent=1, sort_keys=False)
+        f.write("\n")
+    os.replace(tmp, record_path)
+
+
+def read(record_path: str) -> dict:
+    with open(record_path) as f:
+        return json.load(f)
+
+
+def write_text(path: str, text: str):
+    """Write a report atomically (a reader never sees half of it)."""
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)

@@ -1,0 +1,1 @@
+"""Statistical fits: the regressions of Section 4 and the failure envelopes."""

@@ -1,0 +1,95 @@
+"""How fast a lab test loads its specimen: the platen (grip) speed rule and the start-up ramp.
+
+Quasi-static means many elastic wave transits before failure.  With both platens at speed v, a
+specimen of height H that fails at axial strain ε_f is loaded for T_f = ε_f H / (2 v), and a wave
+crosses it in T_w = H / c_w with c_w = sqrt(E*/ρ) (ρ the scaled density), so the number of
+transits to failure is
+
+    N = T_f / T_w = ε_f c_w / (2 v).
+
+At a fixed speed N varies with the micro-parameters: ε_f ∝ S / E* (S a bond strength; UCS/c,
+TS/t and E/E* are order-one ratios) and c_w ∝ sqrt(E*), so N ∝ S / (sqrt(E*) v).  A stiff, weak
+parameter set is then loaded far more dynamically than a soft, strong one, and a regression would
+read the rate effect as a dependence on E*/c or t/c.  The paper drops V from its dimensional
+analysis because "only quasi-static loading conditions were considered"; holding N fixed is what
+makes that true here.  With RATE_SCALED = 1 (default) the speed keeps N at least at its value for
+the Table 4 base, where the accuracy/time study chose V_PLATEN:
+
+    v = V_PLATEN · s · sqrt(E*_base / E*)
+    direct tension:        s = t / t_base
+    uniaxial compression:  s = min(c / c_base, t / t_base)
+
+with t_base = 4 MPa, c_base = 40 MPa, E*_base = 20 GPa; at the base v = V_PLATEN.  In compression
+the damage that decides the peak starts with tensile bond breaks, at a stress set by t, so the
+loading must be slow on the scale of whichever strength is reached first: scaled by c alone, a
+strong-cohesion set (c 80 MPa, t 4 MPa, 0.04 m/s) came out 8.0 % above a run at 0.01 m/s, while at
+min(...) (0.02 m/s) it was within 0.6 % (c 60 MPa: +3.4 % against −4.6 %, inside the ~3 % scatter
+of one specimen).  With RATE_SCALED = 0 the speed is V_PLATEN for every set.  The dependence of
+ε_f on k*, φb and t/c is left out (it makes N larger, i.e. slower, for k* > 2, and at most ~15 %
+smaller for φb = 15°).
+"""
+from __future__ import annotations
+
+import math
+
+# Table 4 base, where the accuracy/time study fixed V_PLATEN (MPa, GPa as in analysis.model.parameters)
+BASE_C_MPA = 40.0
+BASE_T_MPA = 4.0
+BASE_E_STAR_GPA = 20.0
+
+
+def strength_scale(test: str, inputs: dict) -> float:
+    """s of the module docstring: the bond strength that governs failure, over its base value."""
+    t = float(inputs["T_BOND"]) / BASE_T_MPA
+    if test == "dtt":
+        return t
+    return min(float(inputs["C_BOND"]) / BASE_C_MPA, t)
+
+
+def platen_speed(test: str, inputs: dict) -> float:
+    """Speed of each platen or grip (m/s) for ``test`` ('ucs' or 'dtt') with these inputs."""
+    v = float(inputs["V_PLATEN"])
+    if not int(inputs.get("RATE_SCALED", 1)):
+        return v
+    return v * strength_scale(test, inputs) * math.sqrt(BASE_E_STAR_GPA / float(inputs["E_STAR"]))
+
+
+def ramp_time(height: float, e_star_pa: float, density: float, transits: float = 2.0) -> float:
+    """Time over which platens or grips reach their speed: a few elastic wave transits of the
+    specimen.  Started at full speed, they would send a stress wave of ρ c v (0.4 MPa at 0.02 m/s
+    and ten times the real density) that breaks weak bonds before the test begins."""
+    return transits * height / math.sqrt(e_star_pa / density)
+
+
+SAMPLES_TO_FAILURE = 20   # samples of a curve at least before the bonds' failure strain
+
+
+def sampling_strain_step(largest: float, bond_strength: float, e_star: float) -> float:
+    """Strain between two samples of a test curve: ``largest`` (set by the base's failure strain),
+    or finer for weak bonds, so that at least SAMPLES_TO_FAILURE samples come before the bonds'
+    failure strain S/E* (S = t in tension, c in compression; any consistent units)."""
+    return min(largest, bond_strength / e_star / SAMPLES_TO_FAILURE)
+
+
+# A drop below the stop fraction is taken for failure only once the strain has gone this far past
+# the peak (as a fraction of the strain at the peak): a crack that relieves the stress for a
+# moment, before the specimen carries more again, does not stop the test (chosen in
+# results/stop_rule/, from curves followed down to half their peak).
+PEAK_CONFIRM_STRAIN = 0.1
+
+
+def stop_fraction(inputs: dict) -> float:
+    """Fraction of the peak at which a test stops: POST_PEAK when the user follows the softening
+    branch, else STOP_FRACTION."""
+    post = float(inputs.get("POST_PEAK", 0.0) or 0.0)
+    return post if post > 0 else float(inputs["STOP_FRACTION"])
+
+
+def failure_confirmed(stress, strain, peak, strain_at_peak, any_broken, fraction,
+                      confirm=None) -> bool:
+    """The stop rule: the stress has fallen below ``fraction`` of the peak, bonds have broken
+    (not a wobble of the elastic stage), and the strain has gone ``confirm`` times the strain
+    at the peak beyond the peak (PEAK_CONFIRM_STRAIN unless given)."""
+    confirm = PEAK_CONFIRM_STRAIN if confirm is None else confirm
+    return (stress < fraction * peak and any_broken
+            and strain - strain_at_peak >= confirm * strain_at_peak)

@@ -1,0 +1,316 @@
+"""Accuracy against time: what each loading setting costs and how far it moves E, ν, UCS and TS.
+
+Reads ``results/cost_accuracy/runs.csv`` (the campaign's records, one row per run; job names
+``<test>_<setting>_s<seed>``, see ``analysis.campaign.campaign_tables.cost_accuracy``).  Every setting runs
+on the same seeds, so each setting's mean is compared with the mean of the same seeds under the
+``reference`` setting (the slowest, most careful loading of that test), and the per-seed paired
+differences tell how sure that comparison is.  Writes, under ``results/cost_accuracy/``:
+
+* ``table.csv``    one row per (test, setting): the knobs, seeds, mean steps, wall time and cost per
+                   step, the mean of each property, the deviation of that mean from the reference's
+                   (%), the standard deviation of the paired per-seed deviations, the worst |deviation|
+                   of the test's properties, the largest kinetic energy over platen work before the
+                   peak, and whether the setting is on the Pareto front of (steps, worst deviation) among the stable ones;
+* ``keeper.csv``   the bond keeper's period probe (w/d 20): UCS against the 5-step period, stability;
+* ``error_vs_time.png``  worst deviation against steps, one panel per test, front marked;
+* ``chosen.json``  for each test, the cheapest setting (in steps, which are deterministic) whose
+                   3-seed mean stays within TOLERANCE_PCT of the reference's on every property of the
+                   test (UCS test: E, ν, UCS; DTT: TS);
+* ``report.md``    the tables and the choice, in words.
+
+The maths (``settings_table``, ``keeper_table``, ``choose``, ``pareto_front``) does no I/O.
+"""
+from __future__ import annotations
+
+import json
+import os
+import re
+import sys
+
+import numpy as np
+import pandas as pd
+
+from analysis.campaign import campaign_runner, records
+from analysis.reporting import markdown_table
+
+TOLERANCE_PCT = 1.0
+PROPERTIES = {"ucs": ("E_GPa", "nu", "UCS_MPa"), "dtt": ("TS_MPa",), "biaxial": ("E_GPa", "nu", "sigma1_peak_MPa"),
+              "brazilian": ("BTS_MPa",)}
+KNOBS = ("DENSITY_SCALING", "V_PLATEN", "INERTIA_SCALING", "KEEPER_STEPS", "DT_SAFETY", "DAMPING", "WD")
+REFERENCE = "reference"
+JOB = re.compile(r"^(?P<test>ucs|dtt|biaxial|brazilian|sides)_(?P<setting>.+)_s(?P<seed>\d+)$")
+# the confined campaign's comparison of its two side boundaries (not a loading setting)
+SIDES = "sides"
+KEEPER = re.compile(r"^wd(?P<wd>\d+)keeper(?P<period>\d+)$")
+# a run whose kinetic energy ever exceeded this fraction of the platen work before the peak was
+# not quasi-static (the base's runs stay below 0.01)
+KE_LIMIT = 0.1
+
+
+def split_jobs(runs: pd.DataFrame) -> pd.DataFrame:
+    """runs with columns test, setting, seed parsed from the job names; unparsable names refused."""
+    parsed = runs["job"].str.extract(JOB)
+    bad = runs.loc[parsed["test"].isna(), "job"].tolist()
+    if bad:
+        raise ValueError(f"job names not of the form <ucs|dtt>_<setting>_s<seed>: {bad[:5]}")
+    out = runs.copy()
+    out["test"], out["setting"], out["seed"] = parsed["test"], parsed["setting"], parsed["seed"].astype(int)
+    return out
+
+
+def _ke(group: pd.DataFrame) -> float:
+    col = "max_ke_over_work_prepeak"
+    return float(group[col].max()) if col in group and group[col].notna().any() else np.nan
+
+
+def settings_table(runs: pd.DataFrame, reference: str = REFERENCE) -> pd.DataFrame:
+    """One row per (test, setting) of the w/d-45 study, indexed 'ucs:<setting>' / 'dtt:<setting>'.
+
+    A setting's deviations use only the seeds the reference has too (a paired comparison)."""
+    runs = split_jobs(runs)
+    runs = runs[~runs["setting"].str.match(KEEPER) & (runs["test"] != SIDES)]
+    rows = []
+    for test, of_test in runs.groupby("test", sort=False):
+        ref = of_test[of_test["setting"] == reference].set_index("seed")
+        if ref.empty:
+            raise ValueError(f"no '{reference}' {test} runs in the campaign")
+        for setting, group in of_test.groupby("setting", sort=False):
+            group = group.set_index("seed")
+            seeds = sorted(set(group.index) & set(ref.index))
+            row = {"test": test, "setting": setting, "seeds": len(seeds),
+                   **{k: float(group[k].iloc[0]) for k in KNOBS + ("SIGMA3",) if k in group}}
+            row["steps"] = float(group.loc[seeds, "steps"].mean()) if seeds else np.nan
+            row["wall_time_s"] = float(group.loc[seeds, "wall_time_s"].mean()) if seeds else np.nan
+            row["ms_per_step"] = 1e3 * row["wall_time_s"] / row["steps"] if seeds else np.nan
+            row["max_ke_over_work"] = _ke(group)
+            worst = 0.0
+            for prop in PROPERTIES[test]:
+                mean, ref_mean = group.loc[seeds, prop].mean(), ref.loc[seeds, prop].mean()
+                paired = 100.0 * (group.loc[seeds, prop] - ref.loc[seeds, prop]) / ref.loc[seeds, prop].abs()
+                row[prop] = float(mean)
+                row[f"dev_{prop}_pct"] = float(100.0 * (mean - ref_mean) / abs(ref_mean)) if seeds else np.nan
+                row[f"sd_paired_{prop}_pct"] = float(paired.std(ddof=1)) if len(seeds) > 1 else np.nan
+                worst = max(worst, abs(row[f"dev_{prop}_pct"]))
+            row["worst_dev_pct"] = worst if seeds else np.nan
+            rows.append(row)
+    table = pd.DataFrame(rows)
+    table.index = table["test"] + ":" + table["setting"]
+    table["pareto"] = False
+    for test, sub in table.groupby("test"):
+        ok = sub["steps"].notna() & ~(sub["max_ke_over_work"] > KE_LIMIT)   # unstable runs are no option
+        table.loc[sub.index[ok], "pareto"] = pareto_front(sub.loc[ok, "steps"].to_numpy(),
+                                                          sub.loc[ok, "worst_dev_pct"].to_numpy())
+    return table.sort_values(["test", "steps"], ascending=[False, True])
+
+
+def keeper_table(runs: pd.DataFrame) -> pd.DataFrame:
+    """The keeper-period probes: per (w/d, period), mean UCS and its paired deviation from the
+    shortest period's at the same w/d (with the standard error of that mean), the largest kinetic
+    energy over work, and the keeper's share of the wall time."""
+    runs = split_jobs(runs)
+    probe = runs["setting"].str.extract(KEEPER)
+    keep = probe["period"].notna()
+    runs = runs[keep].assign(period=probe.loc[keep, "period"].astype(int), probe_wd=probe.loc[keep, "wd"].astype(int))
+    if runs.empty:
+        return pd.DataFrame()
+    rows = []
+    for wd, at_wd in runs.groupby("probe_wd"):
+        shortest = at_wd[at_wd["period"] == at_wd["period"].min()].set_index("seed")
+        for period, group in at_wd.groupby("period"):
+            group = group.set_index("seed")
+            seeds = sorted(set(group.index) & set(shortest.index))
+            paired = 100.0 * (group.loc[seeds, "UCS_MPa"] - shortest.loc[seeds, "UCS_MPa"]) / shortest.loc[seeds, "UCS_MPa"]
+            ke = group["max_ke_over_work_prepeak"]
+            rows.append({"WD": int(wd), "KEEPER_STEPS": int(period), "seeds": len(group),
+                         "UCS_MPa": float(group["UCS_MPa"].mean()), "dev_UCS_pct": float(paired.mean()),
+                         "se_dev_UCS_pct": float(paired.std(ddof=1) / np.sqrt(len(seeds))) if len(seeds) > 1 else np.nan,
+                         "max_abs_paired_dev_pct": float(paired.abs().max()),
+                         "max_ke_over_work": float(ke.max()), "unstable_runs": int((ke > KE_LIMIT).sum()),
+                         "steps": float(group["steps"].mean()),
+                         "keeper_share_pct": float(100.0 * (group["bond_keeper_time_s"] / group["wall_time_s"]).mean())})
+    return pd.DataFrame(rows).set_index(["WD", "KEEPER_STEPS"])
+
+
+def sides_table(runs: pd.DataFrame) -> pd.DataFrame:
+    """The confined campaign's boundary comparison: per boundary ('pressure', 'walls'), mean σ1 at
+    the peak, E, ν, and the walls' paired deviation from the pressure (%)."""
+    runs = split_jobs(runs)
+    runs = runs[runs["test"] == SIDES]
+    if runs.empty:
+        return pd.DataFrame()
+    by = {name: g.set_index("seed") for name, g in runs.groupby("setting")}
+    rows = []
+    for name, g in by.items():
+        row = {"boundary": name, "seeds": len(g), "SIGMA3": float(g["SIGMA3"].iloc[0])}
+        for prop in PROPERTIES["biaxial"]:
+            row[prop] = float(g[prop].mean())
+            if "pressure" in by and name != "pressure":
+                seeds = sorted(set(g.index) & set(by["pressure"].index))
+                ref = by["pressure"].loc[seeds, prop]
+                row[f"dev_{prop}_pct"] = float((100 * (g.loc[seeds, prop] - ref) / ref).mean())
+        row["confinement_max_dev_pct"] = float(g["confinement_max_dev_pct"].max()) \
+            if "confinement_max_dev_pct" in g and g["confinement_max_dev_pct"].notna().any() else np.nan
+        rows.append(row)
+    return pd.DataFrame(rows).set_index("boundary")
+
+
+def pareto_front(cost, error):
+    """True where no other point is at least as cheap and at least as accurate, and better in one."""
+    cost = np.asarray(cost, float)
+    error = np.asarray(error, float)
+    front = np.ones(len(cost), bool)
+    for i in range(len(cost)):
+        dominated = (cost <= cost[i]) & (error <= error[i]) & ((cost < cost[i]) | (error < error[i]))
+        front[i] = not dominated.any()
+    return front
+
+
+def choose(table: pd.DataFrame, test: str, tolerance=TOLERANCE_PCT, seeds: int = None, reference: str = REFERENCE):
+    """The cheapest setting of ``test`` (fewest mean steps) within the tolerance on every property
+    of the test, stable, and run on all the reference's seeds (or ``seeds``); None if there is none."""
+    sub = table[table["test"] == test]
+    need = seeds or int(sub.loc[f"{test}:{reference}", "seeds"])
+    stable = ~(sub["max_ke_over_work"] > KE_LIMIT)
+    ok = sub[(sub["worst_dev_pct"] <= tolerance) & (sub["seeds"] >= need) & stable & (sub["setting"] != reference)]
+    if ok.empty:
+        return None
+    return str(ok["steps"].idxmin()).split(":", 1)[1]
+
+
+def plot(table: pd.DataFrame, path: str):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    labels = {"ucs": "UCS test: worst |deviation| of E, ν, UCS means (%)", "dtt": "DTT: |deviation| of the TS mean (%)",
+              "biaxial": "confined test: worst |deviation| of E, ν, σ1 means (%)",
+              "brazilian": "Brazilian test: |deviation| of the BTS mean (%)"}
+    tests = [t for t in labels if t in set(table["test"])]
+    fig, axes = plt.subplots(1, len(tests), figsize=(6.5 * len(tests), 5), squeeze=False)
+    for ax, (test, label) in zip(axes[0], ((t, labels[t]) for t in tests)):
+        sub = table[(table["test"] == test) & table["steps"].notna()]
+        for name, r in sub.iterrows():
+            sd = max(r[f"sd_paired_{p}_pct"] for p in PROPERTIES[test]) / np.sqrt(max(r["seeds"], 1))
+            ax.errorbar(r["steps"], max(r["worst_dev_pct"], 0.01), yerr=sd if np.isfinite(sd) else None,
+                        fmt="o", color="C3" if r["pareto"] else "C0", capsize=3)
+            ax.annotate(r["setting"], (r["steps"], max(r["worst_dev_pct"], 0.01)), fontsize=7,
+                        xytext=(4, 3), textcoords="offset points")
+        front = sub[sub["pareto"]].sort_values("steps")
+        ax.plot(front["steps"], front["worst_dev_pct"].clip(lower=0.01), "k--", lw=1, label="Pareto front")
+        ax.axhline(TOLERANCE_PCT, color="grey", lw=0.8, ls=":", label=f"{TOLERANCE_PCT:g} % tolerance")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("steps per test (mean of the seeds, w/d 45)")
+        ax.set_ylabel(label)
+        ax.set_title(f"{test.upper()}: error bars are the paired SD over √seeds", fontsize=9)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def knobs_text(row) -> str:
+    return ", ".join(f"{k}={row[k]:g}" for k in KNOBS if k in row and k != "WD")
+
+
+def campaign_state(runs: int, planned: int) -> dict:
+    """A partial campaign is said so in chosen.json and the report (the defaults follow only a
+    complete one)."""
+    return {"runs": int(runs), "planned": int(planned), "complete": int(runs) >= int(planned)}
+
+
+def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, state: dict = None,
+           campaign: str = "cost_accuracy", sides: pd.DataFrame = None):
+    title = {"cost_accuracy": "Accuracy against time (base parameters, w/d 45, model version 2)",
+             "brazilian_rate": "Brazilian test: accuracy against time (base parameters, w/d 45)",
+             "biaxial_cost": "Confined compression: accuracy against time (base parameters, w/d 45, σ3 = "
+                             f"{table['SIGMA3'].iloc[0] if 'SIGMA3' in table else '?'} MPa)"}.get(campaign, campaign)
+    lines = [f"# {title}", ""]
+    if state and not state["complete"]:
+        lines += [f"**Partial campaign: {state['runs']} of {state['planned']} runs.** The choice below rests on the "
+                  "settings whose seeds are all in; `make cost-accuracy` resumes the rest, and the loading defaults "
+                  "(analysis.model.parameters.TEST_DEFAULTS) follow the study only once it is complete.", ""]
+    lines += [
+             f"Made by `make {campaign.replace('_', '-')}` from `results/{campaign}/runs.csv`. Every setting ran on "
+             "the same seeds as its test's `reference` (UCS: real density, platens at 0.01 m/s; DTT: real density, "
+             "grips at 0.00125 m/s; confined: platens at 0.005 m/s; Brazilian: real density, jaws at 0.00125 m/s); a deviation is that of the setting's mean from the reference's mean over the same seeds, "
+             "and `sd_paired` is the standard deviation of the per-seed paired deviations (the seed-to-seed scatter "
+             "of a single run is 3-7 %, the paired one much less). Wall times are on one core of the 2-core machine "
+             "while the other core ran another job of the campaign; steps are the deterministic cost.", ""]
+    for test, props in PROPERTIES.items():
+        sub = table[table["test"] == test]
+        if sub.empty:
+            continue
+        cols = ["seeds", "steps", "wall_time_s", "ms_per_step"] + [c for p in props for c in (p, f"dev_{p}_pct",
+                                                                                        f"sd_paired_{p}_pct")] \
+            + ["max_ke_over_work", "pareto"]
+        ref = sub.loc[f"{test}:{REFERENCE}"]
+        lines += [f"## {test.upper()}", "", markdown_table(sub.set_index("setting")[cols]), "",
+                  f"Reference means: " + ", ".join(f"{p} {ref[p]:.4g}" for p in props) + ".", ""]
+        name = chosen.get(test)
+        if name is None:
+            lines.append(f"No setting stays within {TOLERANCE_PCT:g} % of the reference on every property.")
+        else:
+            r = table.loc[f"{test}:{name}"]
+            lines.append(f"Chosen: **{name}**, the cheapest setting whose {int(r['seeds'])}-seed means stay within "
+                         f"{TOLERANCE_PCT:g} % of the reference's ({knobs_text(r)}): {r['steps']:.0f} steps, "
+                         f"{r['wall_time_s']:.0f} s, {ref['steps'] / r['steps']:.1f} times fewer steps than the "
+                         f"reference; worst deviation {r['worst_dev_pct']:.2f} %.")
+            default = table.loc[f"{test}:default"] if f"{test}:default" in table.index else None
+            if default is not None and name != "default":
+                lines.append(f"Against the defaults the campaign started from: {default['steps'] / r['steps']:.2f} "
+                             f"times fewer steps, {default['wall_time_s'] / r['wall_time_s']:.2f} times less wall "
+                             "time.")
+        lines.append("")
+    if sides is not None and not sides.empty:
+        lines += ["## The two side boundaries", "",
+                  "The default pressure on the outermost particles against servo-controlled rigid walls "
+                  "(RIGID_SIDES=1), same seeds; deviations of the walls from the pressure are paired.", "",
+                  markdown_table(sides), ""]
+    if not keeper.empty:
+        lines += ["## The bond keeper's period (UCS tests at w/d 10 and 20)", "",
+                  "The broken-interface rule runs as a Python pass every KEEPER_STEPS steps; between passes an "
+                  "open interface that closes carries no force. Deviations are paired, from the shortest period.", "",
+                  markdown_table(keeper.set_axis([f"w/d {w}, every {k} steps" for w, k in keeper.index])), ""]
+        unstable = keeper[keeper["unstable_runs"] > 0]
+        if len(unstable):
+            lines.append(f"Periods of {', '.join(sorted({str(p) for _, p in unstable.index}))} steps made runs unstable (kinetic "
+                         f"energy above {KE_LIMIT:g} of the platen work before the peak): a longer period is not a "
+                         "saving. The default stays analysis.model.flatjoint.BROKEN_BOND_UPDATE_STEPS.")
+        lines.append("")
+    with open(path, "w") as f:
+        f.write("\n".join(lines))
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    campaign = argv[0] if argv else "cost_accuracy"
+    folder = os.path.join(records.REPO, "results", campaign)
+    runs = records.read_runs(os.path.join(folder, "runs.csv"))
+    table = settings_table(runs)
+    keeper = keeper_table(runs)
+    sides = sides_table(runs)
+    tests = [t for t in PROPERTIES if t in set(table["test"])]
+    chosen = {test: choose(table, test) for test in tests}
+    text_table = table.copy()
+    table.to_csv(os.path.join(folder, "table.csv"))
+    if not keeper.empty:
+        keeper.to_csv(os.path.join(folder, "keeper.csv"))
+    if not sides.empty:
+        sides.to_csv(os.path.join(folder, "sides.csv"))
+    plot(table, os.path.join(folder, "error_vs_time.png"))
+    state = campaign_state(len(runs), len(campaign_runner.read_table(
+        os.path.join(records.REPO, "campaigns", campaign + ".table"))))
+    out = {"tolerance_pct": TOLERANCE_PCT, "campaign": state}
+    for test, name in chosen.items():
+        out[test] = None if name is None else {"setting": name, **{k: float(table.loc[f"{test}:{name}", k])
+                                                                  for k in KNOBS}}
+    with open(os.path.join(folder, "chosen.json"), "w") as f:
+        json.dump(out, f, indent=1)
+    report(text_table, keeper, chosen, os.path.join(folder, "report.md"), state, campaign, sides)
+    print(table[["seeds", "steps", "wall_time_s", "worst_dev_pct"]].round(3).to_string())
+    print(f"chosen: {chosen}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,152 @@
+"""What controls the failure envelope: φb, μ and the broken interfaces' rotation limit (`make envelope-sweep`).
+
+Reads ``results/envelope_sweep/runs.csv`` (job names ``biaxial_<point>_s3-<σ3>_seed<k>``; the points
+of ``analysis.campaign.campaign_tables.ENVELOPE_SWEEP_POINTS``), fits Mohr–Coulomb and Hoek–Brown
+(``analysis.fits.envelope``) to each point's peaks, and writes under ``results/envelope_sweep/``:
+
+* ``table.csv``  one row per point: φb, μ, rotation limit, UCS (σ3 = 0 mean), φ and c with their
+  95 % intervals, m_i and σci with theirs, R² of both fits, the runs that found no peak;
+* ``phi_mi.png`` φ and m_i against φb and against μ (the base marked), and the point without the
+  rotation limit beside the base;
+* ``report.md``  the table, the trends (φ and m_i per degree of φb and per unit of μ, by least
+  squares over the points of each sweep) and what the interlock adds.
+
+Runs that reached MAX_STRAIN without a peak are left out of the fits and counted.
+"""
+from __future__ import annotations
+
+import os
+import re
+import sys
+
+import numpy as np
+import pandas as pd
+
+from analysis.fits import envelope
+from analysis.campaign import records
+from analysis.reporting import markdown_table
+
+JOB = re.compile(r"^biaxial_(?P<point>.+)_s3-(?P<sigma3>[0-9.]+)_seed(?P<seed>\d+)$")
+BASE = "base"
+
+
+def fit_points(runs: pd.DataFrame) -> pd.DataFrame:
+    parsed = runs["job"].str.extract(JOB)
+    if parsed["point"].isna().any():
+        raise ValueError(f"job names not of the form biaxial_<point>_s3-<σ3>_seed<k>: "
+                         f"{runs.loc[parsed['point'].isna(), 'job'].tolist()[:5]}")
+    runs = runs.assign(point=parsed["point"])
+    rows = []
+    for point, group in runs.groupby("point", sort=False):
+        found = group["stopped_by"].map(records.peak_found).to_numpy(bool)
+        s3 = group["SIGMA3"].to_numpy(float)[found]
+        s1 = group["sigma1_peak_MPa"].to_numpy(float)[found]
+        row = {"point": point, "PHI_B": float(group["PHI_B"].iloc[0]), "MU": float(group["MU"].iloc[0]),
+               "BROKEN_ROLLING": int(group["BROKEN_ROLLING"].iloc[0]) if "BROKEN_ROLLING" in group else 1,
+               "runs": int(len(group)), "no_peak": int((~found).sum()),
+               "UCS_MPa": float(group.loc[group["SIGMA3"] == 0, "sigma1_peak_MPa"].mean())}
+        try:
+            mc, hb = envelope.fit_mohr_coulomb(s3, s1), envelope.fit_hoek_brown(s3, s1)
+        except envelope.EnvelopeError as err:
+            row["fit_error"] = str(err)
+            rows.append(row)
+            continue
+        row.update(phi_deg=mc["phi_deg"], phi_lo=mc["phi_ci95_deg"][0], phi_hi=mc["phi_ci95_deg"][1],
+                   c_MPa=mc["c_MPa"], c_lo=mc["c_ci95_MPa"][0], c_hi=mc["c_ci95_MPa"][1], R2_mc=mc["R2"],
+                   m_i=hb["m_i"], m_i_lo=hb["m_i_ci95"][0], m_i_hi=hb["m_i_ci95"][1],
+                   sigma_ci_MPa=hb["sigma_ci_MPa"], R2_hb=hb["R2"])
+        rows.append(row)
+    return pd.DataFrame(rows).set_index("point")
+
+
+def sweeps(table: pd.DataFrame) -> dict:
+    """The points of each one-at-a-time sweep (the base included): {'PHI_B': ..., 'MU': ...}."""
+    base = table.loc[BASE] if BASE in table.index else None
+    out = {}
+    for knob in ("PHI_B", "MU"):
+        others = [k for k in ("PHI_B", "MU") if k != knob]
+        same = np.ones(len(table), bool) & (table["BROKEN_ROLLING"] == 1).to_numpy()
+        if base is not None:
+            for k in others:
+                same &= np.isclose(table[k].to_numpy(float), float(base[k]))
+        out[knob] = table[same].sort_values(knob)
+    return out
+
+
+def trend(points: pd.DataFrame, knob: str, response: str) -> float:
+    """Least-squares slope of ``response`` against ``knob`` over the sweep's points."""
+    ok = points[response].notna()
+    if ok.sum() < 2:
+        return float("nan")
+    return float(np.polyfit(points.loc[ok, knob].to_numpy(float), points.loc[ok, response].to_numpy(float), 1)[0])
+
+
+def plot(table: pd.DataFrame, path: str):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    sw = sweeps(table)
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7))
+    for col, knob, label in ((0, "PHI_B", "φb (°)"), (1, "MU", "μ")):
+        pts = sw[knob]
+        for row, (resp, lo, hi, name) in enumerate((("phi_deg", "phi_lo", "phi_hi", "friction angle φ (°)"),
+                                                    ("m_i", "m_i_lo", "m_i_hi", "Hoek–Brown m_i"))):
+            ax = axes[row][col]
+            ok = pts[resp].notna()
+            x, y = pts.loc[ok, knob], pts.loc[ok, resp]
+            ax.errorbar(x, y, yerr=[y - pts.loc[ok, lo], pts.loc[ok, hi] - y], fmt="o-", capsize=3)
+            if BASE in table.index and "norolling" in table.index and np.isfinite(table.loc["norolling", resp]):
+                ax.plot(table.loc["norolling", knob], table.loc["norolling", resp], "s", color="C3",
+                        label="no rotation limit (base otherwise)")
+                ax.legend(fontsize=7)
+            ax.set_xlabel(label)
+            ax.set_ylabel(name)
+    fig.suptitle("What sets the envelope: one-at-a-time around the Table 4 base (95 % intervals)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def report(table: pd.DataFrame) -> str:
+    sw = sweeps(table)
+    cols = [c for c in ("PHI_B", "MU", "BROKEN_ROLLING", "runs", "no_peak", "UCS_MPa", "phi_deg", "phi_lo", "phi_hi",
+                        "c_MPa", "m_i", "m_i_lo", "m_i_hi", "sigma_ci_MPa", "R2_mc", "R2_hb") if c in table]
+    lines = ["# What controls the failure envelope (φb, μ, the rotation limit)", "",
+             "Made by `make envelope-sweep` from `results/envelope_sweep/runs.csv`: confined compression at the "
+             "Table 4 base with one micro-parameter changed at a time, four confinements × three seeds each, "
+             "w/d 30; Mohr–Coulomb (φ, c) and Hoek–Brown (m_i, σci) fitted to each point's peaks, 95 % intervals.",
+             "", markdown_table(table[cols]), "", "![φ and m_i](phi_mi.png)", ""]
+    for knob, unit in (("PHI_B", "degree of φb"), ("MU", "unit of μ")):
+        pts = sw[knob]
+        if len(pts) >= 2:
+            lines.append(f"- Across φb–sweep points {', '.join(f'{v:g}' for v in pts[knob])}: " if knob == "PHI_B" else
+                         f"- Across μ–sweep points {', '.join(f'{v:g}' for v in pts[knob])}: ")
+            lines[-1] += (f"φ changes by {trend(pts, knob, 'phi_deg'):+.3g}° and m_i by "
+                          f"{trend(pts, knob, 'm_i'):+.3g} per {unit} (least squares), UCS by "
+                          f"{trend(pts, knob, 'UCS_MPa'):+.3g} MPa.")
+    if BASE in table.index and "norolling" in table.index:
+        b, n = table.loc[BASE], table.loc["norolling"]
+        lines.append(f"- Without the broken interfaces' rotation limit (they carry no moment, as a broken parallel "
+                     f"bond): φ {n.get('phi_deg', float('nan')):.1f}° against {b.get('phi_deg', float('nan')):.1f}°, "
+                     f"m_i {n.get('m_i', float('nan')):.1f} against {b.get('m_i', float('nan')):.1f}, UCS "
+                     f"{n['UCS_MPa']:.1f} against {b['UCS_MPa']:.1f} MPa: what the flat joint's interlock adds.")
+    lines.append("- Bonded-particle models with round particles and no interlock are known for friction angles "
+                 "well below hard rocks' 45–60° (Wu & Xu 2016 call it 'excessively low'); the table says where this "
+                 "flat joint stands.")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    folder = os.path.join(records.REPO, "results", "envelope_sweep")
+    runs = records.read_runs(os.path.join(folder, "runs.csv"))
+    table = fit_points(runs)
+    text = report(table)
+    table.to_csv(os.path.join(folder, "table.csv"), float_format="%.5g")
+    plot(table, os.path.join(folder, "phi_mi.png"))
+    records.write_text(os.path.join(folder, "report.md"), text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

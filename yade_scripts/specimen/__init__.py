@@ -1,0 +1,1 @@
+"""The YADE specimen: packing genesis and cache, bonded bodies, the base engines."""
