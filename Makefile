@@ -122,6 +122,7 @@ regression: setup
 calibrate: setup
 	$(PY) -m analysis.calibration.calibrate_rock ROCK='$(ROCK)' NAME='$(NAME)' UCS='$(UCS)' TS='$(TS)' E='$(E)' NU='$(NU)' \
 	    PHI_B='$(PHI_B)' SEEDS='$(SEEDS)' MAX_ITER='$(MAX_ITER)' ELASTIC_ITER='$(ELASTIC_ITER)' WD='$(WD)' JOBS='$(JOBS)' MODULUS='$(MODULUS)' \
+	    MI='$(MI)' PHI='$(PHI)' ENVELOPE='$(ENVELOPE)' ENVELOPE_FIT='$(ENVELOPE_FIT)' TS_TEST='$(TS_TEST)' BTS_FIT='$(BTS_FIT)' \
 	    EXECUTOR='$(EXECUTOR)' PARTITION='$(PARTITION)' ACCOUNT='$(ACCOUNT)' TIME='$(TIME)' \
 	    CPUS_PER_TASK='$(CPUS_PER_TASK)' SBATCH_ARGS='$(SBATCH_ARGS)'
 

@@ -42,3 +42,26 @@ def test_bts_ratio_pairs_each_disc_with_its_direct_tension_test():
     assert table.loc["base", "BTS_over_TS_sd"] == pytest.approx(0.0, abs=1e-12)
     assert table.loc["t8", "pairs"] == 3
     assert "T_BOND 4 → 8: BTS/TS 1.50 (+20 %)" in bts_ratio.report(table)
+
+
+def test_bts_relationship_is_fitted_in_eq19s_form_for_the_brazilian_calibration():
+    """Synthetic Brazilian tests with BTS/t = 0.9 - 0.1 ln k* (and a small scatter): the fit
+    recovers it; t/c and φb, which do nothing here, are reported as not significant."""
+    import math
+    import numpy as np
+    import pandas as pd
+    from analysis.studies import bts_ratio
+    rng = np.random.default_rng(5)
+    rows = []
+    for point, (k, t, phib) in {"base": (2.0, 4.0, 35), "k1.5": (1.5, 4.0, 35), "k3.5": (3.5, 4.0, 35),
+                                "t2": (2.0, 2.0, 35), "t8": (2.0, 8.0, 35), "phib15": (2.0, 4.0, 15)}.items():
+        for seed in (1, 2, 3):
+            bts = t * (0.9 - 0.1 * math.log(k)) * (1 + rng.normal(0, 0.005))
+            rows.append(dict(job=f"brazilian_{point}_seed{seed}", K_STAR=k, T_BOND=t, C_BOND=40.0, E_STAR=20.0,
+                             PHI_B=phib, BTS_MPa=bts))
+    rel = bts_ratio.bts_relationship(pd.DataFrame(rows))
+    fit = rel["eq19_BTS"]
+    assert fit["coefficients"]["ln_k_star"]["ci95"][0] < -0.1 < fit["coefficients"]["ln_k_star"]["ci95"][1]
+    assert fit["loo_error_pct"] < 1.0 and not fit["other_groups_test"]["supported"]
+    assert rel["domain"]["K_STAR"] == [1.5, 3.5]
+    assert "BTS/t on k*" in "\n".join(bts_ratio.relationship_markdown(rel))

@@ -139,3 +139,33 @@ def test_envelope_sweep_fits_each_point_and_finds_the_trends():
     assert abs(es.trend(sw["MU"], "MU", "phi_deg")) < 1e-6
     text = es.report(table)
     assert "Without the broken interfaces' rotation limit" in text and "φ 33.8°" in text
+
+
+def test_envelope_sweep_fits_the_calibrations_first_guess_relationship_per_seed():
+    """Synthetic sweep whose Hoek-Brown m_i follows ln m_i = 2 + 0.9 tan φb (μ does nothing), with
+    a seed-to-seed scatter: the relationship keeps tan φb, drops μ and leaves the no-rolling point out."""
+    import numpy as np
+    import pandas as pd
+    from analysis.fits import envelope as env
+    from analysis.studies import envelope_sweep as es
+    rng = np.random.default_rng(3)
+    points = {"base": (35, 0.5, 1), "phib0": (0, 0.5, 1), "phib15": (15, 0.5, 1), "phib60": (60, 0.5, 1),
+              "mu0.1": (35, 0.1, 1), "mu1": (35, 1.0, 1), "norolling": (35, 0.5, 0)}
+    rows = []
+    for point, (phib, mu, rolling) in points.items():
+        for seed in (1, 2, 3):
+            m_i = math.exp(2 + 0.9 * math.tan(math.radians(phib)) + rng.normal(0, 0.03)) * (0.5 if not rolling else 1)
+            ucs = 70 * (1 + rng.normal(0, 0.02))
+            for s3 in (0.0, 12.0, 24.0, 36.0):
+                rows.append(dict(job=f"biaxial_{point}_s3-{s3:g}_seed{seed}", SIGMA3=s3, PHI_B=phib, MU=mu,
+                                 K_STAR=2.0, T_BOND=4.0, C_BOND=40.0, BROKEN_ROLLING=rolling,
+                                 sigma1_peak_MPa=float(env.hoek_brown_sigma1(s3, ucs, m_i)), stopped_by="post_peak_drop"))
+    seeds = es.per_seed(pd.DataFrame(rows))
+    assert len(seeds) == 18 and "norolling" not in set(seeds["point"])
+    rels = es.relationships(seeds)
+    fit = rels["m_i"]
+    assert fit["terms"] == ["tan_phi_b"]
+    assert fit["coefficients"]["tan_phi_b"]["ci95"][0] < 0.9 < fit["coefficients"]["tan_phi_b"]["ci95"][1]
+    assert fit["domain"]["PHI_B"] == [0.0, 60.0]
+    assert "tan_phi_b" in rels["phi_deg"]["terms"]
+    assert "first-guess relationships" in "\n".join(es.relationship_markdown(rels))

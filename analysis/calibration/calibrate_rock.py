@@ -10,6 +10,22 @@ rock table's, else 45), JOBS (2), COEFFICIENTS (results/regression/coefficients.
 ``make validate`` does), MODULUS (initial | tangent50: which E and ν of the UCS test are matched
 to the lab's; default initial).
 
+Envelope (issue 18): ``MI=<Hoek–Brown m_i>`` or ``PHI=<friction angle, degrees>`` (or the rock
+table's ``m_i`` column) makes φb a calibrated micro-parameter too: its first guess inverts the
+relationship fitted on real confined runs (ENVELOPE_FIT, default results/envelope_sweep/
+relationship_m_i.json or relationship_phi_deg.json, made by ``make envelope-sweep``), every full
+iteration adds confined tests at σ3 = 0.1 and 0.25 × the target UCS on every seed, and the loop
+stops when m_i is also within 10 % (φ within 2°).  ``ENVELOPE=0`` ignores the envelope target.  A
+rock-table m_i without a fitted relationship yet is reported and left out (the four properties
+are calibrated with φb fixed, as the paper); an m_i or φ given on the command line is then refused.
+
+TS_TEST (``direct`` | ``brazilian``; the rock table's ``ts_test`` column, else direct, as the
+paper): ``brazilian`` reads the target TS as a Brazilian strength and verifies it with the
+Brazilian scene instead of direct tension.  Its first guess takes t from BTS/t = a ln k* + b
+(``make bts-ratio`` fits it, results/bts_ratio/relationship.json, BTS_FIT) in place of Eq 19; without
+that fit it starts from Eq 19 (a BTS read as a direct tensile strength) and the loop corrects.
+The result goes to <rock>_brazilian.json when the rock table's test is direct.
+
 MODULUS: ``initial`` matches the lab E and ν to the specimen's initial, uncracked ones, which is
 what the paper's relationships (Eqs 15, 17) and our regression describe and what the cheap
 elastic probes measure.  ``tangent50`` matches them to the tangent values at 50 % of the UCS
@@ -41,6 +57,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
+from analysis.calibration import envelope_target as et
 from analysis.calibration import inversion as cal
 from analysis.campaign import campaign_runner, records
 from analysis.model import parameters
@@ -51,9 +68,15 @@ ROCKS = os.path.join(REPO, "campaigns", "rocks.csv")
 # kind of verification run -> (scene, its extra inputs)
 SCENES = {"ucs": ("yade_scripts/uniaxial_compression.py", {}),
           "dtt": ("yade_scripts/direct_tension.py", {}),
+          "brazilian": ("yade_scripts/brazilian.py", {}),
           "elastic": ("yade_scripts/uniaxial_compression.py", {"ELASTIC_ONLY": 1})}
 # what each kind of run measures
-MEASURES = {"ucs": ("UCS_MPa", "E_GPa", "nu"), "dtt": ("TS_MPa",), "elastic": cal.ELASTIC}
+MEASURES = {"ucs": ("UCS_MPa", "E_GPa", "nu"), "dtt": ("TS_MPa",), "brazilian": ("TS_MPa",), "elastic": cal.ELASTIC}
+TS_TESTS = {"direct": "dtt", "brazilian": "brazilian"}     # TS_TEST -> the kind of run that measures TS
+BTS_FIT = os.path.join(REPO, "results", "bts_ratio", "relationship.json")
+CONFINED_SCENE = "yade_scripts/confined_compression.py"
+ENVELOPE_FITS = {kind: os.path.join(REPO, "results", "envelope_sweep", f"relationship_{kind}.json")
+                 for kind in et.ALLOWED}
 FULL = ("ucs", "dtt")
 PROPS = ("UCS_MPa", "TS_MPa", "E_GPa", "nu")
 MODULI = ("initial", "tangent50")
@@ -63,7 +86,10 @@ BOTH_MODULI = ("E_GPa", "E50_GPa", "nu", "nu50")
 
 
 def measured(rec: dict, key: str, modulus: str = "initial") -> float:
-    """The value of ``key`` (a target property) in a record, under the MODULUS convention."""
+    """The value of ``key`` (a target property) in a record, under the MODULUS convention; a
+    Brazilian record's BTS stands for TS (the target is then a Brazilian strength)."""
+    if key == "TS_MPa" and rec.get("test") == "brazilian":
+        return rec["BTS_MPa"]
     return rec[MODULUS_KEYS[modulus].get(key, key)]
 
 
@@ -109,7 +135,32 @@ def target_from(opts: dict):
 # driver options: name -> (default, lowest, highest), integers; PHI_B and WD are checked by the
 # parameter contract (analysis.model.parameters), PHI_B defaulting to its 35°, WD to the rock table's
 OPTIONS = {"SEEDS": (3, 1, 10), "MAX_ITER": (6, 1, 20), "ELASTIC_ITER": (3, 0, 10), "JOBS": (2, 1, 64),
-           "REUSE": (0, 0, 1)}
+           "REUSE": (0, 0, 1), "ENVELOPE": (1, 0, 1)}
+
+
+def envelope_target_from(opts: dict):
+    """The envelope target (MI= or PHI= on the command line, else the rock table's m_i), or None;
+    and whether it was asked for explicitly."""
+    given = [k for k in ("MI", "PHI") if k in opts]
+    if len(given) == 2:
+        raise cal.CalibrationError("give MI (Hoek-Brown m_i) or PHI (friction angle), not both")
+    if given:
+        key = given[0]
+        try:
+            value = float(opts[key])
+        except ValueError:
+            raise cal.CalibrationError(f"{key}={opts[key]!r} is not a number") from None
+        kind = "m_i" if key == "MI" else "phi_deg"
+        explicit = True
+    else:
+        row = rock_table().get(opts.get("ROCK", ""), {})
+        if not (row.get("m_i") or "").strip():
+            return None, False
+        kind, value, explicit = "m_i", float(row["m_i"]), False
+    try:
+        return et.EnvelopeTarget(kind, value).check(), explicit
+    except et.EnvelopeError as err:
+        raise cal.CalibrationError(str(err)) from None
 
 
 def options(opts: dict, wd_default: float) -> dict:
@@ -124,6 +175,10 @@ def options(opts: dict, wd_default: float) -> dict:
             out["SLURM"] = campaign_runner.slurm_options_from(opts)
         except campaign_runner.CampaignError as err:
             raise cal.CalibrationError(str(err)) from None
+    ts_test = opts.get("TS_TEST") or (rock_table().get(opts.get("ROCK", ""), {}).get("ts_test") or "").strip() or "direct"
+    if ts_test not in TS_TESTS:
+        raise cal.CalibrationError(f"TS_TEST={ts_test}: must be one of {', '.join(TS_TESTS)}")
+    out["TS_TEST"] = ts_test
     modulus = opts.get("MODULUS", "initial")
     if modulus not in MODULI:
         raise cal.CalibrationError(f"MODULUS={modulus}: must be one of {', '.join(MODULI)}")
@@ -145,6 +200,11 @@ def options(opts: dict, wd_default: float) -> dict:
     return out
 
 
+def target_dict(target, envelope=None) -> dict:
+    """The targets a result records: the four properties, and m_i or φ when calibrated too."""
+    return dict(target.as_dict(), **({envelope.kind: envelope.value} if envelope is not None else {}))
+
+
 def already_done(path, target, o) -> bool:
     """Whether ``path`` holds a calibration of this very target with these options (REUSE=1)."""
     if not os.path.exists(path):
@@ -152,10 +212,11 @@ def already_done(path, target, o) -> bool:
     old = records.read(path)
     return (records.model_version(old) == records.MODEL_VERSION
             and old.get("coefficients_sha256") in (None, o.get("coefficients_sha256"))
-            and old.get("target") == target.as_dict() and old.get("wd") == o["WD"]
+            and old.get("target") == target_dict(target, o.get("ENVELOPE_TARGET")) and old.get("wd") == o["WD"]
             and old.get("seeds") == list(range(1, o["SEEDS"] + 1))
-            and old.get("micro_parameters", {}).get("PHI_B") == o["PHI_B"]
-            and old.get("modulus", "initial") == o["MODULUS"])
+            and (o.get("ENVELOPE_TARGET") is not None or old.get("micro_parameters", {}).get("PHI_B") == o["PHI_B"])
+            and old.get("modulus", "initial") == o["MODULUS"]
+            and old.get("ts_test", "direct") == o.get("TS_TEST", "direct"))
 
 
 def file_sha256(path: str) -> str:
@@ -180,7 +241,34 @@ def keep_older_model(path: str, folder: str, stem: str):
             dst.write(src.read())
 
 
+def confined_kind(sigma3: float) -> str:
+    return f"confined_s3-{sigma3:g}"
+
+
+def sigma3_of(kind: str):
+    """σ3 (MPa) of a confined kind of run, None for the others."""
+    return float(kind.split("-", 1)[1]) if kind.startswith("confined_s3-") else None
+
+
+def measures(kind: str) -> tuple:
+    return ("sigma1_peak_MPa",) if sigma3_of(kind) is not None else MEASURES[kind]
+
+
+def keep_four_property(path: str, folder: str, stem: str):
+    """Before an envelope calibration replaces a four-property one of the same model version, keep
+    that one as <stem>_four_properties.json, so that validation can set their costs side by side."""
+    if not os.path.exists(path):
+        return
+    old = records.read(path)
+    if "envelope" not in old and records.model_version(old) == records.MODEL_VERSION:
+        with open(path) as src, open(os.path.join(folder, f"{stem}_four_properties.json"), "w") as dst:
+            dst.write(src.read())
+
+
 def scene_inputs(kind, micro, wd, seed) -> tuple[str, dict]:
+    sigma3 = sigma3_of(kind)
+    if sigma3 is not None:
+        return CONFINED_SCENE, dict(micro, WD=wd, SEED=seed, SIGMA3=sigma3)
     scene, extra = SCENES[kind]
     return scene, dict(micro, WD=wd, SEED=seed, **extra)
 
@@ -236,7 +324,7 @@ def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initi
         start = time.time()
         rec = run_scene(kind, micro, wd, seed, folder)
         if echo:
-            shown = ", ".join(f"{k} {measured(rec, k, modulus):.4g}" for k in MEASURES[kind])
+            shown = ", ".join(f"{k} {measured(rec, k, modulus):.4g}" for k in measures(kind))
             warning = ("" if records.peak_found(rec.get("stopped_by"))
                        else " WARNING: no peak before MAX_STRAIN, UCS is a lower bound")
             echo(f"    {kind} seed {seed}: {shown} ({time.time() - start:.0f} s){warning}")
@@ -248,14 +336,20 @@ def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initi
             results = list(pool.map(one, tasks))
     values = {}
     for (kind, seed), rec in zip(tasks, results):
-        for key in MEASURES[kind]:
-            values.setdefault(key, []).append(measured(rec, key, modulus))
+        for key in measures(kind):
+            values.setdefault(key if sigma3_of(kind) is None else kind, []).append(measured(rec, key, modulus))
         if kind == "ucs":   # both conventions, so that a result can say how far apart they are
             for key in BOTH_MODULI:
                 if rec.get(key) is not None:
                     values.setdefault("both:" + key, []).append(rec[key])
     achieved = {k: {"mean": float(np.mean(v)), "sd": float(np.std(v, ddof=1)) if len(v) > 1 else 0.0,
                     "values": [float(x) for x in v]} for k, v in values.items()}
+    confined = [k for k in kinds if sigma3_of(k) is not None]
+    if confined:   # each seed's own envelope from its UCS peak and confined peaks
+        peaks = {kind: {seed: rec for (kd, seed), rec in zip(tasks, results) if kd == kind} for kind in kinds}
+        ucs = {seed: rec["UCS_MPa"] for seed, rec in peaks["ucs"].items()}
+        points = {seed: [(sigma3_of(k), peaks[k][seed]["sigma1_peak_MPa"]) for k in confined] for seed in ucs}
+        achieved["envelope"] = et.achieved(ucs, points)
     return achieved, results
 
 
@@ -264,17 +358,29 @@ def _log(echo, micro, label, seeds):
 
 
 def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds=(1, 2, 3), max_iter=6,
-              jobs=2, work=None, echo=print, elastic_iter=3, modulus="initial", slurm=None) -> dict:
+              jobs=2, work=None, echo=print, elastic_iter=3, modulus="initial", slurm=None,
+              envelope=None, envelope_fit=None, ts_test="direct") -> dict:
+    """The verification loop.  ``envelope`` (an ``et.EnvelopeTarget``) with its fitted relationship
+    ``envelope_fit`` calibrates φb too; without them φb stays at ``phi_b`` (the paper's way)."""
     start = time.time()
     if modulus != "initial":
         elastic_iter = 0   # the probes measure initial moduli only
     cal.check_reachable(target, coefficients, phi_b)   # before any simulation
     work = work or os.path.join(REPO, "cache", "calibration", target.name)
     micro = first = cal.first_guess(target, coefficients, phi_b)
+    kinds = ("ucs", TS_TESTS[ts_test])
+    if ts_test != "direct":
+        work = os.path.join(work, ts_test)
+    if envelope is not None:
+        micro = first = envelope_first_guess(target, coefficients, envelope, envelope_fit, micro)
+        kinds = kinds + tuple(confined_kind(s) for s in et.confinements(target.UCS_MPa))
+        work = os.path.join(work, "envelope")
     extrapolated = cal.outside_domain(micro, coefficients)
     if extrapolated:
         echo("warning: first guess extrapolates the regressions: " + "; ".join(extrapolated))
     iterations, runs = [], {kind: 0 for kind in SCENES}
+    if envelope is not None:
+        runs["confined"] = 0
     sim_seconds = 0.0                          # the runs' own wall times (a resumed call reuses finished runs)
     for it in range(elastic_iter):             # stage 1: k* and E* from cheap elastic probes
         _log(echo, micro, f"elastic probe {it}", seeds)
@@ -293,27 +399,36 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
     for it in range(max_iter):                 # stage 2: full verification, all four properties
         _log(echo, micro, f"iteration {it}", seeds)
         achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"iter{it}" if modulus == "initial"
-                                                          else f"{modulus}_iter{it}"), jobs, echo=echo,
+                                                          else f"{modulus}_iter{it}"), jobs, kinds=kinds, echo=echo,
                                 modulus=modulus, slurm=slurm)
-        for kind in FULL:
-            runs[kind] += len(seeds)
+        for kind in kinds:
+            runs["confined" if sigma3_of(kind) is not None else kind] += len(seeds)
         sim_seconds += sum(r.get("wall_time_s", 0.0) for r in recs)
         mean = {k: achieved[k]["mean"] for k in PROPS}
         errors = cal.errors_pct(target, mean)
         full.append({"stage": "full", "micro": dict(micro), "achieved": achieved, "errors_pct": errors})
         iterations.append(full[-1])
         echo("  achieved " + ", ".join(f"{k} {mean[k]:.4g} ({errors[k]:+.2f} %)" for k in PROPS))
-        if cal.converged(errors):
+        done = cal.converged(errors)
+        if envelope is not None:
+            value = achieved["envelope"][envelope.kind]["mean"]
+            full[-1]["envelope_error"] = et.error(envelope, value)
+            echo(f"  achieved {envelope.kind} {value:.4g} ({full[-1]['envelope_error']:+.2f}"
+                 f"{' %' if envelope.kind == 'm_i' else '°'})")
+            done = done and et.within_tolerance(envelope, value)
+        if done:
             break
-        micro = cal.correct(micro, target, mean, coefficients)
+        phi_next = None if envelope is None else et.correct_phi_b(envelope, envelope_fit, micro, value)
+        micro = cal.correct(micro, target, mean, coefficients, phi_b=phi_next)
     final = full[-1]
     ok = cal.converged(final["errors_pct"])
-    return {
+    result = {
         "rock": target.name, "target": target.as_dict(), "wd": wd, "seeds": list(seeds),
         "micro_parameters": final["micro"],
         "achieved": {k: {"mean": final["achieved"][k]["mean"], "sd": final["achieved"][k]["sd"]} for k in PROPS},
         "errors_pct": final["errors_pct"],
         "modulus": modulus,
+        "ts_test": ts_test,
         "moduli": {k: {"mean": final["achieved"]["both:" + k]["mean"], "sd": final["achieved"]["both:" + k]["sd"]}
                    for k in BOTH_MODULI if "both:" + k in final["achieved"]},
         "cov_pct": {k: cal.cov_pair_pct(target.as_dict()[k], final["achieved"][k]["mean"]) for k in PROPS},
@@ -329,7 +444,45 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         "final_records": os.path.join(work, f"iter{len(full) - 1}" if modulus == "initial"
                                       else f"{modulus}_iter{len(full) - 1}"),
     }
+    if envelope is not None:
+        add_envelope(result, final, envelope, envelope_fit)
+    return result
 
+
+def envelope_first_guess(target, coefficients, envelope, fit, micro) -> dict:
+    """φb for the envelope target, and c for that φb (Eq 20): repeated, since t/c (a candidate
+    regressor of the relationship) moves with c; refused before any simulation if out of reach."""
+    try:
+        for _ in range(20):
+            phi_b = et.phi_b_for(envelope, fit, micro)
+            nxt = cal.first_guess(target, coefficients, phi_b)
+            if abs(nxt["PHI_B"] - micro["PHI_B"]) < 1e-6 and abs(nxt["C_BOND"] - micro["C_BOND"]) < 1e-9 * micro["C_BOND"]:
+                return nxt
+            micro = nxt
+        return micro
+    except et.EnvelopeError as err:
+        raise cal.CalibrationError(str(err)) from None
+
+
+def add_envelope(result: dict, final: dict, envelope, fit):
+    """The envelope columns of a result: target and achieved m_i (or φ), the other envelope
+    measures, the confined peaks, and whether all five properties are in tolerance."""
+    achieved = final["achieved"]["envelope"]
+    kind = envelope.kind
+    ok = et.within_tolerance(envelope, achieved[kind]["mean"])
+    result["target"][kind] = envelope.value
+    result["achieved"][kind] = {"mean": achieved[kind]["mean"], "sd": achieved[kind]["sd"]}
+    result["envelope"] = {"kind": kind, "error": final["envelope_error"],
+                          "tolerance": dict(zip(("mode", "value"), et.TOLERANCE[kind])),
+                          "confinements_MPa": [sigma3_of(k) for k in final["achieved"] if sigma3_of(k) is not None],
+                          "confined_sigma1_MPa": {k: final["achieved"][k] for k in final["achieved"]
+                                                  if sigma3_of(k) is not None},
+                          "measured": achieved,
+                          "ucs_MPa": final["achieved"]["UCS_MPa"]["values"],
+                          "relationship_terms": fit["terms"]}
+    result["converged"] = result["converged"] and ok
+    if not ok:
+        result["not_reached"].append(kind)
 
 def plot_curves(result: dict, path: str):
     import matplotlib
@@ -337,7 +490,9 @@ def plot_curves(result: dict, path: str):
     import matplotlib.pyplot as plt
     import pandas as pd
     folder = result["final_records"]
-    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+    envelope = result.get("envelope")
+    fig, axes = plt.subplots(1, 3 if envelope else 2, figsize=(15 if envelope else 10, 4))
+    a, b = axes[0], axes[1]
     for seed in result["seeds"]:
         for kind, ax in (("ucs", a), ("dtt", b)):
             curve = records.curve_path(os.path.join(folder, f"{kind}_seed{seed}.json"))
@@ -353,9 +508,72 @@ def plot_curves(result: dict, path: str):
         ax.set_xlabel("axial strain (%)")
         ax.set_ylabel("stress (MPa)")
         ax.legend(fontsize=8)
+    if envelope:
+        plot_envelope(axes[2], result)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def brazilian_coefficients(coefficients: dict, path: str) -> dict:
+    """The regression fit with Eq 19 replaced by BTS/t on k* (``make bts-ratio``) for a calibration
+    to a Brazilian strength; without that fit, Eq 19 itself (the BTS read as a direct TS), said so."""
+    if not os.path.exists(path):
+        print(f"warning: {os.path.relpath(path, REPO)} is missing (`make bts-ratio` fits BTS/t on k*): the first "
+              "guess reads the Brazilian strength as a direct tensile strength (Eq 19); the verification loop, "
+              "which runs the Brazilian scene, corrects t", flush=True)
+        return coefficients
+    fit = json.load(open(path))
+    return dict(coefficients, eq19_TS=fit["eq19_BTS"], bts_fit_sha256=file_sha256(path))
+
+
+def envelope_of(opts: dict, o: dict):
+    """The envelope target and its fitted relationship, or (None, None) for a four-property
+    calibration: ENVELOPE=0, no target, or (rock table's m_i only) no relationship fitted yet."""
+    envelope, explicit = envelope_target_from(opts)
+    if envelope is None or not o["ENVELOPE"]:
+        return None, None
+    path = opts.get("ENVELOPE_FIT", ENVELOPE_FITS[envelope.kind])
+    if not os.path.exists(path):
+        message = (f"{os.path.relpath(path, REPO)} is missing: no relationship of {envelope.kind} on φb has been "
+                   "fitted yet (`make envelope-sweep`)")
+        if explicit:
+            raise cal.CalibrationError(message)
+        print(f"warning: {message}; calibrating UCS, TS, E and ν with phi_b {o['PHI_B']:g}° (the paper's way), "
+              f"not the rock table's {envelope.kind} {envelope.value:g}", flush=True)
+        return None, None
+    fit = json.load(open(path))
+    o["envelope_fit_sha256"] = file_sha256(path)
+    return envelope, fit
+
+
+def plot_envelope(ax, result: dict):
+    """σ1 at peak against σ3 of the final verification, the specimen's Hoek–Brown envelope (mean of
+    the seeds' fits) and the lab's (target m_i, or φ as Mohr–Coulomb, through the target UCS)."""
+    from analysis.fits import envelope as env
+    e, t = result["envelope"], result["target"]
+    s3 = [0.0] * len(e["ucs_MPa"])
+    s1 = list(e["ucs_MPa"])
+    for kind, peaks in e["confined_sigma1_MPa"].items():
+        s3 += [sigma3_of(kind)] * len(peaks["values"])
+        s1 += peaks["values"]
+    ax.plot(s3, s1, "o", label="YADE peaks (all seeds)")
+    grid = np.linspace(0, 1.1 * max(s3), 50)
+    m = e["measured"]
+    ax.plot(grid, env.hoek_brown_sigma1(grid, m["sigma_ci_MPa"]["mean"], m["m_i"]["mean"]), "-",
+            label=f"specimen: m_i {m['m_i']['mean']:.3g}, φ {m['phi_deg']['mean']:.3g}°")
+    if e["kind"] == "m_i":
+        lab = env.hoek_brown_sigma1(grid, t["UCS_MPa"], t["m_i"])
+        label = f"lab: m_i {t['m_i']:g}"
+    else:
+        q = (1 + math.sin(math.radians(t["phi_deg"]))) / (1 - math.sin(math.radians(t["phi_deg"])))
+        lab = env.mohr_coulomb_sigma1(grid, t["UCS_MPa"], q)
+        label = f"lab: φ {t['phi_deg']:g}°"
+    ax.plot(grid, lab, "k:", lw=1, label=label)
+    ax.set_xlabel("σ3 (MPa)")
+    ax.set_ylabel("σ1 at peak (MPa)")
+    ax.set_title("failure envelope")
+    ax.legend(fontsize=8)
 
 
 def main(argv=None) -> int:
@@ -370,7 +588,14 @@ def main(argv=None) -> int:
                                        "the fitted relationships)")
         coefficients = json.load(open(path))
         o["coefficients_sha256"] = file_sha256(path)
+        envelope, envelope_fit = envelope_of(opts, o)
+        o["ENVELOPE_TARGET"] = envelope
+        if o["TS_TEST"] == "brazilian":
+            coefficients = brazilian_coefficients(coefficients, opts.get("BTS_FIT", BTS_FIT))
         stem = target.name if o["MODULUS"] == "initial" else f"{target.name}_{o['MODULUS']}"
+        table_test = (rock_table().get(opts.get("ROCK", ""), {}).get("ts_test") or "").strip() or "direct"
+        if o["TS_TEST"] != table_test:
+            stem += f"_{o['TS_TEST']}"
         previous = os.path.join(REPO, "results", "calibration", f"{stem}.json")
         if o["REUSE"] and already_done(previous, target, o):
             print(f"{target.name}: already calibrated for this target and these options "
@@ -383,7 +608,7 @@ def main(argv=None) -> int:
                   "loop still decides", flush=True)
         result = calibrate(target, coefficients, phi_b=o["PHI_B"], wd=o["WD"], seeds=tuple(range(1, o["SEEDS"] + 1)),
                            max_iter=o["MAX_ITER"], elastic_iter=o["ELASTIC_ITER"], jobs=o["JOBS"], modulus=o["MODULUS"],
-                           slurm=o["SLURM"],
+                           slurm=o["SLURM"], envelope=envelope, envelope_fit=envelope_fit, ts_test=o["TS_TEST"],
                            echo=lambda s: print(s, flush=True))
     except cal.CalibrationError as err:
         print(f"error: {err}", file=sys.stderr)
@@ -393,10 +618,16 @@ def main(argv=None) -> int:
     result["coefficients"] = os.path.relpath(path, REPO)
     result["coefficients_sha256"] = o["coefficients_sha256"]
     result["coefficients_campaign"] = coefficients.get("campaign")   # what the first guess rested on
+    if o["TS_TEST"] == "brazilian":
+        result["bts_fit_sha256"] = coefficients.get("bts_fit_sha256")   # None: Eq 19 stood in for it
     folder = os.path.join(REPO, "results", "calibration")
     os.makedirs(folder, exist_ok=True)
     out = previous
     keep_older_model(out, folder, stem)
+    if envelope is not None:
+        keep_four_property(out, folder, stem)
+        result["envelope"]["fit"] = os.path.relpath(opts.get("ENVELOPE_FIT", ENVELOPE_FITS[envelope.kind]), REPO)
+        result["envelope"]["fit_sha256"] = o["envelope_fit_sha256"]
     tmp = out + ".tmp"
     with open(tmp, "w") as f:
         json.dump(result, f, indent=1)
@@ -407,9 +638,10 @@ def main(argv=None) -> int:
           f"({result['simulations_by_kind']['elastic']} elastic probes), {result['wall_time_s']:.0f} s "
           f"({result['simulation_time_s']:.0f} s of simulation, summed over the runs)")
     print(f"{'property':10s} {'target':>9s} {'achieved':>18s} {'error %':>8s}")
-    for k in PROPS:
+    for k in PROPS + ((envelope.kind,) if envelope is not None else ()):
         a = result["achieved"][k]
-        print(f"{k:10s} {result['target'][k]:9.4g} {a['mean']:10.4g} ± {a['sd']:<6.2g} {result['errors_pct'][k]:8.2f}")
+        err = result["errors_pct"][k] if k in result["errors_pct"] else result["envelope"]["error"]
+        print(f"{k:10s} {result['target'][k]:9.4g} {a['mean']:10.4g} ± {a['sd']:<6.2g} {err:8.2f}")
     print("micro-parameters: " + ", ".join(f"{k}={v:.4g}" for k, v in result["micro_parameters"].items()))
     return 0
 

@@ -170,7 +170,7 @@ def correct_elastic(micro: dict, target: Target, achieved: dict, coefficients) -
                 PHI_B=micro["PHI_B"])
 
 
-def correct(micro: dict, target: Target, achieved: dict, coefficients) -> dict:
+def correct(micro: dict, target: Target, achieved: dict, coefficients, phi_b=None) -> dict:
     """Next micro-parameters from one full verification (UCS test and DTT).
 
     k* and E* as in ``correct_elastic``; TS is proportional to t at fixed k* (Eq 19): t is scaled
@@ -179,8 +179,11 @@ def correct(micro: dict, target: Target, achieved: dict, coefficients) -> dict:
     effect at a w/d other than the fit's, or the fit's own error); c is then chosen so that
     f x Eq 20 at the new k*, E*, t gives the target.  Where f = 1 this is Eq 20 inverted; a
     systematic misfit is taken out in one step instead of being rediscovered each iteration.
+    ``phi_b``: the next φb when it is calibrated too (to the envelope, ``envelope_target``); c is
+    then chosen for it.  By default φb stays.
     """
-    k_old, phi_b = micro["K_STAR"], micro["PHI_B"]
+    k_old = micro["K_STAR"]
+    phi_b = micro["PHI_B"] if phi_b is None else phi_b
     k_new, e_star = _elastic_step(micro, target, achieved, coefficients)
     ratio_t = at_k_star(coefficients, "eq19_TS", k_old) / at_k_star(coefficients, "eq19_TS", k_new)
     t = micro["T_BOND"] * target.TS_MPa / achieved["TS_MPa"] * ratio_t
@@ -188,7 +191,7 @@ def correct(micro: dict, target: Target, achieved: dict, coefficients) -> dict:
     factor = achieved["UCS_MPa"] / predicted if predicted > 0 else 1.0
     slope, rest = ucs_terms(k_new, phi_b, e_star, t, coefficients)
     c = max(0.05 * micro["C_BOND"], (target.UCS_MPa / factor - rest) / slope)
-    return {"K_STAR": k_new, "E_STAR": e_star, "T_BOND": t, "C_BOND": c, "PHI_B": micro["PHI_B"]}
+    return {"K_STAR": k_new, "E_STAR": e_star, "T_BOND": t, "C_BOND": c, "PHI_B": phi_b}
 
 
 def cov_pair_pct(a, b) -> float:

@@ -80,6 +80,7 @@ def main(argv=None, folder=None, coefficients_path=None) -> int:
             row[f"cov_{k}_pct"] = r["cov_pct"][k]
             row[f"paper_{k}"] = p6.get(PAPER_NAMES.get(name, name), {}).get(k)
             row[f"paper_cov_{k}_pct"] = p6.get(PAPER_NAMES.get(name, name), {}).get(f"cov_{k}")
+        row.update(envelope_columns(name, r))
         rows6.append(row)
         m = r["micro_parameters"]
         rows7.append({"rock": name, **{f"yade_{k}": v for k, v in m.items()},
@@ -131,6 +132,9 @@ def main(argv=None, folder=None, coefficients_path=None) -> int:
                   "current fit)."]
     if missing:
         lines += ["", f"Not yet calibrated: {', '.join(missing)}."]
+    envelope_md = envelope_markdown(t6, folder)
+    if envelope_md:
+        lines += ["", envelope_md]
     lines += ["", moduli_markdown(results)]
     moved = moved_markdown(results, folder)
     if moved:
@@ -262,6 +266,50 @@ def cost_markdown(t6: pd.DataFrame) -> str:
               "wall time: the calibration call that finished the result (a resumed call reuses runs). "
               "'First guess = current fit' recomputes the first guess from the current "
               "results/regression/coefficients.json and compares it with the stored one."]
+    return "\n".join(lines)
+
+
+def envelope_columns(name: str, r: dict) -> dict:
+    """The envelope columns of Table 6: the lab m_i (the rock table's, or the calibration's target),
+    and, where the calibration matched the envelope too (issue 18), what the specimen gave."""
+    lab = (rock_table().get(name, {}).get("m_i") or "").strip()
+    env = r.get("envelope")
+    kind = env["kind"] if env else None
+    out = {"lab_m_i": float(lab) if lab else r["target"].get("m_i", float("nan")),
+           "envelope_calibrated": kind or "no"}
+    if env:
+        measured = env["measured"]
+        out.update({"yade_m_i": measured["m_i"]["mean"], "sd_m_i": measured["m_i"]["sd"],
+                    "yade_phi_deg": measured["phi_deg"]["mean"], "sd_phi_deg": measured["phi_deg"]["sd"],
+                    f"error_{kind}": env["error"]})
+    return out
+
+
+def envelope_markdown(t6: pd.DataFrame, folder: str) -> str:
+    """Rocks calibrated to their envelope too: m_i (or φ) against the lab's, and the cost beside the
+    same rock's four-property calibration (kept as <rock>_four_properties.json) where there is one."""
+    rows = t6[t6["envelope_calibrated"] != "no"] if "envelope_calibrated" in t6 else t6.iloc[0:0]
+    if rows.empty:
+        return ""
+    lines = ["## The failure envelope (rocks calibrated to m_i or φ as well)", "",
+             "| rock | lab m_i | YADE m_i | error | YADE φ (°) | φb (°) | simulations | simulation time (min) | "
+             "four-property calibration: simulations, simulation time (min) |", "|---|---|---|---|---|---|---|---|---|"]
+    for rock, r in rows.iterrows():
+        four = os.path.join(folder, f"{rock}_four_properties.json")
+        if os.path.exists(four):
+            f = json.load(open(four))
+            other = f"{f['simulations']}, {_num(f.get('simulation_time_s', float('nan')) / 60, 3)}"
+        else:
+            other = "—"
+        kind = r["envelope_calibrated"]
+        err = r[f"error_{kind}"]
+        result = json.load(open(os.path.join(folder, f"{rock}.json")))
+        lines.append(f"| {rock} | {_num(r['lab_m_i'])} | {_num(r['yade_m_i'])} ± {_num(r['sd_m_i'], 2)} | "
+                     f"{err:+.1f}{' %' if kind == 'm_i' else '°'} | {_num(r['yade_phi_deg'], 3)} | "
+                     f"{_num(result['micro_parameters']['PHI_B'], 3)} | {r['simulations']} | "
+                     f"{_num(r['simulation_time_min'], 3)} | {other} |")
+    lines += ["", "m_i within 10 % (φ within 2°) is the envelope's tolerance; each seed's m_i is a Hoek–Brown fit "
+              "to its own UCS and confined peaks at 0.1 and 0.25 × the target UCS."]
     return "\n".join(lines)
 
 

@@ -157,18 +157,24 @@ def curvature_test(d: pd.DataFrame, rel: Relationship) -> tuple[dict, Relationsh
                 loo_error_pct_curved=curved.loo_error_pct(d)), curved
 
 
+def k_star_relationship(d: pd.DataFrame, name: str, response: str) -> dict:
+    """A relationship of the Eq 15/17/19 kind: ``response`` = a ln k* + b, curved in ln k* if that
+    earns its place; the groups the paper leaves out are tested and reported, never added (the
+    calibration inverts these relationships on k* alone)."""
+    straight = Relationship(name, response, ["ln_k_star"]).fit(d)
+    curvature, curved = curvature_test(d, straight)
+    rel = curved if curvature["kept"] else straight
+    summary = rel.summary(d)
+    summary["curvature_test"] = curvature
+    summary["other_groups_test"] = other_groups_test(d, rel)
+    return summary
+
+
 def fit_all(table: pd.DataFrame) -> dict:
     d = design(table)
     result = {}
     for name, response in (("eq15_nu", "nu"), ("eq17_E", "E_over_E_star"), ("eq19_TS", "TS_over_t")):
-        straight = Relationship(name, response, ["ln_k_star"]).fit(d)
-        curvature, curved = curvature_test(d, straight)
-        rel = curved if curvature["kept"] else straight
-        summary = rel.summary(d)
-        summary["curvature_test"] = curvature
-        # no other group joins: the calibration inverts Eqs 15, 17, 19 in turn on k* alone
-        summary["other_groups_test"] = other_groups_test(d, rel)
-        result[name] = summary
+        result[name] = k_star_relationship(d, name, response)
     peaked = reached_peak(table)
     d20 = d[peaked]
     full = Relationship("eq20_UCS", "UCS_over_c", EQ20_TERMS).fit(d20)

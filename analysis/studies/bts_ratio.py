@@ -5,12 +5,15 @@ Reads ``results/bts_ratio/runs.csv`` (jobs ``brazilian_<point>_seed<k>`` and ``d
 pairs each Brazilian test with the DTT of the same point and seed, and writes under
 ``results/bts_ratio/``: ``table.csv`` (per point: the micro-parameters that differ from the base,
 mean BTS, mean TS, mean and sd of the paired ratio BTS/TS, the fraction of first cracks on the
-loaded diameter) and ``report.md``.  Laboratory Brazilian strengths are usually comparable to the
+loaded diameter), ``report.md`` and ``relationship.json``: BTS/t = a ln k* + b (curved in ln k* if
+that earns its place; t/c, tan φb and E*/c tested and reported, as for Eq 19) fitted on every
+Brazilian test, the first guess of a calibration to a Brazilian strength (``TS_TEST=brazilian``).  Laboratory Brazilian strengths are usually comparable to the
 direct tensile strength or somewhat above it; the report says where the model stands and how the
 ratio moves with each micro-parameter.
 """
 from __future__ import annotations
 
+import json
 import os
 import re
 import sys
@@ -48,6 +51,37 @@ def ratio_table(runs: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows).set_index("point")
 
 
+def bts_relationship(runs: pd.DataFrame) -> dict:
+    """Eq 19's form for the Brazilian strength, on every Brazilian test of the campaign: stored as
+    ``eq19_BTS`` with the fitted domain, so that a calibration can use it in place of Eq 19."""
+    from analysis.fits import regression
+    bts = runs[runs["job"].str.startswith("brazilian_")]
+    k = bts["K_STAR"].astype(float)
+    d = pd.DataFrame({"k_star": k, "ln_k_star": np.log(k), "ln_k_star_sq": np.log(k) ** 2,
+                      "tan_phi_b": np.tan(np.radians(bts["PHI_B"].astype(float))),
+                      "E_star_over_c": bts["E_STAR"].astype(float) / bts["C_BOND"].astype(float),
+                      "t_over_c": bts["T_BOND"].astype(float) / bts["C_BOND"].astype(float),
+                      "BTS_over_t": bts["BTS_MPa"].astype(float) / bts["T_BOND"].astype(float)})
+    summary = regression.k_star_relationship(d, "eq19_BTS", "BTS_over_t")
+    summary.pop("paper", None)
+    return {"eq19_BTS": summary,
+            "domain": {name: [float(bts[name].astype(float).min()), float(bts[name].astype(float).max())]
+                       for name in ("K_STAR", "T_BOND", "C_BOND", "PHI_B")}}
+
+
+def relationship_markdown(rel: dict) -> list:
+    fit = rel["eq19_BTS"]
+    terms = " + ".join(f"{c['value']:.4g} [{c['ci95'][0]:.3g}, {c['ci95'][1]:.3g}] {name}"
+                       for name, c in fit["coefficients"].items())
+    other = fit["other_groups_test"]
+    return ["", "## BTS/t on k* (the first guess of `TS_TEST=brazilian`)", "",
+            f"BTS/t = {terms} (95 % intervals); R² {fit['R2']:.3f}, n = {fit['n']}, leave-one-out error of BTS "
+            f"{fit['loo_error_pct']:.1f} %. The groups Eq 19 leaves out ({', '.join(other['groups'])}): F = "
+            f"{other['F']:.3g}, p = {other['p']:.3g} ({'they do add to it' if other['supported'] else 'nothing significant'}"
+            f"; R² {other['R2_with']:.3f} with them); not added, as for Eq 19: the verification loop corrects "
+            "what k* alone misses."]
+
+
 def report(table: pd.DataFrame) -> str:
     lines = ["# Brazilian strength against direct tension", "",
              "Made by `make bts-ratio` from `results/bts_ratio/runs.csv`: a Brazilian test (disc of 54 mm, jaws of "
@@ -67,8 +101,11 @@ def report(table: pd.DataFrame) -> str:
 
 def main(argv=None) -> int:
     folder = os.path.join(records.REPO, "results", "bts_ratio")
-    table = ratio_table(records.read_runs(os.path.join(folder, "runs.csv")))
-    text = report(table)
+    runs = records.read_runs(os.path.join(folder, "runs.csv"))
+    table = ratio_table(runs)
+    rel = bts_relationship(runs)
+    text = report(table) + "\n".join(relationship_markdown(rel)) + "\n"
+    records.write_text(os.path.join(folder, "relationship.json"), json.dumps(rel, indent=1, sort_keys=True) + "\n")
     table.to_csv(os.path.join(folder, "table.csv"), float_format="%.5g")
     records.write_text(os.path.join(folder, "report.md"), text)
     print(text)

@@ -9,12 +9,17 @@ of ``analysis.campaign.campaign_tables.ENVELOPE_SWEEP_POINTS``), fits Mohr–Cou
 * ``phi_mi.png`` φ and m_i against φb and against μ (the base marked), and the point without the
   rotation limit beside the base;
 * ``report.md``  the table, the trends (φ and m_i per degree of φb and per unit of μ, by least
-  squares over the points of each sweep) and what the interlock adds.
+  squares over the points of each sweep) and what the interlock adds;
+* ``relationship_m_i.json``, ``relationship_phi_deg.json``  the calibration's first-guess
+  relationships (``analysis.calibration.envelope_target.fit_relationship``): ln m_i and φ of each
+  seed's own envelope (its peaks at the four confinements) on tan φb and μ, terms tested, 95 %
+  intervals, leave-one-out error; the points with the rotation limit only (it is not calibrated).
 
 Runs that reached MAX_STRAIN without a peak are left out of the fits and counted.
 """
 from __future__ import annotations
 
+import json
 import os
 import re
 import sys
@@ -57,6 +62,59 @@ def fit_points(runs: pd.DataFrame) -> pd.DataFrame:
                    sigma_ci_MPa=hb["sigma_ci_MPa"], R2_hb=hb["R2"])
         rows.append(row)
     return pd.DataFrame(rows).set_index("point")
+
+
+def per_seed(runs: pd.DataFrame) -> pd.DataFrame:
+    """One row per (point, seed) with the rotation limit on: the micro-parameters and that seed's
+    own Hoek–Brown m_i and Mohr–Coulomb φ (its peaks at every confinement)."""
+    parsed = runs["job"].str.extract(JOB)
+    runs = runs.assign(point=parsed["point"], seed=parsed["seed"].astype(int))
+    if "BROKEN_ROLLING" in runs:
+        runs = runs[runs["BROKEN_ROLLING"].astype(float) == 1]
+    rows = []
+    for (point, seed), group in runs.groupby(["point", "seed"], sort=True):
+        found = group["stopped_by"].map(records.peak_found).to_numpy(bool)
+        try:
+            s3, s1 = group["SIGMA3"].to_numpy(float)[found], group["sigma1_peak_MPa"].to_numpy(float)[found]
+            hb, mc = envelope.fit_hoek_brown(s3, s1), envelope.fit_mohr_coulomb(s3, s1)
+        except envelope.EnvelopeError:
+            continue
+        first = group.iloc[0]
+        rows.append({"point": point, "seed": seed, **{k: float(first[k]) for k in ("PHI_B", "MU", "K_STAR", "T_BOND",
+                                                                                    "C_BOND")},
+                     "m_i": hb["m_i"], "phi_deg": mc["phi_deg"]})
+    return pd.DataFrame(rows)
+
+
+def relationships(seeds: pd.DataFrame) -> dict:
+    """The first-guess relationships of m_i and φ (None where the points are too few)."""
+    from analysis.calibration import envelope_target as et
+    out = {}
+    for kind in ("m_i", "phi_deg"):
+        try:
+            out[kind] = et.fit_relationship(seeds, kind)
+        except et.EnvelopeError as err:
+            out[kind] = {"error": str(err)}
+    return out
+
+
+def relationship_markdown(rels: dict) -> list:
+    lines = ["", "## The calibration's first-guess relationships", "",
+             "Each seed's own envelope (its peaks at the four confinements) at every point with the rotation limit; "
+             "candidate terms tan φb and μ (the others are fixed in this sweep), each kept only if it earns its "
+             "place (F-test at 5 % and AIC). `make calibrate MI=…` (or PHI=…) inverts them for φb.", ""]
+    for kind, fit in rels.items():
+        response = "ln m_i" if kind == "m_i" else "φ (°)"
+        if "error" in fit:
+            lines.append(f"- {response}: not fitted ({fit['error']}).")
+            continue
+        terms = " + ".join(f"{c['value']:.4g} [{c['ci95'][0]:.3g}, {c['ci95'][1]:.3g}] {name}"
+                           for name, c in fit["coefficients"].items())
+        loo = (f"leave-one-out error of m_i {fit['loo_error_pct']:.1f} %" if kind == "m_i"
+               else f"leave-one-out error of φ {fit['loo_error_deg']:.2f}°")
+        dropped = ", ".join(s["dropped"] for s in fit["eliminated"]) or "none"
+        lines.append(f"- {response} = {terms}; R² {fit['R2']:.3f}, n = {fit['n']}, {loo}; dropped: {dropped}.")
+    return lines
 
 
 def sweeps(table: pd.DataFrame) -> dict:
@@ -140,7 +198,15 @@ def main(argv=None) -> int:
     folder = os.path.join(records.REPO, "results", "envelope_sweep")
     runs = records.read_runs(os.path.join(folder, "runs.csv"))
     table = fit_points(runs)
-    text = report(table)
+    rels = relationships(per_seed(runs))
+    text = report(table) + "\n".join(relationship_markdown(rels)) + "\n"
+    for kind, fit in rels.items():
+        path = os.path.join(folder, f"relationship_{kind}.json")
+        if "error" in fit:
+            if os.path.exists(path):
+                os.remove(path)
+            continue
+        records.write_text(path, json.dumps(fit, indent=1, sort_keys=True) + "\n")
     table.to_csv(os.path.join(folder, "table.csv"), float_format="%.5g")
     plot(table, os.path.join(folder, "phi_mi.png"))
     records.write_text(os.path.join(folder, "report.md"), text)

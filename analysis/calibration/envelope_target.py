@@ -1,0 +1,220 @@
+"""Calibrating the failure envelope too: a rock's Hoek–Brown m_i (or Mohr–Coulomb φ) from φb.
+
+No I/O and no YADE here.  The four-property calibration (``inversion``) keeps φb fixed at the
+paper's 35°.  When the user gives m_i (``MI=``) or a friction angle (``PHI=``), φb becomes a
+calibrated micro-parameter:
+
+first guess   a relationship fitted on real confined runs (``fit_relationship``; the response is
+              ln m_i or φ, the candidate regressors tan φb, μ, k* and t/c, each kept only if it earns
+              its place, as for Eq 20) is inverted for φb at the other micro-parameters
+              (``phi_b_for``), inside the φb range it was fitted on; a target outside what that range
+              gives is refused with the reachable range (``check_reachable``).
+measurement   every verification adds confined tests at σ3 = CONFINEMENT_FRACTIONS × the target
+              UCS on every seed; each seed's UCS peak and its confined peaks give that seed's
+              Hoek–Brown m_i and Mohr–Coulomb φ (``achieved``; mean and sd over the seeds).
+correction    the measured value over the relationship's prediction at the same micro-parameters
+              is a factor for m_i (an offset for φ), the fit's error there; φb is then chosen so that
+              factor × relationship gives the target (``correct_phi_b``), and c follows Eq 20 at that
+              φb (``inversion.correct``'s ``phi_b``).  Where the factor is 1 this is the first guess.
+
+Units: stresses in MPa, angles in degrees.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import brentq
+
+from analysis.fits import envelope as env
+from analysis.fits.regression import ALPHA, Relationship, backward_elimination, drop_one_tests
+
+# σ3 of the confined verification tests, as fractions of the target UCS: two levels inside the
+# range Hoek fits m_i on (0 to σci/2), far enough apart to pin the curvature
+CONFINEMENT_FRACTIONS = (0.1, 0.25)
+TOLERANCE = {"m_i": ("pct", 10.0), "phi_deg": ("abs", 2.0)}
+ALLOWED = {"m_i": (1.0, 60.0), "phi_deg": (5.0, 75.0)}     # what the command line accepts
+CANDIDATE_TERMS = ["tan_phi_b", "mu", "k_star", "t_over_c"]
+RESPONSE = {"m_i": "ln_m_i", "phi_deg": "phi_deg"}
+
+
+class EnvelopeError(ValueError):
+    """An envelope target that is invalid or out of the model's reach: refused before any simulation."""
+
+
+@dataclass(frozen=True)
+class EnvelopeTarget:
+    kind: str          # "m_i" or "phi_deg"
+    value: float
+
+    def check(self):
+        if self.kind not in ALLOWED:
+            raise EnvelopeError(f"envelope target {self.kind!r}: must be one of {', '.join(ALLOWED)}")
+        lo, hi = ALLOWED[self.kind]
+        name = "MI" if self.kind == "m_i" else "PHI"
+        if not isinstance(self.value, (int, float)) or not math.isfinite(self.value) or not lo <= self.value <= hi:
+            shown = f"{self.value:g}" if isinstance(self.value, (int, float)) else repr(self.value)
+            raise EnvelopeError(f"{name}={shown}: must be a number in [{lo:g}, {hi:g}]")
+        return self
+
+
+def confinements(ucs_target_mpa: float) -> list[float]:
+    """The confining stresses of a verification (MPa, rounded to 0.1 MPa)."""
+    return [round(f * ucs_target_mpa, 1) for f in CONFINEMENT_FRACTIONS]
+
+
+def regressors(micro: dict) -> dict:
+    """The candidate regressors of the relationship at micro-parameters (MU defaults to 0.5)."""
+    return {"tan_phi_b": math.tan(math.radians(micro["PHI_B"])), "mu": float(micro.get("MU", 0.5)),
+            "k_star": float(micro["K_STAR"]), "t_over_c": float(micro["T_BOND"]) / float(micro["C_BOND"])}
+
+
+def predict(fit: dict, micro: dict) -> float:
+    """m_i (or φ) the fitted relationship gives at micro-parameters."""
+    x = regressors(micro)
+    coef = fit["coefficients"]
+    value = coef["const"]["value"] + sum(coef[t]["value"] * x[t] for t in fit["terms"])
+    return math.exp(value) if fit["response"] == "ln_m_i" else value
+
+
+def phi_b_bounds(fit: dict) -> tuple[float, float]:
+    lo, hi = fit["domain"]["PHI_B"]
+    return float(lo), float(hi)
+
+
+def reachable(fit: dict, micro: dict) -> tuple[float, float]:
+    """The m_i (or φ) range the relationship gives over its fitted φb range, other micro-parameters fixed."""
+    lo, hi = phi_b_bounds(fit)
+    values = sorted(predict(fit, dict(micro, PHI_B=p)) for p in (lo, hi))
+    return values[0], values[1]
+
+
+def check_reachable(target: EnvelopeTarget, fit: dict, micro: dict, factor: float = 1.0):
+    target.check()
+    if "tan_phi_b" not in fit["terms"]:
+        raise EnvelopeError(f"the fitted {target.kind} relationship does not depend on φb "
+                            f"(terms kept: {', '.join(fit['terms']) or 'none'}): φb cannot calibrate it")
+    lo, hi = reachable(fit, micro)
+    lo, hi = _scaled(target.kind, lo, factor), _scaled(target.kind, hi, factor)
+    if not lo <= target.value <= hi:
+        p_lo, p_hi = phi_b_bounds(fit)
+        name = "MI" if target.kind == "m_i" else "PHI"
+        raise EnvelopeError(f"{name}={target.value:g}: out of reach; with {p_lo:g}° <= phi_b <= {p_hi:g}° "
+                            f"(the range the relationship was fitted on) the model gives "
+                            f"{lo:.3g} <= {target.kind} <= {hi:.3g}")
+
+
+def _scaled(kind, value, factor):
+    """A measured misfit applied to a prediction: a factor for m_i, an offset for φ."""
+    return value * factor if kind == "m_i" else value + factor - 1.0
+
+
+def phi_b_for(target: EnvelopeTarget, fit: dict, micro: dict, factor: float = 1.0) -> float:
+    """φb at which (the misfit applied to) the relationship gives the target, other micro-parameters fixed."""
+    check_reachable(target, fit, micro, factor)
+    lo, hi = phi_b_bounds(fit)
+    f = lambda p: _scaled(target.kind, predict(fit, dict(micro, PHI_B=p)), factor) - target.value
+    if f(lo) == 0:
+        return lo
+    if f(hi) == 0:
+        return hi
+    return float(brentq(f, lo, hi, xtol=1e-8))
+
+
+def misfit(kind: str, achieved_value: float, predicted_value: float) -> float:
+    """What the relationship missed at the verified micro-parameters: measured/predicted for m_i,
+    1 + (measured − predicted) for φ (so that ``_scaled`` applies it either way)."""
+    if kind == "m_i":
+        return achieved_value / predicted_value if predicted_value > 0 else 1.0
+    return 1.0 + achieved_value - predicted_value
+
+
+def correct_phi_b(target: EnvelopeTarget, fit: dict, micro: dict, achieved_value: float) -> float:
+    """Next φb from one verification: the measured misfit taken out, clipped to the fitted range."""
+    factor = misfit(target.kind, achieved_value, predict(fit, micro))
+    lo, hi = phi_b_bounds(fit)
+    try:
+        return phi_b_for(target, fit, micro, factor)
+    except EnvelopeError:   # beyond the range after the misfit: go to the nearer end, the loop decides
+        ends = {p: abs(_scaled(target.kind, predict(fit, dict(micro, PHI_B=p)), factor) - target.value)
+                for p in (lo, hi)}
+        return min(ends, key=ends.get)
+
+
+def error(target: EnvelopeTarget, achieved_value: float) -> float:
+    """The error in the tolerance's own terms: % for m_i, degrees for φ."""
+    mode, _ = TOLERANCE[target.kind]
+    if mode == "pct":
+        return 100.0 * (achieved_value - target.value) / target.value
+    return achieved_value - target.value
+
+
+def within_tolerance(target: EnvelopeTarget, achieved_value: float) -> bool:
+    return abs(error(target, achieved_value)) <= TOLERANCE[target.kind][1]
+
+
+def per_seed(ucs_peaks: dict, confined_peaks: dict) -> dict:
+    """Each seed's envelope from its own peaks: ``ucs_peaks`` {seed: UCS}, ``confined_peaks``
+    {seed: [(σ3, σ1 peak), ...]} (MPa).  Returns {seed: {"m_i", "sigma_ci_MPa", "phi_deg", "c_MPa"}}."""
+    out = {}
+    for seed, ucs in ucs_peaks.items():
+        points = [(0.0, ucs)] + list(confined_peaks.get(seed, []))
+        s3 = [p[0] for p in points]
+        s1 = [p[1] for p in points]
+        hb = env.fit_hoek_brown(s3, s1)
+        mc = env.fit_mohr_coulomb(s3, s1)
+        out[seed] = {"m_i": hb["m_i"], "sigma_ci_MPa": hb["sigma_ci_MPa"], "phi_deg": mc["phi_deg"],
+                     "c_MPa": mc["c_MPa"]}
+    return out
+
+
+def achieved(ucs_peaks: dict, confined_peaks: dict) -> dict:
+    """Mean and sd over the seeds of m_i, σci, φ and c (each seed fitted on its own peaks)."""
+    seeds = per_seed(ucs_peaks, confined_peaks)
+    out = {}
+    for key in ("m_i", "sigma_ci_MPa", "phi_deg", "c_MPa"):
+        values = [s[key] for s in seeds.values()]
+        out[key] = {"mean": float(np.mean(values)), "sd": float(np.std(values, ddof=1)) if len(values) > 1 else 0.0,
+                    "values": [float(v) for v in values]}
+    return out
+
+
+def fit_relationship(table, kind: str = "m_i") -> dict:
+    """The first-guess relationship of m_i (as ln m_i) or φ on the candidate regressors.
+
+    ``table``: one row per point (pandas DataFrame with PHI_B, MU, K_STAR, T_BOND, C_BOND and the
+    point's m_i or phi_deg).  Starts from every candidate term that varies in the data and drops,
+    one at a time, those that do not earn their place (F-test at 5 % and AIC, as Eq 20); reports
+    coefficients with standard errors and 95 % intervals, R², the drop-one tests of the starting
+    form, the leave-one-out error of m_i (or φ) itself, and the fitted domain of φb and μ."""
+    import pandas as pd
+    d = pd.DataFrame({
+        "tan_phi_b": np.tan(np.radians(table["PHI_B"].astype(float))),
+        "mu": table["MU"].astype(float) if "MU" in table else 0.5,
+        "k_star": table["K_STAR"].astype(float),
+        "t_over_c": table["T_BOND"].astype(float) / table["C_BOND"].astype(float)})
+    values = table[kind].astype(float)
+    if (values <= 0).any() and kind == "m_i":
+        raise EnvelopeError("m_i must be positive at every point to fit ln m_i")
+    d[RESPONSE[kind]] = np.log(values) if kind == "m_i" else values
+    terms = [t for t in CANDIDATE_TERMS if d[t].nunique() > 1]
+    if len(d) < len(terms) + 3:
+        raise EnvelopeError(f"{len(d)} points are too few to fit {len(terms)} terms and test them")
+    start = Relationship(kind, RESPONSE[kind], terms).fit(d)
+    start_tests = drop_one_tests(d, start)
+    chosen, steps = backward_elimination(d, start, dict(start_tests))
+    summary = chosen.summary(d)
+    summary.pop("paper", None)
+    # leave-one-out error of the property itself (for ln m_i, of m_i = exp of the prediction)
+    loo_resid = chosen.model.resid / (1.0 - chosen.model.get_influence().hat_matrix_diag)
+    if kind == "m_i":
+        loo_pred = np.exp(d[RESPONSE[kind]] - loo_resid)
+        summary["loo_error_pct"] = float(100 * np.mean(np.abs(loo_pred - values) / values))
+    else:
+        summary["loo_error_deg"] = float(np.mean(np.abs(loo_resid)))
+        summary.pop("loo_error_pct", None)
+    summary.update({"starting_form_tests": start_tests, "eliminated": steps, "alpha": ALPHA,
+                    "domain": {"PHI_B": [float(table["PHI_B"].min()), float(table["PHI_B"].max())],
+                               "MU": [float(d["mu"].min()), float(d["mu"].max())]}})
+    return summary

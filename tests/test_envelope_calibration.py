@@ -1,0 +1,258 @@
+"""Calibrating m_i (or φ) through φb: the maths on synthetic relationships (no YADE)."""
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from analysis.calibration import envelope_target as et
+from analysis.fits import envelope as env
+
+BASE = {"K_STAR": 2.0, "E_STAR": 20.0, "T_BOND": 4.0, "C_BOND": 40.0, "PHI_B": 35.0, "MU": 0.5}
+
+
+def synthetic_table(n=24, noise=0.02, seed=0):
+    """Points whose m_i follows ln m_i = 1.6 + 1.1 tan φb + 0.3 k* exactly (times a small noise);
+    μ varies but does nothing."""
+    rng = np.random.default_rng(seed)
+    phi = rng.uniform(0, 60, n)
+    k = rng.uniform(1.5, 3.5, n)
+    mu = rng.uniform(0.1, 1.0, n)
+    m = np.exp(1.6 + 1.1 * np.tan(np.radians(phi)) + 0.3 * k) * np.exp(rng.normal(0, noise, n))
+    return pd.DataFrame({"PHI_B": phi, "K_STAR": k, "MU": mu, "T_BOND": 4.0, "C_BOND": 40.0, "m_i": m})
+
+
+@pytest.fixture(scope="module")
+def fit():
+    return et.fit_relationship(synthetic_table())
+
+
+def test_the_relationship_keeps_the_terms_that_matter_and_drops_the_others(fit):
+    assert set(fit["terms"]) == {"tan_phi_b", "k_star"}
+    assert "mu" in [s["dropped"] for s in fit["eliminated"]]
+    c = fit["coefficients"]
+    assert c["tan_phi_b"]["ci95"][0] < 1.1 < c["tan_phi_b"]["ci95"][1]
+    assert c["k_star"]["ci95"][0] < 0.3 < c["k_star"]["ci95"][1]
+    assert fit["R2"] > 0.98 and fit["loo_error_pct"] < 3.0
+    assert fit["domain"]["PHI_B"][0] < 5 and fit["domain"]["PHI_B"][1] > 55
+
+
+def test_phi_b_is_inverted_to_give_the_target_m_i(fit):
+    for m_i in (15.0, 25.0, 32.0):
+        target = et.EnvelopeTarget("m_i", m_i)
+        phi_b = et.phi_b_for(target, fit, BASE)
+        assert et.predict(fit, dict(BASE, PHI_B=phi_b)) == pytest.approx(m_i, rel=1e-6)
+    # a larger m_i needs a larger φb
+    assert et.phi_b_for(et.EnvelopeTarget("m_i", 32.0), fit, BASE) > et.phi_b_for(et.EnvelopeTarget("m_i", 15.0), fit, BASE)
+
+
+def test_unreachable_envelopes_are_refused_with_the_reachable_range(fit):
+    lo, hi = et.reachable(fit, BASE)
+    assert 1.0 < 0.5 * lo and lo < hi
+    with pytest.raises(et.EnvelopeError, match=r"MI=[0-9.]+: out of reach; with .* <= phi_b <= .* gives .* <= m_i <="):
+        et.check_reachable(et.EnvelopeTarget("m_i", 0.5 * lo), fit, BASE)
+    with pytest.raises(et.EnvelopeError, match=r"MI=-3: must be a number in \[1, 60\]"):
+        et.EnvelopeTarget("m_i", -3.0).check()
+    with pytest.raises(et.EnvelopeError, match=r"PHI=80: must be a number in \[5, 75\]"):
+        et.EnvelopeTarget("phi_deg", 80.0).check()
+    flat = dict(fit, terms=["k_star"])
+    with pytest.raises(et.EnvelopeError, match="does not depend on φb"):
+        et.check_reachable(et.EnvelopeTarget("m_i", 20.0), flat, BASE)
+
+
+def test_a_systematic_misfit_of_the_relationship_is_taken_out_in_one_correction(fit):
+    """If the specimen's m_i is 1.25 x what the relationship says (a size effect, say), one
+    correction lands on the target."""
+    truth = lambda micro: 1.25 * et.predict(fit, micro)
+    target = et.EnvelopeTarget("m_i", 24.0)
+    micro = dict(BASE, PHI_B=et.phi_b_for(target, fit, BASE))
+    assert et.error(target, truth(micro)) == pytest.approx(25.0, rel=1e-6)
+    micro = dict(micro, PHI_B=et.correct_phi_b(target, fit, micro, truth(micro)))
+    assert et.within_tolerance(target, truth(micro))
+    assert truth(micro) == pytest.approx(24.0, rel=1e-6)
+
+
+def test_a_friction_angle_target_is_corrected_by_an_offset():
+    table = synthetic_table()
+    table["phi_deg"] = 30 + 20 * np.tan(np.radians(table["PHI_B"]))
+    fit = et.fit_relationship(table, "phi_deg")
+    assert fit["terms"] == ["tan_phi_b"] and fit["loo_error_deg"] < 1e-6
+    target = et.EnvelopeTarget("phi_deg", 50.0)
+    truth = lambda micro: et.predict(fit, micro) - 3.0
+    micro = dict(BASE, PHI_B=et.phi_b_for(target, fit, BASE))
+    micro = dict(micro, PHI_B=et.correct_phi_b(target, fit, micro, truth(micro)))
+    assert truth(micro) == pytest.approx(50.0, abs=1e-6)
+
+
+def test_each_seed_envelope_recovers_known_hoek_brown_parameters():
+    ucs = {1: 100.0, 2: 90.0, 3: 110.0}
+    m_true = {1: 30.0, 2: 26.0, 3: 34.0}
+    confined = {s: [(s3, float(env.hoek_brown_sigma1(s3, ucs[s], m_true[s]))) for s3 in et.confinements(100.0)]
+                for s in ucs}
+    result = et.achieved(ucs, confined)
+    assert result["m_i"]["values"] == pytest.approx([30.0, 26.0, 34.0], rel=1e-4)
+    assert result["m_i"]["mean"] == pytest.approx(30.0, rel=1e-4)
+    assert result["m_i"]["sd"] == pytest.approx(4.0, rel=1e-3)
+    assert result["sigma_ci_MPa"]["mean"] == pytest.approx(100.0, rel=1e-4)
+    assert 40 < result["phi_deg"]["mean"] < 70
+
+
+def test_verification_confinements_are_fractions_of_the_target_ucs():
+    assert et.confinements(200.0) == [20.0, 50.0]
+
+
+# --- the verification loop with a synthetic simulator (no YADE) ------------------------------------
+
+def paper_coefficients():
+    from analysis.fits.regression import PAPER
+    return {name: {"terms": [k for k in coef if k not in ("const", "R2")],
+                   "coefficients": {k: {"value": v} for k, v in coef.items() if k != "R2"}}
+            for name, coef in PAPER.items()}
+
+
+class SyntheticLab:
+    """Stands in for ``yade``: writes the record a scene would, from the paper's relationships
+    (UCS 8 % above Eq 20, as a resolution effect would make it) and an m_i 1.2 x the fitted
+    relationship's; counts runs and can be made to die after a number of them (a killed calibration)."""
+
+    def __init__(self, fit, die_after=None):
+        self.fit, self.die_after, self.calls = fit, die_after, 0
+
+    def __call__(self, cmd, cwd=None, env=None, capture_output=True, text=True):
+        from analysis.calibration import inversion as cal
+        from analysis.campaign import records
+        if self.die_after is not None and self.calls >= self.die_after:
+            raise KeyboardInterrupt("killed")
+        self.calls += 1
+        inputs = {k[4:]: float(v) for k, v in env.items() if k.startswith("FJM_") and k != "FJM_OUT"}
+        macro = cal.predict_macro(inputs, paper_coefficients())
+        ucs = 1.08 * macro["UCS_MPa"]
+        rec = dict(inputs, model_version=records.MODEL_VERSION, wall_time_s=1.0, stopped_by="post_peak_drop",
+                   E_GPa=macro["E_GPa"], nu=macro["nu"], UCS_MPa=ucs, TS_MPa=macro["TS_MPa"])
+        if cmd[-1].endswith("brazilian.py"):   # a Brazilian strength 1.3 x the direct one, as a disc gives
+            rec.update(test="brazilian", BTS_MPa=1.3 * macro["TS_MPa"])
+            del rec["TS_MPa"]
+        if "SIGMA3" in inputs:
+            m_i = 1.2 * et.predict(self.fit, inputs)
+            rec["sigma1_peak_MPa"] = float(env_module.hoek_brown_sigma1(inputs["SIGMA3"], ucs, m_i))
+        import json
+        with open(env["FJM_OUT"], "w") as f:
+            json.dump(rec, f)
+
+        class Done:
+            returncode, stderr = 0, ""
+        return Done()
+
+
+env_module = env
+
+
+def test_an_envelope_calibration_lands_all_five_properties_and_resumes_after_a_kill(tmp_path, monkeypatch):
+    from analysis.calibration import calibrate_rock as cr
+    from analysis.calibration import inversion as cal
+    fit = et.fit_relationship(synthetic_table())
+    target = cal.Target("granite", 192.0, 13.0, 72.0, 0.200)
+    envelope = et.EnvelopeTarget("m_i", 32.0)
+    kwargs = dict(phi_b=35.0, wd=10.0, seeds=(1, 2), max_iter=5, jobs=1, work=str(tmp_path), echo=lambda s: None,
+                  elastic_iter=0, envelope=envelope, envelope_fit=fit)
+    killed = SyntheticLab(fit, die_after=5)
+    monkeypatch.setattr(cr.subprocess, "run", killed)
+    with pytest.raises(KeyboardInterrupt):
+        cr.calibrate(target, paper_coefficients(), **kwargs)
+    lab = SyntheticLab(fit)
+    monkeypatch.setattr(cr.subprocess, "run", lab)
+    result = cr.calibrate(target, paper_coefficients(), **kwargs)
+    assert result["converged"], result["errors_pct"]
+    assert abs(result["envelope"]["error"]) <= 10.0
+    assert result["target"]["m_i"] == 32.0 and result["achieved"]["m_i"]["mean"] == pytest.approx(32.0, rel=0.1)
+    # two confinements x two seeds beside each UCS/DTT pair; nothing run twice after the kill
+    per_iteration = 2 * (2 + len(et.CONFINEMENT_FRACTIONS))
+    assert result["simulations_by_kind"]["confined"] == 2 * len(et.CONFINEMENT_FRACTIONS) * result["full_iterations"]
+    assert killed.calls + lab.calls == per_iteration * result["full_iterations"]
+    # φb moved off the paper's 35° to reach the envelope
+    assert result["micro_parameters"]["PHI_B"] != pytest.approx(35.0, abs=0.5)
+
+
+def test_without_an_envelope_target_the_calibration_runs_what_it_always_ran(tmp_path, monkeypatch):
+    from analysis.calibration import calibrate_rock as cr
+    from analysis.calibration import inversion as cal
+    fit = et.fit_relationship(synthetic_table())
+    lab = SyntheticLab(fit)
+    monkeypatch.setattr(cr.subprocess, "run", lab)
+    target = cal.Target("granite", 192.0, 13.0, 72.0, 0.200)
+    result = cr.calibrate(target, paper_coefficients(), phi_b=35.0, wd=10.0, seeds=(1, 2), max_iter=5, jobs=1,
+                          work=str(tmp_path), echo=lambda s: None, elastic_iter=0)
+    assert "m_i" not in result["target"] and "envelope" not in result and "confined" not in result["simulations_by_kind"]
+    assert result["micro_parameters"]["PHI_B"] == 35.0
+    assert lab.calls == 4 * result["full_iterations"]
+    assert not any(p.name.startswith("confined") for p in tmp_path.rglob("*.json"))
+
+
+def test_envelope_targets_on_the_command_line_are_checked_before_any_simulation(tmp_path, monkeypatch, capsys):
+    from analysis.calibration import calibrate_rock as cr
+    import json
+    monkeypatch.setattr(cr, "REPO", str(tmp_path))
+    (tmp_path / "results" / "regression").mkdir(parents=True)
+    (tmp_path / "results" / "regression" / "coefficients.json").write_text(json.dumps(paper_coefficients()))
+    rock = ["NAME=r", "UCS=192", "TS=13", "E=72", "NU=0.2", f"COEFFICIENTS={tmp_path}/results/regression/coefficients.json"]
+    monkeypatch.setattr(cr.subprocess, "run", lambda *a, **k: pytest.fail("simulated"))
+    assert cr.main(rock + ["MI=32", "PHI=50"]) == 2
+    assert "not both" in capsys.readouterr().err
+    assert cr.main(rock + ["MI=0.2"]) == 2
+    assert "MI=0.2: must be a number in [1, 60]" in capsys.readouterr().err
+    assert cr.main(rock + ["MI=32", f"ENVELOPE_FIT={tmp_path}/none.json"]) == 2
+    assert "no relationship of m_i on φb" in capsys.readouterr().err
+    fit_path = tmp_path / "fit.json"
+    fit_path.write_text(json.dumps(et.fit_relationship(synthetic_table())))
+    assert cr.main(rock + ["MI=300", f"ENVELOPE_FIT={fit_path}"]) == 2
+    assert "MI=300: must be a number" in capsys.readouterr().err
+    assert cr.main(rock + ["MI=4", f"ENVELOPE_FIT={fit_path}"]) == 2
+    assert "MI=4: out of reach" in capsys.readouterr().err
+
+
+def test_the_curves_figure_gains_the_envelope(tmp_path, monkeypatch):
+    from analysis.calibration import calibrate_rock as cr
+    from analysis.calibration import inversion as cal
+    fit = et.fit_relationship(synthetic_table())
+    monkeypatch.setattr(cr.subprocess, "run", SyntheticLab(fit))
+    result = cr.calibrate(cal.Target("sandstone", 107.5, 11.3, 35.4, 0.252), paper_coefficients(), wd=10.0,
+                          seeds=(1, 2), max_iter=5, jobs=1, work=str(tmp_path), echo=lambda s: None, elastic_iter=0,
+                          envelope=et.EnvelopeTarget("m_i", 17.0), envelope_fit=fit)
+    assert result["converged"] and len(result["envelope"]["ucs_MPa"]) == 2
+    cr.plot_curves(result, str(tmp_path / "curves.png"))
+    assert (tmp_path / "curves.png").stat().st_size > 10000
+
+
+def test_a_brazilian_target_is_verified_with_the_brazilian_scene(tmp_path, monkeypatch):
+    """TS_TEST=brazilian: the target TS is a BTS; the loop runs discs, not direct tension, and lands
+    on it although the first guess (Eq 19, no BTS fit) reads the BTS as a direct TS."""
+    from analysis.calibration import calibrate_rock as cr
+    from analysis.calibration import inversion as cal
+    lab = SyntheticLab(None)
+    monkeypatch.setattr(cr.subprocess, "run", lab)
+    target = cal.Target("granite", 192.0, 13.0, 72.0, 0.200)
+    result = cr.calibrate(target, paper_coefficients(), wd=10.0, seeds=(1, 2), max_iter=5, jobs=1,
+                          work=str(tmp_path), echo=lambda s: None, elastic_iter=0, ts_test="brazilian")
+    assert result["converged"] and result["ts_test"] == "brazilian"
+    assert result["simulations_by_kind"]["brazilian"] > 0 and result["simulations_by_kind"]["dtt"] == 0
+    assert result["full_iterations"] >= 2          # the first guess was 30 % off in BTS
+    assert not list(tmp_path.rglob("dtt_seed*.json"))
+    # t ends 1.3 x below what the direct-tension calibration gives
+    direct = cr.calibrate(target, paper_coefficients(), wd=10.0, seeds=(1, 2), max_iter=5, jobs=1,
+                          work=str(tmp_path / "direct"), echo=lambda s: None, elastic_iter=0)
+    assert direct["micro_parameters"]["T_BOND"] / result["micro_parameters"]["T_BOND"] == pytest.approx(1.3, rel=0.03)
+
+
+def test_ts_test_is_checked_and_a_brazilian_fit_replaces_eq19(tmp_path, monkeypatch, capsys):
+    from analysis.calibration import calibrate_rock as cr
+    import json
+    rock = ["NAME=r", "UCS=192", "TS=13", "E=72", "NU=0.2"]
+    assert cr.main(rock + ["TS_TEST=splitting"]) == 2
+    assert "TS_TEST=splitting: must be one of direct, brazilian" in capsys.readouterr().err
+    fit = {"eq19_BTS": {"terms": ["ln_k_star"], "coefficients": {"const": {"value": 0.8}, "ln_k_star": {"value": -0.05}}}}
+    path = tmp_path / "bts.json"
+    path.write_text(json.dumps(fit))
+    swapped = cr.brazilian_coefficients(paper_coefficients(), str(path))
+    assert swapped["eq19_TS"] == fit["eq19_BTS"] and swapped["eq17_E"] == paper_coefficients()["eq17_E"]
+    assert cr.brazilian_coefficients(paper_coefficients(), str(tmp_path / "none.json")) == paper_coefficients()
+    assert "reads the Brazilian strength as a direct tensile strength" in capsys.readouterr().out
