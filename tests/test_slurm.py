@@ -72,7 +72,7 @@ def test_a_killed_task_is_run_again_by_the_next_call_and_nothing_else(cluster, t
     cr.write_table(str(table), smoke_jobs(tmp_path, levels=(4, 8)))
     arrays = tmp_path / "slurm" / "arrays.json"
     proc = subprocess.Popen([sys.executable, "-c", (
-        "import sys; from analysis import campaign_runner as cr; from analysis.campaign.executors import slurm as sx;"
+        "import sys; from analysis.campaign import campaign_runner as cr; from analysis.campaign.executors import slurm as sx;"
         f"cr.slurm_folder = lambda t: {str(tmp_path / 'slurm')!r};"
         f"cr.run({str(table)!r}, collect_to={str(tmp_path / 'runs.csv')!r}, echo=print, executor='slurm', "
         f"slurm=sx.SlurmOptions(poll_s=0.5, "
