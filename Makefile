@@ -19,7 +19,7 @@ PARAM_ENV = $(foreach p,$(PARAM_NAMES),FJM_$(p)='$($(p))') FJM_OUT='$(OUT)'
 QUIET_YADE := grep -v -E "^(Welcome to Yade|Using python version|TCP python prompt|XMLRPC info provider|Running script)" || true
 
 .PHONY: setup ucs biaxial brazilian dtt envelope biaxial-cost envelope-sweep brazilian-rate bts-ratio findings test clean-cache cost-accuracy benchmark sensitivity wd-sweep regression calibrate validate \
-        model-change stop-rule g0-rule slurm-local benchmark-executors
+        model-change stop-rule g0-rule slurm-local benchmark-executors regression-design
 JOBS ?= 2
 # where campaign jobs and calibration runs execute: local (yade-batch, JOBS at a time) or slurm
 # (one job array; PARTITION, ACCOUNT, TIME per task, CPUS_PER_TASK, SBATCH_ARGS)
@@ -111,12 +111,17 @@ wd-sweep: setup
 	$(RUNNER) campaigns/wd_sweep.table
 	$(PY) -m analysis.studies.wd_sweep
 
-## regression: the 100-set campaign (90 Sobol + 10 weak-rock; resumable), fits of Eqs 15/17/19/20, coefficients.json, report
+## regression: the 74-set campaign (64 Sobol + 10 weak-rock; resumable), fits of Eqs 15/17/19/20, coefficients.json, report
 ##   FIT_ONLY=1 fits the records already there without running more jobs (a partial campaign is
 ##   marked as such in coefficients.json and the report)
 regression: setup
 	if [ -z '$(FIT_ONLY)' ]; then $(RUNNER) campaigns/regression.table; fi
 	$(PY) -m analysis.fits.regression
+
+## regression-design: how many Sobol sets the fit needs: prefixes of a finished 100-set campaign refitted
+##   (default: model version 1's, from git history; RUNS=<runs.csv> MAIN=<its main sets> for another); results/regression_design/
+regression-design: setup
+	$(PY) -m analysis.studies.regression_design RUNS='$(RUNS)' MAIN='$(MAIN)' OLD='$(OLD)'
 
 ## calibrate: micro-parameters for ROCK=<name in campaigns/rocks.csv>, or NAME= UCS= TS= E= NU=
 calibrate: setup

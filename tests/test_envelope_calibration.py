@@ -234,7 +234,7 @@ def test_a_brazilian_target_is_verified_with_the_brazilian_scene(tmp_path, monke
     result = cr.calibrate(target, paper_coefficients(), wd=10.0, seeds=(1, 2), max_iter=5, jobs=1,
                           work=str(tmp_path), echo=lambda s: None, elastic_iter=0, ts_test="brazilian")
     assert result["converged"] and result["ts_test"] == "brazilian"
-    assert result["simulations_by_kind"]["brazilian"] > 0 and result["simulations_by_kind"]["dtt"] == 0
+    assert result["simulations_by_kind"]["brazilian"] > 0 and "dtt" not in result["simulations_by_kind"]
     assert result["full_iterations"] >= 2          # the first guess was 30 % off in BTS
     assert not list(tmp_path.rglob("dtt_seed*.json"))
     # t ends 1.3 x below what the direct-tension calibration gives

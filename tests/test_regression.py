@@ -130,3 +130,21 @@ def test_ucs_tests_without_a_peak_stay_out_of_eq20_but_serve_the_elastic_fits():
     for term, c in clean["eq20_UCS"]["coefficients"].items():
         assert fits["eq20_UCS"]["coefficients"][term]["value"] == pytest.approx(c["value"], rel=0.1, abs=0.01)
     assert "lower bound" in rg.report({**fits, "campaign": rg.campaign_state(len(table), 100)}, len(table))
+
+
+def test_design_study_finds_how_many_sets_reproduce_the_full_fit():
+    """Prefixes of a 90-set design plus a 10-set supplement: a large enough prefix keeps every term
+    and coefficient of the full fit; the chosen size is the smallest such prefix."""
+    from analysis.studies import regression_design as rd
+    table = synthetic(n=100)
+    table.index = [f"set{i:03d}" for i in range(100)]
+    detail = rd.compare(table, main_sets=90, prefixes=(16, 64))
+    summ = rd.summary(detail)
+    assert list(summ.index) == [16, 64, 90] and list(summ["sets"]) == [26, 74, 100]
+    assert summ.loc[90, "coefficients_inside"] == f"{len(detail[detail.main_sets == 90])}/{len(detail[detail.main_sets == 90])}"
+    chosen = rd.smallest_sufficient(summ)
+    assert chosen in (16, 64, 90)
+    # the sets kept are the first of the Sobol order and the whole supplement
+    main, supplement = rd.split_sets(table, 90)
+    assert main[:2] == ["set000", "set001"] and supplement == [f"set{i:03d}" for i in range(90, 100)]
+    assert "fewest main sets" in rd.report(summ, "synthetic", chosen)

@@ -378,7 +378,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
     extrapolated = cal.outside_domain(micro, coefficients)
     if extrapolated:
         echo("warning: first guess extrapolates the regressions: " + "; ".join(extrapolated))
-    iterations, runs = [], {kind: 0 for kind in SCENES}
+    iterations, runs = [], {kind: 0 for kind in ("ucs", TS_TESTS[ts_test], "elastic")}
     if envelope is not None:
         runs["confined"] = 0
     sim_seconds = 0.0                          # the runs' own wall times (a resumed call reuses finished runs)

@@ -208,7 +208,14 @@ def wd_sweep(ratios=WD_SWEEP_RATIOS, seeds=WD_SWEEP_SEEDS, campaign: str = "wd_s
 REGRESSION_SEED = 2018
 REGRESSION_RANGES = {"K_STAR": (1.2, 8.0, "log"), "E_STAR": (5.0, 90.0, "lin"), "C_BOND": (15.0, 120.0, "lin"),
                      "T_OVER_C": (0.05, 0.5, "lin"), "PHI_B": (15.0, 55.0, "lin")}
-MAIN_SETS = 90
+# 64 = 2^6 sets, a balanced Sobol design: on the 100 sets of model version 1, the first 64 and the
+# supplement keep every term and coefficient of the full fit inside its 95 % intervals, with
+# leave-one-out errors within 0.2 points (`make regression-design`, results/regression_design/);
+# the 26 sets saved are 3-4 hours on two cores
+MAIN_SETS = 64
+# the supplement keeps the names it had in the 90-set design, so that records of the same
+# parameters compare set by set across model versions
+SUPPLEMENT_FIRST = 90
 # Weak rocks: UCS/c is 1.5-3, so UCS 15-25 MPa (coal's 22.3) needs c of 5-15 MPa, below the main
 # design's 15 (a provisional fit put coal's first guess at c 11.8 MPa).  A supplement of its own
 # Sobol sequence covers c 5-15 MPa, the other ranges unchanged; at 10 sets over 10 MPa its density
@@ -234,10 +241,12 @@ def regression_sets(n=MAIN_SETS, seed=REGRESSION_SEED, ranges=REGRESSION_RANGES)
 
 
 def regression(wd: float = 45) -> list[dict]:
-    """The main design (set000-set089), then the weak-rock supplement (set090-set099)."""
-    sets = regression_sets() + regression_sets(SUPPLEMENT_SETS, SUPPLEMENT_SEED, SUPPLEMENT_RANGES)
+    """The main design (set000-set063), then the weak-rock supplement (set090-set099)."""
+    named = list(enumerate(regression_sets()))
+    named += [(SUPPLEMENT_FIRST + i, micro) for i, micro in
+              enumerate(regression_sets(SUPPLEMENT_SETS, SUPPLEMENT_SEED, SUPPLEMENT_RANGES))]
     jobs = []
-    for i, micro in enumerate(sets):
+    for i, micro in named:
         jobs += _both(f"set{i:03d}", "regression", WD=wd, **micro)
     return jobs
 
@@ -401,7 +410,7 @@ CAMPAIGNS = {
     "sensitivity": (sensitivity, "One-at-a-time sensitivity around Table 4, w/d 45: a UCS test and a DTT per setting"),
     "sensitivity_fixed_speed": (sensitivity_fixed_speed, "The sensitivity sweeps whose loading speed the rate scaling "
                                 "changes, at the fixed base speed (RATE_SCALED=0), w/d 45"),
-    "regression": (regression, "Regression campaign: 90 scrambled-Sobol sets and a 10-set weak-rock "
+    "regression": (regression, "Regression campaign: 64 scrambled-Sobol sets and a 10-set weak-rock "
                    "supplement (c 5-15 MPa), a UCS test and a DTT each, w/d 45"),
     "wd_sweep": (wd_sweep, "w/d sweep: 11 ratios from 5 to 60, 10 seeds each, UCS at the Table 4 base"),
     "stop_rule": (stop_rule, "Stop rule: w/d 10 tests by the default rule and followed to half their peak, "

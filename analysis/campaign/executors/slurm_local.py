@@ -4,7 +4,8 @@
 
 Needs root and Debian's ``slurmctld``, ``slurmd``, ``slurm-client`` and ``munge`` (``make setup``
 installs them).  Works without systemd or cgroups: a munge key made with ``mungekey``, ``munged``
-run as the munge user, and a slurm.conf (under ``cache/slurm-local/``) naming this host as
+run as the munge user, and a slurm.conf (under /var/lib/fjm-slurm-local/, outside any clone, so
+that the cluster's state outlives the clone that started it; FJM_SLURM_LOCAL overrides) naming this host as
 controller and only node with all its CPUs, process tracking by /proc, no task or accounting
 plugins.  ``/etc/slurm/slurm.conf`` is pointed at it when no other configuration is there, so
 ``sbatch``, ``squeue`` and ``sinfo`` work from any shell.  Prints the partition's name.
@@ -18,8 +19,7 @@ import subprocess
 import sys
 import time
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
-FOLDER = os.path.join(REPO, "cache", "slurm-local")
+FOLDER = os.environ.get("FJM_SLURM_LOCAL", "/var/lib/fjm-slurm-local")
 CONF = os.path.join(FOLDER, "slurm.conf")
 SYSTEM_CONF = "/etc/slurm/slurm.conf"
 PARTITION = "local"
