@@ -14,8 +14,11 @@ def test_bts_scales_with_t_and_comes_near_the_direct_tension_strength(scene):
     # the split, not the later crushing of the cracked disc: of the order of TS (2.3-2.4 MPa at the base)
     assert 1.5 < base["BTS_MPa"] < 6.0
     assert base["stopped_by"] == "post_peak_drop" and base["jaw_particles"][0] >= 3
-    # the disc splits along its loaded diameter (not at the jaws)
+    # the disc splits along its loaded diameter (not at the jaws), its first cracks where the
+    # elastic tension is highest (Hondros: within 4 % of the centre's over the central third, 74 %
+    # at 0.6 R, compressive beyond 0.75 R for jaws of 20°)
     assert base["first_cracks_on_diameter_fraction"] >= 0.8
+    assert base["first_cracks_elastic_stress_ratio"] >= 0.75
 
 
 @pytest.mark.parametrize("params, needle", [

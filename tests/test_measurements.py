@@ -88,3 +88,21 @@ def test_tangent_modulus_and_poisson_ratio_at_half_the_strength():
 def test_main_crack_height_is_the_band_with_most_cracks():
     y = np.r_[np.full(40, 0.071), np.random.default_rng(1).uniform(0, 0.108, 30)]
     assert lm.main_crack_height(y, 0.0, 0.108, 0.0024) == pytest.approx(0.071 / 0.108, abs=0.02)
+
+
+def test_brazilian_elastic_tension_is_flat_over_the_middle_and_compressive_by_the_jaws():
+    import math
+    import numpy as np
+    from analysis.lab import lab_measurements as lm
+    a = math.radians(10)                     # jaws of 20°
+    r = lm.brazilian_tensile_ratio([0.0, 1 / 3, 0.5, 0.6, 0.9], a)
+    assert r[0] == pytest.approx(1.0) and r[1] == pytest.approx(0.964, abs=0.002)
+    assert 0.85 < r[2] < 0.9 and 0.7 < r[3] < 0.78 and r[4] < 0
+    # a narrower arc (toward the line load, uniform tension along the whole diameter) keeps the
+    # tension high farther out
+    assert lm.brazilian_tensile_ratio(0.6, math.radians(1)) > r[3]
+    # cracks at the centre score 1, by the jaws below 0, off the diameter 0
+    assert lm.first_cracks_stress_ratio([(0.0, 0.0), (0.05, -0.1)], a) == pytest.approx(1.0, abs=0.01)
+    assert lm.first_cracks_stress_ratio([(0.0, 0.9), (0.0, -0.95)], a) < 0
+    assert lm.first_cracks_stress_ratio([(0.6, 0.0)], a) == 0.0
+    assert np.isnan(lm.first_cracks_stress_ratio([], a))

@@ -18,8 +18,11 @@ the first FIRST_CRACKS cracks, the fraction inside the central third of the load
 |y - y_c| and |x - x_c| both within D/6; a valid test splits from the centre) and
 ``first_cracks_on_diameter_fraction`` (within D/6 of the loaded diameter anywhere along it: the
 elastic tensile stress is nearly uniform over the middle of the diameter, and at w/d 30 the first
-ten cracks all lay on it, three of them in the central third), the jaw particles and the failure
-picture.  BTS is the load at the split: the disc then carries more as a
+ten cracks all lay on it, three of them in the central third), ``first_cracks_elastic_stress_ratio``
+(the mean, over the first cracks, of the elastic tensile stress where each formed over its value
+at the centre, by Hondros's solution for the jaw arc: analysis.lab.lab_measurements; 1 for cracks
+at the centre, 0 off the diameter, negative in the compressed zones by the jaws), the jaw
+particles and the failure picture.  BTS is the load at the split: the disc then carries more as a
 cracked structure (its halves and the broken interfaces still bear the jaws' compression; w/d 30:
 split at 3.1 MPa, a 13 % drop, then up to 11.8 MPa), so the test stops at the first confirmed drop
 (STOP_FRACTION 0.95 by default, analysis.lab.loading's rule); POST_PEAK follows the rest.
@@ -37,7 +40,7 @@ import numpy as np
 import yade
 from yade.minieigenHP import Vector3
 
-from analysis.lab import loading
+from analysis.lab import lab_measurements, loading
 from analysis.model import outline as outlines
 from analysis.model.flatjoint import THICKNESS
 from analysis.model.parameters import REAL_DENSITY
@@ -129,6 +132,9 @@ def main():
                               peak_force_N=float(s["force_N"][ipeak]),
                               first_cracks_central_fraction=central_fraction(first, centre, diameter),
                               first_cracks_on_diameter_fraction=central_fraction(first, centre, diameter, along=0.5),
+                              first_cracks_elastic_stress_ratio=lab_measurements.first_cracks_stress_ratio(
+                                  [((x - centre[0]) / (0.5 * diameter), (y - centre[1]) / (0.5 * diameter))
+                                   for x, y, _ in first], math.radians(0.5 * inputs["JAW_ANGLE"])),
                               # where they formed, in disc radii from the centre (x across, y along the loading)
                               first_cracks_xy=[[round((x - centre[0]) / (0.5 * diameter), 3),
                                                 round((y - centre[1]) / (0.5 * diameter), 3)] for x, y, _ in first],

@@ -184,3 +184,35 @@ def stability_indicators(curve: dict, size) -> dict:
     return {"max_extent_ratio_elastic": float(ratio),
             "max_ke_over_work_prepeak": float(np.max(ke / np.where(work > 0, work, np.inf))) if pre.any() else float("nan"),
             "peak_after_elastic": bool(ipeak > int(np.nonzero(window)[0].max()))}
+
+
+def brazilian_tensile_ratio(rho, half_arc_rad: float):
+    """The elastic tensile stress across the loaded diameter of a Brazilian disc, as a fraction of
+    its value at the centre, at ρ = distance from the centre along that diameter over the radius,
+    for a uniform radial pressure over an arc of 2α at each end (Hondros 1959):
+
+        σθ(ρ) ∝ (1 − ρ²) sin 2α / (1 − 2ρ² cos 2α + ρ⁴) − arctan((1 + ρ²)/(1 − ρ²) · tan α)
+
+    (compression positive; the ratio is negative where it is compressive).  For α = 10° (jaws of
+    20°) it stays within 4 % of the centre's over
+    the central third (ρ ≤ 1/3), falls to 0.88 at ρ = 0.5 and 0.74 at 0.6, and turns compressive at
+    ρ ≈ 0.75: the first cracks of a valid test lie where it is high, not only in the central third."""
+    rho = np.clip(np.abs(np.asarray(rho, float)), 0.0, 1.0 - 1e-9)
+    a = half_arc_rad
+
+    def sigma(r):
+        return ((1 - r ** 2) * np.sin(2 * a) / (1 - 2 * r ** 2 * np.cos(2 * a) + r ** 4)
+                 - np.arctan((1 + r ** 2) / (1 - r ** 2) * np.tan(a)))
+    return sigma(rho) / sigma(0.0)
+
+
+def first_cracks_stress_ratio(xy, half_arc_rad: float, band: float = 1.0 / 3) -> float:
+    """Mean over cracks at (x, y) (in disc radii from the centre, y along the loaded diameter) of
+    the elastic tensile stress where each formed over the centre's (``brazilian_tensile_ratio``);
+    a crack farther than ``band`` radii from the diameter (D/6) counts 0.  Near 1: the test split
+    where the tension is highest; at or below 0: the cracks began by the jaws."""
+    if len(xy) == 0:
+        return float("nan")
+    xy = np.asarray(xy, float)
+    ratio = brazilian_tensile_ratio(xy[:, 1], half_arc_rad)
+    return float(np.mean(np.where(np.abs(xy[:, 0]) <= band, ratio, 0.0)))
