@@ -19,7 +19,7 @@ PARAM_ENV = $(foreach p,$(PARAM_NAMES),FJM_$(p)='$($(p))') FJM_OUT='$(OUT)'
 QUIET_YADE := grep -v -E "^(Welcome to Yade|Using python version|TCP python prompt|XMLRPC info provider|Running script)" || true
 
 .PHONY: setup ucs biaxial brazilian dtt envelope biaxial-cost envelope-sweep brazilian-rate bts-ratio findings test clean-cache cost-accuracy benchmark sensitivity wd-sweep regression calibrate validate \
-        model-change stop-rule g0-rule slurm-local benchmark-executors regression-design study
+        model-change stop-rule g0-rule slurm-local benchmark-executors regression-design study carving
 JOBS ?= 2
 # where campaign jobs and calibration runs execute: local (yade-batch, JOBS at a time) or slurm
 # (one job array; PARTITION, ACCOUNT, TIME per task, CPUS_PER_TASK, SBATCH_ARGS)
@@ -163,6 +163,12 @@ brazilian-rate: setup
 bts-ratio: setup
 	$(RUNNER) campaigns/bts_ratio.table
 	$(PY) -m analysis.studies.bts_ratio
+
+## carving: a 54 x 108 mm rectangle carved from a block against the specimen packed in its walls (packing
+##   statistics at w/d 10/20/45 x 3 seeds; resumable); results/carving/ table.csv, report.md
+carving: setup
+	$(RUNNER) campaigns/carving.table
+	$(PY) -m analysis.studies.carving
 
 ## findings: what the corrected model changed in the paper's findings (Table 5, Eqs 15-20, UCS/TS, size effect),
 ##   old model (from git history) against new; results/model_change/findings.json, findings.md

@@ -12,7 +12,7 @@ import pytest
 from analysis.campaign import campaign_runner as cr
 from conftest import REPO
 
-UCS, DTT, BIAXIAL, BRAZILIAN = cr.SCENES
+UCS, DTT, BIAXIAL, BRAZILIAN, CARVING = cr.SCENES
 
 
 def smoke_jobs(folder, levels=(4, 8)):

@@ -64,3 +64,34 @@ def test_carving_keeps_centres_inside_and_gives_the_porosity():
     x0, y0, w, h = ol.block_for(disc, 0.1)
     assert (x0, y0, w, h) == pytest.approx((-0.1, -0.1, 1.2, 1.2))
 
+
+
+def test_interior_statistics_leave_the_boundary_out():
+    """A square lattice of touching disks: away from the edges, porosity 1 - π/4 and four bonded
+    neighbours; the whole lattice has fewer bonds per particle (its edges)."""
+    import math
+    import numpy as np
+    from analysis.model import packing
+    r = 0.5
+    xy = np.array([(i + 0.5, j + 0.5) for i in range(12) for j in range(12)], float)
+    s = packing.interior_statistics(xy, np.full(len(xy), r), g0=1e-9, inset=2.0)
+    assert s["interior_porosity"] == pytest.approx(1 - math.pi / 4, rel=0.02)
+    assert s["interior_bonds_per_particle"] == pytest.approx(4.0)
+    assert s["bonds_per_particle"] < 4.0 and s["interior_particles"] == 64
+    assert s["extent_m"] == pytest.approx([12.0, 12.0])
+
+
+def test_carving_study_pairs_walled_and_carved_specimens_by_seed():
+    import pandas as pd
+    from analysis.studies import carving
+    rows = []
+    for seed, (pw, pc) in enumerate(((0.170, 0.158), (0.165, 0.155), (0.172, 0.160)), start=1):
+        row = dict(job=f"carving_wd20_seed{seed}", WD=20, SEED=seed)
+        for kind, p in (("walls", pw), ("carved", pc)):
+            row.update({f"{kind}_porosity": p + 0.005, f"{kind}_bonds_per_particle": 4.5,
+                        f"{kind}_interior_porosity": p, f"{kind}_interior_bonds_per_particle": 4.7 + (0.1 if kind == "carved" else 0)})
+        rows.append(row)
+    table = carving.compare(pd.DataFrame(rows))
+    assert table.loc[20.0, "diff_interior_porosity"] == pytest.approx(-0.0113, abs=1e-4)
+    assert table.loc[20.0, "diff_interior_bonds_per_particle"] == pytest.approx(0.1)
+    assert "w/d 20: interior porosity 0.1690 walled, 0.1577 carved" in carving.report(table)

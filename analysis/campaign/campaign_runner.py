@@ -38,8 +38,10 @@ from analysis.campaign.executors import slurm as slurm_executor
 
 REPO = records.REPO
 SCENES = ("yade_scripts/uniaxial_compression.py", "yade_scripts/direct_tension.py",
-          "yade_scripts/confined_compression.py", "yade_scripts/brazilian.py")
-TEST_OF_SCENE = dict(zip(SCENES, ("ucs", "dtt", "biaxial", "brazilian")))
+          "yade_scripts/confined_compression.py", "yade_scripts/brazilian.py",
+          "yade_scripts/carving_statistics.py")
+# the parameter contract each scene reads (the carving statistics take the UCS specimen's inputs)
+TEST_OF_SCENE = dict(zip(SCENES, ("ucs", "dtt", "biaxial", "brazilian", "ucs")))
 SPECIAL = ("description", "!SCRIPT", "OUT")
 
 

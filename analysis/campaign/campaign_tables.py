@@ -12,7 +12,7 @@ import numpy as np
 
 from analysis.campaign import campaign_runner as cr
 
-UCS, DTT, BIAXIAL, BRAZILIAN = cr.SCENES
+UCS, DTT, BIAXIAL, BRAZILIAN, CARVING = cr.SCENES
 
 
 def _both(name: str, campaign: str, **inputs) -> list[dict]:
@@ -405,7 +405,20 @@ def bts_ratio() -> list[dict]:
     return jobs
 
 
+# Carved against walled specimens (issue: specimens of any outline): packing statistics only, at
+# the resolutions of the tests (w/d 10, 20) and of the studies (45), three seeds each
+CARVING_WD = (10, 20, 45)
+CARVING_SEEDS = (1, 2, 3)
+
+
+def carving() -> list[dict]:
+    return [_job(CARVING, "carving", f"wd{wd}_seed{seed}", "carving", WD=wd, SEED=seed)
+            for wd in CARVING_WD for seed in CARVING_SEEDS]
+
+
 CAMPAIGNS = {
+    "carving": (carving, "A 54 x 108 mm rectangle carved from a block against the specimen packed in its walls: "
+                "packing statistics, w/d 10/20/45 x seeds 1-3"),
     "cost_accuracy": (cost_accuracy, "Accuracy against time at the base parameters, w/d 45 (issue: cost-accuracy)"),
     "sensitivity": (sensitivity, "One-at-a-time sensitivity around Table 4, w/d 45: a UCS test and a DTT per setting"),
     "sensitivity_fixed_speed": (sensitivity_fixed_speed, "The sensitivity sweeps whose loading speed the rate scaling "

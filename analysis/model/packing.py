@@ -56,3 +56,24 @@ def specimen_key(inputs: dict) -> str:
     defining["genesis_version"] = GENESIS_VERSION
     text = json.dumps(defining, sort_keys=True)
     return "wd{:g}_seed{}_{}".format(inputs["WD"], inputs["SEED"], hashlib.sha1(text.encode()).hexdigest()[:10])
+
+
+def interior_statistics(positions, radii, g0: float, inset: float) -> dict:
+    """Statistics of a packing away from its boundary, so that a specimen packed between walls and
+    one carved from a larger block compare on the same footing: the particles whose centres lie
+    more than ``inset`` inside the packing's extent (its particles' outermost edges); their
+    porosity over that window and their mean number of bonded neighbours (gap <= g0, counted over
+    the whole packing).  Also the whole packing's particle count and bonds per particle."""
+    xy = np.asarray(positions, float)[:, :2]
+    r = np.asarray(radii, float)
+    lo = (xy - r[:, None]).min(axis=0)
+    hi = (xy + r[:, None]).max(axis=0)
+    inside = np.all((xy > lo + inset) & (xy < hi - inset), axis=1)
+    window = float(np.prod(hi - lo - 2 * inset))
+    pairs, _ = gap_pairs(xy, r, g0)
+    coord = coordination(pairs, len(r))
+    return {"n_particles": int(len(r)), "extent_m": [float(v) for v in hi - lo],
+            "bonds_per_particle": 2.0 * len(pairs) / len(r),
+            "interior_particles": int(inside.sum()),
+            "interior_porosity": 1.0 - float(np.sum(math.pi * r[inside] ** 2)) / window,
+            "interior_bonds_per_particle": float(coord[inside].mean())}
