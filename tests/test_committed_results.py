@@ -38,3 +38,18 @@ def test_sensitivity_table5_is_made_from_its_runs():
     ours = sensitivity.table5(sensitivity.settings(committed("sensitivity")))
     table5 = pd.read_csv(os.path.join(RESULTS, "sensitivity", "table5.csv"), index_col=0)
     pd.testing.assert_frame_equal(table5, ours, check_dtype=False, check_names=False, rtol=1e-3, atol=1e-3)
+
+
+def test_a_carved_rectangle_has_the_lab_specimens_statistics_at_the_studies_resolution():
+    """At w/d 45 the rectangle carved from a block and the specimen packed in its walls agree away
+    from their boundaries within two seed-sd (porosity, bonds per particle); at w/d 10-20 the
+    walled specimen is looser inside (its walls' loose layers reach across a small box)."""
+    from analysis.studies import carving
+    table = carving.compare(committed("carving"))
+    at45 = table.loc[45.0]
+    assert abs(at45["diff_interior_porosity_in_sd"]) <= 2.0 and abs(at45["diff_interior_porosity"]) < 0.005
+    assert abs(at45["diff_interior_bonds_per_particle_in_sd"]) <= 2.0
+    assert abs(at45["diff_interior_bonds_per_particle"]) / at45["walls_interior_bonds_per_particle"] < 0.01
+    assert table.loc[10.0, "diff_interior_porosity"] < table.loc[45.0, "diff_interior_porosity"] < 0.0
+    pd.testing.assert_frame_equal(pd.read_csv(os.path.join(RESULTS, "carving", "table.csv"), index_col="WD"), table,
+                                  check_dtype=False, check_index_type=False, rtol=1e-4)
