@@ -129,3 +129,24 @@ def test_confined_campaign_settings_and_the_two_boundaries():
     sides = ca.sides_table(runs)
     assert sides.loc["walls", "dev_sigma1_peak_MPa_pct"] == pytest.approx(30.0)
     assert sides.loc["pressure", "seeds"] == 3
+
+
+def test_the_rate_trend_recovers_the_slope_and_inertia_shift_from_all_seeds():
+    """UCS deviations made as 60 %/(m/s) x (V √DS - 0.01) - 0.5 % with inertia scaled, plus a
+    seed-to-seed scatter of 1 %: the pooled fit recovers both within their intervals."""
+    rng = np.random.default_rng(1)
+    settings = {"reference": (1, 0.01, 1.0), "default": (10, 0.02, 1.0), "v0.01": (10, 0.01, 1.0),
+                "inertia1.7": (10, 0.02, 1.7), "ds1": (1, 0.02, 1.0), "v0.04": (10, 0.04, 1.0)}
+    rows = []
+    for name, (ds, v, inertia) in settings.items():
+        for seed in (1, 2, 3, 4):
+            dev = 0.0 if name == "reference" else (60 * (v * np.sqrt(ds) - 0.01) - (0.5 if inertia != 1 else 0)
+                                                   + rng.normal(0, 1.0))
+            rows.append(dict(job=f"ucs_{name}_s{seed}", UCS_MPa=SEED_UCS.get(seed, 51.0) * (1 + dev / 100),
+                             **dict(KNOBS, DENSITY_SCALING=ds, V_PLATEN=v, INERTIA_SCALING=inertia)))
+    trend = ca.rate_trend(pd.DataFrame(rows))
+    assert abs(trend["slope_pct_per_m_s"] - 60) < 3 * trend["slope_se"]
+    assert abs(trend["inertia_shift_pct"] + 0.5) < 3 * trend["inertia_shift_se"]
+    assert 0.5 < trend["residual_sd_pct"] < 1.6 and trend["runs"] == 20
+    assert trend["fitted_dev_pct"]["ds1"] == pytest.approx(trend["slope_pct_per_m_s"] * 0.01)
+    assert "rate trend" in "\n".join(ca.trend_text(trend))

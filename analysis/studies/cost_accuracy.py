@@ -154,6 +154,63 @@ def sides_table(runs: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows).set_index("boundary")
 
 
+def rate_trend(runs: pd.DataFrame, test: str = "ucs", prop: str = "UCS_MPa", reference: str = REFERENCE) -> dict:
+    """How the property moves with the loading rate, from every seed of every setting at once.
+
+    Each run's paired deviation from the reference on its seed (%) is fitted by least squares as
+    a (V √DS − V_ref √DS_ref) + b [INERTIA_SCALING ≠ 1]: V √DS (platen speed times the square root of
+    the density factor) is the inertial number's share that the settings change, zero at the
+    reference; b is what the inertia scaling adds.  Only settings that change V, DS and the inertia
+    enter (the time-step factor and the keeper period are other knobs).  Returns a, b with standard
+    errors, the residual sd (the seed-to-seed scatter of a paired deviation, what a 3-seed mean of
+    a setting carries divided by √3) and each setting's fitted deviation; None without enough runs."""
+    import statsmodels.api as sm
+    runs = split_jobs(runs)
+    runs = runs[(runs["test"] == test) & ~runs["setting"].str.match(KEEPER)]
+    ref = runs[runs["setting"] == reference].set_index("seed")
+    base = {k: float(ref[k].iloc[0]) for k in ("DT_SAFETY", "KEEPER_STEPS", "DAMPING", "WD") if k in ref}
+    same = np.ones(len(runs), bool)
+    for k, v in base.items():
+        same &= np.isclose(runs[k].astype(float), v)
+    runs = runs[same & runs["seed"].isin(ref.index) & (runs["setting"] != reference)]
+    if len(runs) < 6 or ref.empty:
+        return None
+    x_ref = float(ref["V_PLATEN"].iloc[0]) * np.sqrt(float(ref["DENSITY_SCALING"].iloc[0]))
+    x = runs["V_PLATEN"].astype(float) * np.sqrt(runs["DENSITY_SCALING"].astype(float)) - x_ref
+    inertia = (~np.isclose(runs["INERTIA_SCALING"].astype(float), 1.0)).astype(float)
+    y = 100.0 * (runs[prop].to_numpy(float) / ref.loc[runs["seed"], prop].to_numpy(float) - 1.0)
+    X = np.column_stack([x, inertia]) if inertia.any() else x.to_numpy()[:, None]
+    fit = sm.OLS(y, X).fit()
+    out = {"property": prop, "x_ref": x_ref, "runs": int(len(y)), "slope_pct_per_m_s": float(fit.params[0]),
+           "slope_se": float(fit.bse[0]), "residual_sd_pct": float(np.sqrt(fit.scale))}
+    if inertia.any():
+        out.update(inertia_shift_pct=float(fit.params[1]), inertia_shift_se=float(fit.bse[1]))
+    fitted = {}
+    for setting, g in runs.groupby("setting"):
+        xs = float(g["V_PLATEN"].iloc[0]) * np.sqrt(float(g["DENSITY_SCALING"].iloc[0])) - x_ref
+        fitted[setting] = out["slope_pct_per_m_s"] * xs + (out.get("inertia_shift_pct", 0.0)
+                                                           if not np.isclose(float(g["INERTIA_SCALING"].iloc[0]), 1.0) else 0.0)
+    out["fitted_dev_pct"] = fitted
+    return out
+
+
+def trend_text(trend: dict) -> list:
+    if not trend:
+        return []
+    lines = ["### The rate trend, from all seeds at once", "",
+             f"Each run's paired {trend['property']} deviation (%), fitted as a (V √DS − {trend['x_ref']:.3g}) "
+             + ("+ b [inertia scaled] " if "inertia_shift_pct" in trend else "") + f"over {trend['runs']} runs: "
+             f"a = {trend['slope_pct_per_m_s']:.1f} ± {trend['slope_se']:.1f} % per m/s"
+             + (f", b = {trend['inertia_shift_pct']:+.2f} ± {trend['inertia_shift_se']:.2f} %"
+                if "inertia_shift_pct" in trend else "")
+             + f"; residual sd {trend['residual_sd_pct']:.2f} % (a 3-seed mean carries about "
+             f"{trend['residual_sd_pct'] / np.sqrt(3):.2f} % of scatter, so the 1 % rule on 3-seed means is "
+             "close to the noise). Fitted deviations: "
+             + ", ".join(f"{s} {v:+.2f} %" for s, v in sorted(trend["fitted_dev_pct"].items(), key=lambda kv: kv[1]))
+             + ".", ""]
+    return lines
+
+
 def pareto_front(cost, error):
     """True where no other point is at least as cheap and at least as accurate, and better in one."""
     cost = np.asarray(cost, float)
@@ -219,7 +276,7 @@ def campaign_state(runs: int, planned: int) -> dict:
 
 
 def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, state: dict = None,
-           campaign: str = "cost_accuracy", sides: pd.DataFrame = None):
+           campaign: str = "cost_accuracy", sides: pd.DataFrame = None, trend: dict = None):
     title = {"cost_accuracy": "Accuracy against time (base parameters, w/d 45, model version 2)",
              "brazilian_rate": "Brazilian test: accuracy against time (base parameters, w/d 45)",
              "biaxial_cost": "Confined compression: accuracy against time (base parameters, w/d 45, σ3 = "
@@ -261,6 +318,8 @@ def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, s
                              f"times fewer steps, {default['wall_time_s'] / r['wall_time_s']:.2f} times less wall "
                              "time.")
         lines.append("")
+        if test == "ucs":
+            lines += trend_text(trend)
     if sides is not None and not sides.empty:
         lines += ["## The two side boundaries", "",
                   "The default pressure on the outermost particles against servo-controlled rigid walls "
@@ -306,7 +365,12 @@ def main(argv=None) -> int:
                                                                   for k in KNOBS}}
     with open(os.path.join(folder, "chosen.json"), "w") as f:
         json.dump(out, f, indent=1)
-    report(text_table, keeper, chosen, os.path.join(folder, "report.md"), state, campaign, sides)
+    trend = rate_trend(runs) if "ucs" in tests else None
+    if trend:
+        out["ucs_rate_trend"] = trend
+        with open(os.path.join(folder, "chosen.json"), "w") as f:
+            json.dump(out, f, indent=1)
+    report(text_table, keeper, chosen, os.path.join(folder, "report.md"), state, campaign, sides, trend)
     print(table[["seeds", "steps", "wall_time_s", "worst_dev_pct"]].round(3).to_string())
     print(f"chosen: {chosen}")
     return 0
