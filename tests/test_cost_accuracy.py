@@ -150,3 +150,39 @@ def test_the_rate_trend_recovers_the_slope_and_inertia_shift_from_all_seeds():
     assert 0.5 < trend["residual_sd_pct"] < 1.6 and trend["runs"] == 20
     assert trend["fitted_dev_pct"]["ds1"] == pytest.approx(trend["slope_pct_per_m_s"] * 0.01)
     assert "rate trend" in "\n".join(ca.trend_text(trend))
+
+
+def test_a_saving_that_changes_the_result_by_itself_is_ruled_out_of_the_choice():
+    """Inertia scaling that lowers UCS by 2 % at a given rate: the setting that combines it with a
+    slower platen lands within 1 % by cancellation and is not chosen; the slower plain one is."""
+    table = ca.settings_table(runs({
+        "reference": (1000, 1.0, 1.0, 1.0, 0.001),
+        "v0.01": (500, 1.0, 1.008, 1.0, 0.001),
+        "v0.02_inertia1.7": (200, 1.0, 1.002, 1.0, 0.001),
+    }))
+    table.loc["ucs:v0.02_inertia1.7", "INERTIA_SCALING"] = 1.7
+    trend = {"property": "UCS_MPa", "inertia_shift_pct": -2.0, "inertia_shift_se": 0.5}
+    excluded = ca.inertia_excluded(table, trend)
+    assert set(excluded) == {"v0.02_inertia1.7"} and "-2.00 ± 0.50 %" in excluded["v0.02_inertia1.7"]
+    assert ca.choose(table, "ucs") == "v0.02_inertia1.7"
+    assert ca.choose(table, "ucs", excluded=excluded) == "v0.01"
+    assert ca.inertia_excluded(table, dict(trend, inertia_shift_pct=-0.5)) == {}
+
+
+def test_the_tolerance_is_never_finer_than_what_the_seeds_can_resolve():
+    """Paired deviations scattering by 2 % from seed to seed: 3 seeds resolve 2 x 2/√3 = 2.3 %, so a
+    setting 1.6 % off passes (at 1 % which of two such settings passed would be chance); E and ν,
+    whose paired scatter is tiny, keep the 1 % tolerance."""
+    scatter = {1: -0.02, 2: 0.0, 3: 0.02}
+    rows = []
+    for name, (steps, fu) in {"reference": (1000, 1.0), "careful": (400, 1.016), "cheap": (100, 1.05)}.items():
+        for seed in (1, 2, 3):
+            f = fu * (1 + (scatter[seed] if name != "reference" else 0.0))
+            rows.append(dict(job=f"ucs_{name}_s{seed}", steps=steps, wall_time_s=steps / 100, E_GPa=10.0, nu=0.2,
+                             UCS_MPa=SEED_UCS[seed] * f, max_ke_over_work_prepeak=0.001, **KNOBS))
+    table = ca.settings_table(pd.DataFrame(rows))
+    res = ca.resolution(table, "ucs")
+    assert res["UCS_MPa"] == pytest.approx(2 * 2.0 * 1.016 / np.sqrt(3), rel=0.05) and res["E_GPa"] == 0.0
+    tol = ca.tolerances(table, "ucs")
+    assert tol["E_GPa"] == 1.0 and tol["UCS_MPa"] == pytest.approx(res["UCS_MPa"])
+    assert ca.choose(table, "ucs") == "careful"

@@ -57,7 +57,8 @@ COST_ACCURACY_SETTINGS = {
         # with the platen speed times the square root of the density): steps between v0.01 and the reference
         "ds1": dict(DENSITY_SCALING=1),
         "ds1_inertia1.7": dict(DENSITY_SCALING=1, INERTIA_SCALING=1.7),
-        "v0.005": dict(V_PLATEN=0.005),
+        # v0.005 (about 3.7 x the default's steps) was dropped unrun: v0.01 passes the tolerance the
+        # seeds can resolve at half its cost, so it could not be the choice
     },
     "dtt": {
         "reference": dict(V_PLATEN=0.00125),
@@ -143,7 +144,7 @@ def sensitivity(wd: float = 45, levels_of: dict = None, campaign: str = "sensiti
 
 # The sensitivity jobs whose loading speed the rate scaling changes, run at the fixed base speed
 # (RATE_SCALED=0): they show how much of a trend is the loading rate (the report sets both side by
-# side).  Plus slow references (V_PLATEN 0.01, fixed) where the two rules disagree most for UCS.
+# side).  Plus slow references (half the base speed, fixed) where the two rules disagree most for UCS.
 RATE_SWEPT = {"ucs": ("E_STAR", "C_BOND", "T_BOND"), "dtt": ("E_STAR", "T_BOND")}
 RATE_REFERENCES = {"ucs_C_BOND=60_slow": dict(C_BOND=60), "ucs_C_BOND=80_slow": dict(C_BOND=80)}
 
@@ -165,9 +166,10 @@ def sensitivity_fixed_speed(wd: float = 45, levels_of: dict = None,
                 job = f"{tag}_{name}={level:g}"
                 jobs.append({"description": job, "!SCRIPT": scene, "OUT": f"results/{campaign}/records/{job}.json",
                              "WD": wd, **micro, "RATE_SCALED": 0})
+    slow = 0.5 * parameters.defaults("ucs")["V_PLATEN"]      # half the base speed, fixed
     for job, change in RATE_REFERENCES.items():
         jobs.append({"description": job, "!SCRIPT": UCS, "OUT": f"results/{campaign}/records/{job}.json",
-                     "WD": wd, **dict(SENSITIVITY_BASE, **change), "RATE_SCALED": 0, "V_PLATEN": 0.01})
+                     "WD": wd, **dict(SENSITIVITY_BASE, **change), "RATE_SCALED": 0, "V_PLATEN": slow})
     return jobs
 
 
@@ -313,31 +315,37 @@ def g0_rule() -> list[dict]:
 # Confined compression, what accuracy costs (issue: confined compression): at the highest confinement of
 # the base's envelope (σ3 = 35 MPa, half the base UCS), where the test runs longest, seeds 1-3, w/d 30:
 # there the peak comes at 3.9 % strain (w/d 20: 272,000 steps), so a default run at w/d 45 would take
-# about 50 min and the reference four times that.  The reference is four times slower than the
-# default at the same density: a confined test fails after several times the strain of a UCS test,
-# so it is loaded over more wave transits at the same speed.  The other boundary (rigid servo walls)
-# is measured against the default pressure at σ3 = 10 MPa.
+# about 50 min at the paper's 0.02 m/s.  The settings are relative to the confined test's defaults
+# (the UCS test's, analysis.model.parameters.TEST_DEFAULTS): the reference loads at half their
+# speed, two faster settings at 2 and 4 times it; the rotational inertia is not scaled (the UCS
+# study found it moves the strength by itself).  The other boundary (rigid servo walls) is
+# measured against the default pressure at σ3 = 10 MPa.
 BIAXIAL_COST_SIGMA3 = 35.0
 BIAXIAL_COST_SEEDS = (1, 2, 3)
-BIAXIAL_COST_BASELINE = dict(DENSITY_SCALING=10, V_PLATEN=0.02, INERTIA_SCALING=1, DT_SAFETY=0.4, DAMPING=0.5,
-                             STOP_FRACTION=0.8, WD=30, MAX_STRAIN=0.08, PICTURE=0)
-BIAXIAL_COST_SETTINGS = {
-    "reference": dict(V_PLATEN=0.005),
-    "default": dict(),
-    "inertia1.7": dict(INERTIA_SCALING=1.7),
-    "v0.04": dict(V_PLATEN=0.04),
-    "ds100": dict(DENSITY_SCALING=100),
-}
+
+
+def _biaxial_cost_baseline() -> dict:
+    from analysis.model import parameters
+    d = parameters.defaults("biaxial")
+    return dict({k: d[k] for k in ("DENSITY_SCALING", "V_PLATEN", "INERTIA_SCALING", "DT_SAFETY", "DAMPING",
+                                   "STOP_FRACTION")}, WD=30, MAX_STRAIN=0.08, PICTURE=0)
+
+
+def _biaxial_cost_settings(baseline: dict) -> dict:
+    v = baseline["V_PLATEN"]
+    return {"reference": dict(V_PLATEN=0.5 * v), "default": dict(), f"v{2 * v:g}": dict(V_PLATEN=2 * v),
+            f"v{4 * v:g}": dict(V_PLATEN=4 * v)}
 
 
 def biaxial_cost() -> list[dict]:
+    baseline = _biaxial_cost_baseline()
     jobs = []
     for seed in BIAXIAL_COST_SEEDS:
-        jobs += _settings_of_seed(BIAXIAL, "biaxial", "biaxial_cost", seed, BIAXIAL_COST_BASELINE,
-                                  BIAXIAL_COST_SETTINGS, SIGMA3=BIAXIAL_COST_SIGMA3)
+        jobs += _settings_of_seed(BIAXIAL, "biaxial", "biaxial_cost", seed, baseline,
+                                  _biaxial_cost_settings(baseline), SIGMA3=BIAXIAL_COST_SIGMA3)
         for rigid in (0, 1):
             jobs.append(_job(BIAXIAL, "sides", f"{'walls' if rigid else 'pressure'}_s{seed}", "biaxial_cost",
-                             **dict(BIAXIAL_COST_BASELINE, SIGMA3=10.0, RIGID_SIDES=rigid, SEED=seed)))
+                             **dict(baseline, SIGMA3=10.0, RIGID_SIDES=rigid, SEED=seed)))
     return jobs
 
 

@@ -194,6 +194,19 @@ def rate_trend(runs: pd.DataFrame, test: str = "ucs", prop: str = "UCS_MPa", ref
     return out
 
 
+def inertia_excluded(table: pd.DataFrame, trend: dict, test: str = "ucs") -> dict:
+    """Settings that scale the rotational inertia, ruled out when the rate trend shows the scaling
+    moving the property by itself (|b| above twice its standard error): that is a change of the
+    physics, not of the loading rate, and a setting that passes the rule through it passes by two
+    errors cancelling, which need not hold at other micro-parameters.  {} when it does not."""
+    if not trend or "inertia_shift_pct" not in trend or abs(trend["inertia_shift_pct"]) <= 2 * trend["inertia_shift_se"]:
+        return {}
+    sub = table[(table["test"] == test) & ~np.isclose(table["INERTIA_SCALING"].astype(float), 1.0)]
+    why = (f"the inertia scaling moves {trend['property']} by {trend['inertia_shift_pct']:+.2f} ± "
+           f"{trend['inertia_shift_se']:.2f} % at a given V √DS")
+    return {str(s): why for s in sub["setting"]}
+
+
 def trend_text(trend: dict) -> list:
     if not trend:
         return []
@@ -222,13 +235,40 @@ def pareto_front(cost, error):
     return front
 
 
-def choose(table: pd.DataFrame, test: str, tolerance=TOLERANCE_PCT, seeds: int = None, reference: str = REFERENCE):
+def resolution(table: pd.DataFrame, test: str, reference: str = REFERENCE) -> dict:
+    """What the campaign can tell apart, per property of ``test``: twice the standard error of a
+    setting's mean deviation, 2 s / √n, with s the paired per-seed sd pooled (root mean square)
+    over the settings that ran on every seed of the reference, and n those seeds.  A tolerance
+    finer than this is below the noise of the comparison: which settings pass it is chance."""
+    sub = table[(table["test"] == test) & (table["setting"] != reference)]
+    n = int(table.loc[f"{test}:{reference}", "seeds"])
+    full = sub[sub["seeds"] >= n]
+    out = {}
+    for prop in PROPERTIES[test]:
+        sd = full[f"sd_paired_{prop}_pct"].dropna()
+        out[prop] = float(2.0 * np.sqrt(np.mean(sd ** 2)) / np.sqrt(n)) if len(sd) and n > 1 else 0.0
+    return out
+
+
+def tolerances(table: pd.DataFrame, test: str, tolerance=TOLERANCE_PCT) -> dict:
+    """Per property: the tolerance, or the campaign's resolution where that is coarser."""
+    return {prop: max(tolerance, res) for prop, res in resolution(table, test).items()}
+
+
+def choose(table: pd.DataFrame, test: str, tolerance=TOLERANCE_PCT, seeds: int = None, reference: str = REFERENCE,
+           excluded=()):
     """The cheapest setting of ``test`` (fewest mean steps) within the tolerance on every property
-    of the test, stable, and run on all the reference's seeds (or ``seeds``); None if there is none."""
-    sub = table[table["test"] == test]
+    of the test (or within the campaign's resolution where that is coarser: ``tolerances``),
+    stable, and run on all the reference's seeds (or ``seeds``); None if there is none.
+    ``excluded``: settings ruled out for another reason (``inertia_excluded``)."""
+    tol = tolerances(table, test, tolerance)
+    sub = table[(table["test"] == test) & ~table["setting"].isin(list(excluded))]
     need = seeds or int(sub.loc[f"{test}:{reference}", "seeds"])
     stable = ~(sub["max_ke_over_work"] > KE_LIMIT)
-    ok = sub[(sub["worst_dev_pct"] <= tolerance) & (sub["seeds"] >= need) & stable & (sub["setting"] != reference)]
+    within = np.ones(len(sub), bool)
+    for prop, limit in tol.items():
+        within &= (sub[f"dev_{prop}_pct"].abs() <= limit).to_numpy()
+    ok = sub[within & (sub["seeds"] >= need).to_numpy() & stable.to_numpy() & (sub["setting"] != reference).to_numpy()]
     if ok.empty:
         return None
     return str(ok["steps"].idxmin()).split(":", 1)[1]
@@ -276,7 +316,7 @@ def campaign_state(runs: int, planned: int) -> dict:
 
 
 def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, state: dict = None,
-           campaign: str = "cost_accuracy", sides: pd.DataFrame = None, trend: dict = None):
+           campaign: str = "cost_accuracy", sides: pd.DataFrame = None, trend: dict = None, excluded: dict = None):
     title = {"cost_accuracy": "Accuracy against time (base parameters, w/d 45, model version 2)",
              "brazilian_rate": "Brazilian test: accuracy against time (base parameters, w/d 45)",
              "biaxial_cost": "Confined compression: accuracy against time (base parameters, w/d 45, σ3 = "
@@ -304,12 +344,20 @@ def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, s
         lines += [f"## {test.upper()}", "", markdown_table(sub.set_index("setting")[cols]), "",
                   f"Reference means: " + ", ".join(f"{p} {ref[p]:.4g}" for p in props) + ".", ""]
         name = chosen.get(test)
+        tol = tolerances(table, test)
+        res = resolution(table, test)
+        lines.append("Resolution of the comparison (2 standard errors of a setting's mean deviation, from the pooled "
+                     "paired sd): " + ", ".join(f"{p} {res[p]:.2f} %" for p in props) + "; tolerance used: "
+                     + ", ".join(f"{p} {tol[p]:.2f} %" for p in props)
+                     + f" ({TOLERANCE_PCT:g} %, or the resolution where that is coarser: a finer tolerance would pick "
+                     "by chance).")
+        lines.append("")
         if name is None:
-            lines.append(f"No setting stays within {TOLERANCE_PCT:g} % of the reference on every property.")
+            lines.append(f"No setting stays within the tolerance of the reference on every property.")
         else:
             r = table.loc[f"{test}:{name}"]
             lines.append(f"Chosen: **{name}**, the cheapest setting whose {int(r['seeds'])}-seed means stay within "
-                         f"{TOLERANCE_PCT:g} % of the reference's ({knobs_text(r)}): {r['steps']:.0f} steps, "
+                         f"the tolerance of the reference's ({knobs_text(r)}): {r['steps']:.0f} steps, "
                          f"{r['wall_time_s']:.0f} s, {ref['steps'] / r['steps']:.1f} times fewer steps than the "
                          f"reference; worst deviation {r['worst_dev_pct']:.2f} %.")
             default = table.loc[f"{test}:default"] if f"{test}:default" in table.index else None
@@ -320,6 +368,10 @@ def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, s
         lines.append("")
         if test == "ucs":
             lines += trend_text(trend)
+            if excluded:
+                lines += [f"Ruled out of the choice: {', '.join(sorted(excluded))}, because "
+                          f"{next(iter(excluded.values()))}: a change of the physics, not of the loading rate, and a "
+                          "setting that passed the rule through it would pass by two errors cancelling.", ""]
     if sides is not None and not sides.empty:
         lines += ["## The two side boundaries", "",
                   "The default pressure on the outermost particles against servo-controlled rigid walls "
@@ -349,7 +401,9 @@ def main(argv=None) -> int:
     keeper = keeper_table(runs)
     sides = sides_table(runs)
     tests = [t for t in PROPERTIES if t in set(table["test"])]
-    chosen = {test: choose(table, test) for test in tests}
+    trend = rate_trend(runs) if "ucs" in tests else None
+    excluded = {"ucs": inertia_excluded(table, trend)} if trend else {}
+    chosen = {test: choose(table, test, excluded=excluded.get(test, {})) for test in tests}
     text_table = table.copy()
     table.to_csv(os.path.join(folder, "table.csv"))
     if not keeper.empty:
@@ -359,18 +413,20 @@ def main(argv=None) -> int:
     plot(table, os.path.join(folder, "error_vs_time.png"))
     state = campaign_state(len(runs), len(campaign_runner.read_table(
         os.path.join(records.REPO, "campaigns", campaign + ".table"))))
-    out = {"tolerance_pct": TOLERANCE_PCT, "campaign": state}
+    out = {"tolerance_pct": TOLERANCE_PCT, "campaign": state,
+           "tolerance_used_pct": {test: tolerances(table, test) for test in tests}}
     for test, name in chosen.items():
         out[test] = None if name is None else {"setting": name, **{k: float(table.loc[f"{test}:{name}", k])
                                                                   for k in KNOBS}}
     with open(os.path.join(folder, "chosen.json"), "w") as f:
         json.dump(out, f, indent=1)
-    trend = rate_trend(runs) if "ucs" in tests else None
     if trend:
         out["ucs_rate_trend"] = trend
+        out["ucs_excluded"] = excluded["ucs"]
         with open(os.path.join(folder, "chosen.json"), "w") as f:
             json.dump(out, f, indent=1)
-    report(text_table, keeper, chosen, os.path.join(folder, "report.md"), state, campaign, sides, trend)
+    report(text_table, keeper, chosen, os.path.join(folder, "report.md"), state, campaign, sides, trend,
+           excluded.get("ucs", {}))
     print(table[["seeds", "steps", "wall_time_s", "worst_dev_pct"]].round(3).to_string())
     print(f"chosen: {chosen}")
     return 0

@@ -156,8 +156,9 @@ def rate_lines(effect: pd.DataFrame, slow: pd.DataFrame = None) -> list[str]:
                      f"{cov_pct(g['fixed_speed']):.2f} % at the fixed speed; fixed minus scaled from "
                      f"{g['fixed_over_scaled_pct'].min():+.1f} % to {g['fixed_over_scaled_pct'].max():+.1f} %.")
     if slow is not None and len(slow):
-        lines += ["", "Slow references (fixed 0.01 m/s, half the base speed) for strong cohesion, where compression "
-                  "is paced by t: the rate-scaled runs (0.02 m/s here) against them:", ""]
+        v_slow = float(slow["V_PLATEN"].iloc[0]) if "V_PLATEN" in slow else float("nan")
+        lines += ["", f"Slow references (fixed {v_slow:g} m/s, half the base speed) for strong cohesion, where "
+                  "compression is paced by t: the rate-scaled runs against them:", ""]
         for _, r in slow.iterrows():
             match = effect[(effect["parameter"] == "C_BOND") & np.isclose(effect["level"], float(r["C_BOND"]))
                            & (effect["property"] == "UCS")]
