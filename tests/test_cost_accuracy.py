@@ -3,7 +3,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from analysis import cost_accuracy as ca
+from analysis.studies import cost_accuracy as ca
 
 KNOBS = dict(DENSITY_SCALING=10, V_PLATEN=0.02, INERTIA_SCALING=1, KEEPER_STEPS=10, DT_SAFETY=0.4, DAMPING=0.5,
              WD=45)
@@ -89,7 +89,7 @@ def test_lab_test_defaults_are_the_ones_the_study_chose():
     """results/cost_accuracy/chosen.json (made by `make cost-accuracy`) is what the scenes use."""
     import json
     import os
-    from analysis import parameters
+    from analysis.model import parameters
     from conftest import REPO
     chosen = json.load(open(os.path.join(REPO, "results", "cost_accuracy", "chosen.json")))
     state = chosen.get("campaign", {"complete": True})
@@ -106,7 +106,7 @@ def test_lab_test_defaults_are_the_ones_the_study_chose():
 
 
 def test_keeper_default_is_the_flat_joint_rule_period():
-    from analysis import flatjoint, parameters
+    from analysis.model import flatjoint, parameters
     assert parameters.SPECS["KEEPER_STEPS"].default == flatjoint.BROKEN_BOND_UPDATE_STEPS
 
 
@@ -129,3 +129,60 @@ def test_confined_campaign_settings_and_the_two_boundaries():
     sides = ca.sides_table(runs)
     assert sides.loc["walls", "dev_sigma1_peak_MPa_pct"] == pytest.approx(30.0)
     assert sides.loc["pressure", "seeds"] == 3
+
+
+def test_the_rate_trend_recovers_the_slope_and_inertia_shift_from_all_seeds():
+    """UCS deviations made as 60 %/(m/s) x (V √DS - 0.01) - 0.5 % with inertia scaled, plus a
+    seed-to-seed scatter of 1 %: the pooled fit recovers both within their intervals."""
+    rng = np.random.default_rng(1)
+    settings = {"reference": (1, 0.01, 1.0), "default": (10, 0.02, 1.0), "v0.01": (10, 0.01, 1.0),
+                "inertia1.7": (10, 0.02, 1.7), "ds1": (1, 0.02, 1.0), "v0.04": (10, 0.04, 1.0)}
+    rows = []
+    for name, (ds, v, inertia) in settings.items():
+        for seed in (1, 2, 3, 4):
+            dev = 0.0 if name == "reference" else (60 * (v * np.sqrt(ds) - 0.01) - (0.5 if inertia != 1 else 0)
+                                                   + rng.normal(0, 1.0))
+            rows.append(dict(job=f"ucs_{name}_s{seed}", UCS_MPa=SEED_UCS.get(seed, 51.0) * (1 + dev / 100),
+                             **dict(KNOBS, DENSITY_SCALING=ds, V_PLATEN=v, INERTIA_SCALING=inertia)))
+    trend = ca.rate_trend(pd.DataFrame(rows))
+    assert abs(trend["slope_pct_per_m_s"] - 60) < 3 * trend["slope_se"]
+    assert abs(trend["inertia_shift_pct"] + 0.5) < 3 * trend["inertia_shift_se"]
+    assert 0.5 < trend["residual_sd_pct"] < 1.6 and trend["runs"] == 20
+    assert trend["fitted_dev_pct"]["ds1"] == pytest.approx(trend["slope_pct_per_m_s"] * 0.01)
+    assert "rate trend" in "\n".join(ca.trend_text(trend))
+
+
+def test_a_saving_that_changes_the_result_by_itself_is_ruled_out_of_the_choice():
+    """Inertia scaling that lowers UCS by 2 % at a given rate: the setting that combines it with a
+    slower platen lands within 1 % by cancellation and is not chosen; the slower plain one is."""
+    table = ca.settings_table(runs({
+        "reference": (1000, 1.0, 1.0, 1.0, 0.001),
+        "v0.01": (500, 1.0, 1.008, 1.0, 0.001),
+        "v0.02_inertia1.7": (200, 1.0, 1.002, 1.0, 0.001),
+    }))
+    table.loc["ucs:v0.02_inertia1.7", "INERTIA_SCALING"] = 1.7
+    trend = {"property": "UCS_MPa", "inertia_shift_pct": -2.0, "inertia_shift_se": 0.5}
+    excluded = ca.inertia_excluded(table, trend)
+    assert set(excluded) == {"v0.02_inertia1.7"} and "-2.00 ± 0.50 %" in excluded["v0.02_inertia1.7"]
+    assert ca.choose(table, "ucs") == "v0.02_inertia1.7"
+    assert ca.choose(table, "ucs", excluded=excluded) == "v0.01"
+    assert ca.inertia_excluded(table, dict(trend, inertia_shift_pct=-0.5)) == {}
+
+
+def test_the_tolerance_is_never_finer_than_what_the_seeds_can_resolve():
+    """Paired deviations scattering by 2 % from seed to seed: 3 seeds resolve 2 x 2/√3 = 2.3 %, so a
+    setting 1.6 % off passes (at 1 % which of two such settings passed would be chance); E and ν,
+    whose paired scatter is tiny, keep the 1 % tolerance."""
+    scatter = {1: -0.02, 2: 0.0, 3: 0.02}
+    rows = []
+    for name, (steps, fu) in {"reference": (1000, 1.0), "careful": (400, 1.016), "cheap": (100, 1.05)}.items():
+        for seed in (1, 2, 3):
+            f = fu * (1 + (scatter[seed] if name != "reference" else 0.0))
+            rows.append(dict(job=f"ucs_{name}_s{seed}", steps=steps, wall_time_s=steps / 100, E_GPa=10.0, nu=0.2,
+                             UCS_MPa=SEED_UCS[seed] * f, max_ke_over_work_prepeak=0.001, **KNOBS))
+    table = ca.settings_table(pd.DataFrame(rows))
+    res = ca.resolution(table, "ucs")
+    assert res["UCS_MPa"] == pytest.approx(2 * 2.0 * 1.016 / np.sqrt(3), rel=0.05) and res["E_GPa"] == 0.0
+    tol = ca.tolerances(table, "ucs")
+    assert tol["E_GPa"] == 1.0 and tol["UCS_MPa"] == pytest.approx(res["UCS_MPa"])
+    assert ca.choose(table, "ucs") == "careful"

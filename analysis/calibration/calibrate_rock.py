@@ -1,0 +1,650 @@
+"""Calibrate a rock: lab UCS, TS, E, ν in; micro-parameters of a YADE specimen that reproduces
+them out, verified by real simulations on several seeds.
+
+    /usr/bin/python3 -m analysis.calibration.calibrate_rock ROCK=granite
+    /usr/bin/python3 -m analysis.calibration.calibrate_rock NAME=my-rock UCS=200 TS=9.3 E=69 NU=0.26
+
+Options (same KEY=VALUE form): PHI_B (35), SEEDS (3), ELASTIC_ITER (3), MAX_ITER (6), WD (the
+rock table's, else 45), JOBS (2), COEFFICIENTS (results/regression/coefficients.json), REUSE (0;
+1 keeps an existing result for the same target and options instead of calibrating again, as
+``make validate`` does), MODULUS (initial | tangent50: which E and ν of the UCS test are matched
+to the lab's; default initial).
+
+Envelope (issue 18): ``MI=<Hoek–Brown m_i>`` or ``PHI=<friction angle, degrees>`` (or the rock
+table's ``m_i`` column) makes φb a calibrated micro-parameter too: its first guess inverts the
+relationship fitted on real confined runs (ENVELOPE_FIT, default results/envelope_sweep/
+relationship_m_i.json or relationship_phi_deg.json, made by ``make envelope-sweep``), every full
+iteration adds confined tests at σ3 = 0.1 and 0.25 × the target UCS on every seed, and the loop
+stops when m_i is also within 10 % (φ within 2°).  ``ENVELOPE=0`` ignores the envelope target.  A
+rock-table m_i without a fitted relationship yet is reported and left out (the four properties
+are calibrated with φb fixed, as the paper); an m_i or φ given on the command line is then refused.
+
+TS_TEST (``direct`` | ``brazilian``; the rock table's ``ts_test`` column, else direct, as the
+paper): ``brazilian`` reads the target TS as a Brazilian strength and verifies it with the
+Brazilian scene instead of direct tension.  Its first guess takes t from BTS/t = a ln k* + b
+(``make bts-ratio`` fits it, results/bts_ratio/relationship.json, BTS_FIT) in place of Eq 19; without
+that fit it starts from Eq 19 (a BTS read as a direct tensile strength) and the loop corrects.
+The result goes to <rock>_brazilian.json when the rock table's test is direct.
+
+MODULUS: ``initial`` matches the lab E and ν to the specimen's initial, uncracked ones, which is
+what the paper's relationships (Eqs 15, 17) and our regression describe and what the cheap
+elastic probes measure.  ``tangent50`` matches them to the tangent values at 50 % of the UCS
+(ISRM's usual report, E50 and ν50 of the record); they depend on cracking, so there are no
+elastic probes and every iteration is a full one, corrected with the same fitted slopes.
+
+Procedure: first guess from the fitted relationships (analysis.calibration.inversion.first_guess).  Then two
+stages, both on every seed:
+  elastic   E and ν do not depend on the bond strengths, so k* and E* are settled first with
+            elastic probes (the UCS scene with ELASTIC_ONLY=1, stopped once its initial window has ended,
+            about a sixth of a full test); t and c follow them through Eqs 19-20
+            (analysis.calibration.inversion.correct_elastic), at most ELASTIC_ITER probes;
+  full      a UCS test and a DTT on each seed, corrected (analysis.calibration.inversion.correct) until
+            E, ν, TS are within 2 % and UCS within 3 % of the targets (mean over the seeds) or
+            MAX_ITER is reached.
+Every iteration is logged.  Writes results/calibration/<name>.json and <name>_curves.png; the
+verification records stay under cache/calibration/<name>/.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from analysis.calibration import envelope_target as et
+from analysis.calibration import inversion as cal
+from analysis.campaign import campaign_runner, records
+from analysis.model import parameters
+from analysis.campaign.executors import slurm as slurm_executor
+
+REPO = records.REPO
+ROCKS = os.path.join(REPO, "campaigns", "rocks.csv")
+# kind of verification run -> (scene, its extra inputs)
+SCENES = {"ucs": ("yade_scripts/uniaxial_compression.py", {}),
+          "dtt": ("yade_scripts/direct_tension.py", {}),
+          "brazilian": ("yade_scripts/brazilian.py", {}),
+          "elastic": ("yade_scripts/uniaxial_compression.py", {"ELASTIC_ONLY": 1})}
+# what each kind of run measures
+MEASURES = {"ucs": ("UCS_MPa", "E_GPa", "nu"), "dtt": ("TS_MPa",), "brazilian": ("TS_MPa",), "elastic": cal.ELASTIC}
+TS_TESTS = {"direct": "dtt", "brazilian": "brazilian"}     # TS_TEST -> the kind of run that measures TS
+BTS_FIT = os.path.join(REPO, "results", "bts_ratio", "relationship.json")
+CONFINED_SCENE = "yade_scripts/confined_compression.py"
+ENVELOPE_FITS = {kind: os.path.join(REPO, "results", "envelope_sweep", f"relationship_{kind}.json")
+                 for kind in et.ALLOWED}
+FULL = ("ucs", "dtt")
+PROPS = ("UCS_MPa", "TS_MPa", "E_GPa", "nu")
+MODULI = ("initial", "tangent50")
+# record keys that stand for the target's E and ν under each MODULUS
+MODULUS_KEYS = {"initial": {"E_GPa": "E_GPa", "nu": "nu"}, "tangent50": {"E_GPa": "E50_GPa", "nu": "nu50"}}
+BOTH_MODULI = ("E_GPa", "E50_GPa", "nu", "nu50")
+
+
+def measured(rec: dict, key: str, modulus: str = "initial") -> float:
+    """The value of ``key`` (a target property) in a record, under the MODULUS convention; a
+    Brazilian record's BTS stands for TS (the target is then a Brazilian strength)."""
+    if key == "TS_MPa" and rec.get("test") == "brazilian":
+        return rec["BTS_MPa"]
+    return rec[MODULUS_KEYS[modulus].get(key, key)]
+
+
+def rock_table() -> dict:
+    with open(ROCKS) as f:
+        return {row["name"]: row for row in csv.DictReader(f)}
+
+
+def parse(argv) -> dict:
+    opts = {}
+    for arg in argv:
+        if "=" not in arg:
+            raise cal.CalibrationError(f"expected KEY=VALUE, got {arg!r}")
+        key, value = arg.split("=", 1)
+        if value != "":
+            opts[key.upper()] = value
+    return opts
+
+
+def target_from(opts: dict):
+    rocks = rock_table()
+    if "ROCK" in opts:
+        name = opts["ROCK"]
+        if name not in rocks:
+            raise cal.CalibrationError(f"ROCK={name}: not in {ROCKS}; known: {', '.join(rocks)} "
+                                       "(or give NAME=... UCS=... TS=... E=... NU=...)")
+        r = rocks[name]
+        return cal.Target(name, float(r["UCS_MPa"]), float(r["TS_MPa"]), float(r["E_GPa"]), float(r["nu"])), \
+            float(r["WD"]), r["source"]
+    missing = [k for k in ("NAME", "UCS", "TS", "E", "NU") if k not in opts]
+    if missing:
+        raise cal.CalibrationError(f"give ROCK=<{'|'.join(rocks)}> or all of NAME, UCS, TS, E, NU "
+                                   f"(missing: {', '.join(missing)})")
+    values = {}
+    for key in ("UCS", "TS", "E", "NU"):
+        try:
+            values[key] = float(opts[key])
+        except ValueError:
+            raise cal.CalibrationError(f"{key}={opts[key]!r} is not a number") from None
+    return cal.Target(opts["NAME"], values["UCS"], values["TS"], values["E"], values["NU"]), 45.0, "command line"
+
+
+# driver options: name -> (default, lowest, highest), integers; PHI_B and WD are checked by the
+# parameter contract (analysis.model.parameters), PHI_B defaulting to its 35°, WD to the rock table's
+OPTIONS = {"SEEDS": (3, 1, 10), "MAX_ITER": (6, 1, 20), "ELASTIC_ITER": (3, 0, 10), "JOBS": (2, 1, 64),
+           "REUSE": (0, 0, 1), "ENVELOPE": (1, 0, 1)}
+
+
+def envelope_target_from(opts: dict):
+    """The envelope target (MI= or PHI= on the command line, else the rock table's m_i), or None;
+    and whether it was asked for explicitly."""
+    given = [k for k in ("MI", "PHI") if k in opts]
+    if len(given) == 2:
+        raise cal.CalibrationError("give MI (Hoek-Brown m_i) or PHI (friction angle), not both")
+    if given:
+        key = given[0]
+        try:
+            value = float(opts[key])
+        except ValueError:
+            raise cal.CalibrationError(f"{key}={opts[key]!r} is not a number") from None
+        kind = "m_i" if key == "MI" else "phi_deg"
+        explicit = True
+    else:
+        row = rock_table().get(opts.get("ROCK", ""), {})
+        if not (row.get("m_i") or "").strip():
+            return None, False
+        kind, value, explicit = "m_i", float(row["m_i"]), False
+    try:
+        return et.EnvelopeTarget(kind, value).check(), explicit
+    except et.EnvelopeError as err:
+        raise cal.CalibrationError(str(err)) from None
+
+
+def options(opts: dict, wd_default: float) -> dict:
+    """The driver options, checked (name and allowed range in the message) before any simulation."""
+    out = {}
+    executor = opts.get("EXECUTOR", "local")
+    if executor not in ("local", "slurm"):
+        raise cal.CalibrationError(f"EXECUTOR={executor}: must be one of local, slurm")
+    out["SLURM"] = None
+    if executor == "slurm":
+        try:
+            out["SLURM"] = campaign_runner.slurm_options_from(opts)
+        except campaign_runner.CampaignError as err:
+            raise cal.CalibrationError(str(err)) from None
+    ts_test = opts.get("TS_TEST") or (rock_table().get(opts.get("ROCK", ""), {}).get("ts_test") or "").strip() or "direct"
+    if ts_test not in TS_TESTS:
+        raise cal.CalibrationError(f"TS_TEST={ts_test}: must be one of {', '.join(TS_TESTS)}")
+    out["TS_TEST"] = ts_test
+    modulus = opts.get("MODULUS", "initial")
+    if modulus not in MODULI:
+        raise cal.CalibrationError(f"MODULUS={modulus}: must be one of {', '.join(MODULI)}")
+    out["MODULUS"] = modulus
+    for name, (default, lo, hi) in OPTIONS.items():
+        raw = opts.get(name, default)
+        try:
+            value = int(raw)
+        except ValueError:
+            value = None
+        if value is None or not lo <= value <= hi:
+            raise cal.CalibrationError(f"{name}={raw}: must be an integer in [{lo}, {hi}]")
+        out[name] = value
+    for name, default in (("PHI_B", parameters.SPECS["PHI_B"].default), ("WD", wd_default)):
+        try:
+            out[name] = parameters.SPECS[name].check(opts.get(name, default))
+        except parameters.ParameterError as err:
+            raise cal.CalibrationError(str(err)) from None
+    return out
+
+
+def target_dict(target, envelope=None) -> dict:
+    """The targets a result records: the four properties, and m_i or φ when calibrated too."""
+    return dict(target.as_dict(), **({envelope.kind: envelope.value} if envelope is not None else {}))
+
+
+def already_done(path, target, o) -> bool:
+    """Whether ``path`` holds a calibration of this very target with these options (REUSE=1)."""
+    if not os.path.exists(path):
+        return False
+    old = records.read(path)
+    return (records.model_version(old) == records.MODEL_VERSION
+            and old.get("coefficients_sha256") in (None, o.get("coefficients_sha256"))
+            and old.get("target") == target_dict(target, o.get("ENVELOPE_TARGET")) and old.get("wd") == o["WD"]
+            and old.get("seeds") == list(range(1, o["SEEDS"] + 1))
+            and (o.get("ENVELOPE_TARGET") is not None or old.get("micro_parameters", {}).get("PHI_B") == o["PHI_B"])
+            and old.get("modulus", "initial") == o["MODULUS"]
+            and old.get("ts_test", "direct") == o.get("TS_TEST", "direct"))
+
+
+def file_sha256(path: str) -> str:
+    import hashlib
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()
+
+
+def keep_older_model(path: str, folder: str, stem: str):
+    """Before a calibration replaces one made with an older model version, keep that one as
+    <folder>/model_v<N>/<stem>.json (once), so validation can say how far the micro-parameters moved."""
+    if not os.path.exists(path):
+        return
+    old = records.read(path)
+    version = records.model_version(old)
+    if version == records.MODEL_VERSION:
+        return
+    keep = os.path.join(folder, f"model_v{version}", f"{stem}.json")
+    if not os.path.exists(keep):
+        os.makedirs(os.path.dirname(keep), exist_ok=True)
+        with open(path) as src, open(keep, "w") as dst:
+            dst.write(src.read())
+
+
+def confined_kind(sigma3: float) -> str:
+    return f"confined_s3-{sigma3:g}"
+
+
+def sigma3_of(kind: str):
+    """σ3 (MPa) of a confined kind of run, None for the others."""
+    return float(kind.split("-", 1)[1]) if kind.startswith("confined_s3-") else None
+
+
+def measures(kind: str) -> tuple:
+    return ("sigma1_peak_MPa",) if sigma3_of(kind) is not None else MEASURES[kind]
+
+
+def keep_four_property(path: str, folder: str, stem: str):
+    """Before an envelope calibration replaces a four-property one of the same model version, keep
+    that one as <stem>_four_properties.json, so that validation can set their costs side by side."""
+    if not os.path.exists(path):
+        return
+    old = records.read(path)
+    if "envelope" not in old and records.model_version(old) == records.MODEL_VERSION:
+        with open(path) as src, open(os.path.join(folder, f"{stem}_four_properties.json"), "w") as dst:
+            dst.write(src.read())
+
+
+def scene_inputs(kind, micro, wd, seed) -> tuple[str, dict]:
+    sigma3 = sigma3_of(kind)
+    if sigma3 is not None:
+        return CONFINED_SCENE, dict(micro, WD=wd, SEED=seed, SIGMA3=sigma3)
+    scene, extra = SCENES[kind]
+    return scene, dict(micro, WD=wd, SEED=seed, **extra)
+
+
+def reusable(out, inputs) -> bool:
+    """Whether ``out`` is a finished verification of these very inputs, by the current model."""
+    if not os.path.exists(out):
+        return False
+    old = records.read(out)
+    return records.model_version(old) == records.MODEL_VERSION and \
+        all(math.isclose(float(old.get(k, math.nan)), float(v), rel_tol=1e-9) for k, v in inputs.items())
+
+
+def run_scene(kind, micro, wd, seed, folder) -> dict:
+    out = os.path.join(folder, f"{kind}_seed{seed}.json")
+    scene, inputs = scene_inputs(kind, micro, wd, seed)
+    if reusable(out, inputs):   # resumable: a finished verification of these very inputs is not run twice
+        return records.read(out)
+    env = dict(os.environ, FJM_OUT=out, **{f"FJM_{k}": repr(float(v)) for k, v in inputs.items()})
+    proc = subprocess.run(["yade", "-n", "-x", scene], cwd=REPO, env=env, capture_output=True, text=True)
+    if proc.returncode != 0 or not os.path.exists(out):
+        raise RuntimeError(f"{kind} seed {seed} failed:\n{proc.stderr[-2000:]}")
+    return records.read(out)
+
+
+def run_on_slurm(tasks, micro, wd, folder, slurm, echo=None) -> list[dict]:
+    """All runs of one iteration as one SLURM job array; their records, in the order of ``tasks``."""
+    jobs, inputs_of = [], {}
+    for kind, seed in tasks:
+        scene, inputs = scene_inputs(kind, micro, wd, seed)
+        name = f"{kind}_seed{seed}"
+        inputs_of[name] = inputs
+        jobs.append(slurm_executor.Task(name, scene, {k: repr(float(v)) for k, v in inputs.items()},
+                                        os.path.join(folder, name + ".json")))
+    failed = slurm_executor.run(jobs, os.path.join(folder, "slurm"), "calibration", slurm,
+                                finished=lambda t: reusable(t.out, inputs_of[t.name]),
+                                echo=echo or (lambda s: None))
+    if failed:
+        raise RuntimeError(f"{', '.join(failed)} failed on SLURM: logs in "
+                           f"{os.path.join(folder, 'slurm', 'logs')}")
+    return [records.read(j.out) for j in jobs]
+
+
+def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initial", slurm=None) -> tuple[dict, list]:
+    """Run ``kinds`` on every seed (on SLURM as one job array when ``slurm`` options are given);
+    mean, sd and values of each property they measure.  Each run is announced to ``echo`` as it
+    finishes (what it measured, how long it took)."""
+    os.makedirs(folder, exist_ok=True)
+    tasks = [(kind, seed) for seed in seeds for kind in kinds]
+
+    def one(task):
+        kind, seed = task
+        start = time.time()
+        rec = run_scene(kind, micro, wd, seed, folder)
+        if echo:
+            shown = ", ".join(f"{k} {measured(rec, k, modulus):.4g}" for k in measures(kind))
+            warning = ("" if records.peak_found(rec.get("stopped_by"))
+                       else " WARNING: no peak before MAX_STRAIN, UCS is a lower bound")
+            echo(f"    {kind} seed {seed}: {shown} ({time.time() - start:.0f} s){warning}")
+        return rec
+    if slurm is not None:
+        results = run_on_slurm(tasks, micro, wd, folder, slurm, echo)
+    else:
+        with ThreadPoolExecutor(max_workers=jobs) as pool:
+            results = list(pool.map(one, tasks))
+    values = {}
+    for (kind, seed), rec in zip(tasks, results):
+        for key in measures(kind):
+            values.setdefault(key if sigma3_of(kind) is None else kind, []).append(measured(rec, key, modulus))
+        if kind == "ucs":   # both conventions, so that a result can say how far apart they are
+            for key in BOTH_MODULI:
+                if rec.get(key) is not None:
+                    values.setdefault("both:" + key, []).append(rec[key])
+    achieved = {k: {"mean": float(np.mean(v)), "sd": float(np.std(v, ddof=1)) if len(v) > 1 else 0.0,
+                    "values": [float(x) for x in v]} for k, v in values.items()}
+    confined = [k for k in kinds if sigma3_of(k) is not None]
+    if confined:   # each seed's own envelope from its UCS peak and confined peaks
+        peaks = {kind: {seed: rec for (kd, seed), rec in zip(tasks, results) if kd == kind} for kind in kinds}
+        ucs = {seed: rec["UCS_MPa"] for seed, rec in peaks["ucs"].items()}
+        points = {seed: [(sigma3_of(k), peaks[k][seed]["sigma1_peak_MPa"]) for k in confined] for seed in ucs}
+        achieved["envelope"] = et.achieved(ucs, points)
+    return achieved, results
+
+
+def _log(echo, micro, label, seeds):
+    echo(f"{label}: " + ", ".join(f"{k}={v:.4g}" for k, v in micro.items()) + f" ({len(seeds)} seeds)")
+
+
+def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds=(1, 2, 3), max_iter=6,
+              jobs=2, work=None, echo=print, elastic_iter=3, modulus="initial", slurm=None,
+              envelope=None, envelope_fit=None, ts_test="direct") -> dict:
+    """The verification loop.  ``envelope`` (an ``et.EnvelopeTarget``) with its fitted relationship
+    ``envelope_fit`` calibrates φb too; without them φb stays at ``phi_b`` (the paper's way)."""
+    start = time.time()
+    if modulus != "initial":
+        elastic_iter = 0   # the probes measure initial moduli only
+    cal.check_reachable(target, coefficients, phi_b)   # before any simulation
+    work = work or os.path.join(REPO, "cache", "calibration", target.name)
+    micro = first = cal.first_guess(target, coefficients, phi_b)
+    kinds = ("ucs", TS_TESTS[ts_test])
+    if ts_test != "direct":
+        work = os.path.join(work, ts_test)
+    if envelope is not None:
+        micro = first = envelope_first_guess(target, coefficients, envelope, envelope_fit, micro)
+        kinds = kinds + tuple(confined_kind(s) for s in et.confinements(target.UCS_MPa))
+        work = os.path.join(work, "envelope")
+    extrapolated = cal.outside_domain(micro, coefficients)
+    if extrapolated:
+        echo("warning: first guess extrapolates the regressions: " + "; ".join(extrapolated))
+    iterations, runs = [], {kind: 0 for kind in ("ucs", TS_TESTS[ts_test], "elastic")}
+    if envelope is not None:
+        runs["confined"] = 0
+    sim_seconds = 0.0                          # the runs' own wall times (a resumed call reuses finished runs)
+    for it in range(elastic_iter):             # stage 1: k* and E* from cheap elastic probes
+        _log(echo, micro, f"elastic probe {it}", seeds)
+        achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"elastic{it}"), jobs, kinds=("elastic",),
+                               echo=echo, slurm=slurm)
+        runs["elastic"] += len(recs)
+        sim_seconds += sum(r.get("wall_time_s", 0.0) for r in recs)
+        mean = {k: achieved[k]["mean"] for k in cal.ELASTIC}
+        errors = {k: v for k, v in cal.errors_pct(target, dict(target.as_dict(), **mean)).items() if k in cal.ELASTIC}
+        iterations.append({"stage": "elastic", "micro": dict(micro), "achieved": achieved, "errors_pct": errors})
+        echo("  achieved " + ", ".join(f"{k} {mean[k]:.4g} ({errors[k]:+.2f} %)" for k in cal.ELASTIC))
+        if cal.converged_elastic(errors):
+            break
+        micro = cal.correct_elastic(micro, target, mean, coefficients)
+    full = []
+    for it in range(max_iter):                 # stage 2: full verification, all four properties
+        _log(echo, micro, f"iteration {it}", seeds)
+        achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"iter{it}" if modulus == "initial"
+                                                          else f"{modulus}_iter{it}"), jobs, kinds=kinds, echo=echo,
+                                modulus=modulus, slurm=slurm)
+        for kind in kinds:
+            runs["confined" if sigma3_of(kind) is not None else kind] += len(seeds)
+        sim_seconds += sum(r.get("wall_time_s", 0.0) for r in recs)
+        mean = {k: achieved[k]["mean"] for k in PROPS}
+        errors = cal.errors_pct(target, mean)
+        full.append({"stage": "full", "micro": dict(micro), "achieved": achieved, "errors_pct": errors})
+        iterations.append(full[-1])
+        echo("  achieved " + ", ".join(f"{k} {mean[k]:.4g} ({errors[k]:+.2f} %)" for k in PROPS))
+        done = cal.converged(errors)
+        if envelope is not None:
+            value = achieved["envelope"][envelope.kind]["mean"]
+            full[-1]["envelope_error"] = et.error(envelope, value)
+            echo(f"  achieved {envelope.kind} {value:.4g} ({full[-1]['envelope_error']:+.2f}"
+                 f"{' %' if envelope.kind == 'm_i' else '°'})")
+            done = done and et.within_tolerance(envelope, value)
+        if done:
+            break
+        phi_next = None if envelope is None else et.correct_phi_b(envelope, envelope_fit, micro, value)
+        micro = cal.correct(micro, target, mean, coefficients, phi_b=phi_next)
+    final = full[-1]
+    ok = cal.converged(final["errors_pct"])
+    result = {
+        "rock": target.name, "target": target.as_dict(), "wd": wd, "seeds": list(seeds),
+        "micro_parameters": final["micro"],
+        "achieved": {k: {"mean": final["achieved"][k]["mean"], "sd": final["achieved"][k]["sd"]} for k in PROPS},
+        "errors_pct": final["errors_pct"],
+        "modulus": modulus,
+        "ts_test": ts_test,
+        "moduli": {k: {"mean": final["achieved"]["both:" + k]["mean"], "sd": final["achieved"]["both:" + k]["sd"]}
+                   for k in BOTH_MODULI if "both:" + k in final["achieved"]},
+        "cov_pct": {k: cal.cov_pair_pct(target.as_dict()[k], final["achieved"][k]["mean"]) for k in PROPS},
+        "converged": ok,
+        "not_reached": [k for k in PROPS if abs(final["errors_pct"][k]) > cal.TOLERANCE_PCT[k]],
+        "tolerance_pct": cal.TOLERANCE_PCT,
+        "first_guess": first,
+        "first_guess_outside_fitted_domain": extrapolated,
+        "iterations": iterations, "full_iterations": len(full),
+        "simulations": sum(runs.values()), "simulations_by_kind": runs,
+        "wall_time_s": round(time.time() - start, 1),   # this call (a resumed one reuses finished runs)
+        "simulation_time_s": round(sim_seconds, 1),
+        "final_records": os.path.join(work, f"iter{len(full) - 1}" if modulus == "initial"
+                                      else f"{modulus}_iter{len(full) - 1}"),
+    }
+    if envelope is not None:
+        add_envelope(result, final, envelope, envelope_fit)
+    return result
+
+
+def envelope_first_guess(target, coefficients, envelope, fit, micro) -> dict:
+    """φb for the envelope target, and c for that φb (Eq 20): repeated, since t/c (a candidate
+    regressor of the relationship) moves with c; refused before any simulation if out of reach."""
+    try:
+        for _ in range(20):
+            phi_b = et.phi_b_for(envelope, fit, micro)
+            nxt = cal.first_guess(target, coefficients, phi_b)
+            if abs(nxt["PHI_B"] - micro["PHI_B"]) < 1e-6 and abs(nxt["C_BOND"] - micro["C_BOND"]) < 1e-9 * micro["C_BOND"]:
+                return nxt
+            micro = nxt
+        return micro
+    except et.EnvelopeError as err:
+        raise cal.CalibrationError(str(err)) from None
+
+
+def add_envelope(result: dict, final: dict, envelope, fit):
+    """The envelope columns of a result: target and achieved m_i (or φ), the other envelope
+    measures, the confined peaks, and whether all five properties are in tolerance."""
+    achieved = final["achieved"]["envelope"]
+    kind = envelope.kind
+    ok = et.within_tolerance(envelope, achieved[kind]["mean"])
+    result["target"][kind] = envelope.value
+    result["achieved"][kind] = {"mean": achieved[kind]["mean"], "sd": achieved[kind]["sd"]}
+    result["envelope"] = {"kind": kind, "error": final["envelope_error"],
+                          "tolerance": dict(zip(("mode", "value"), et.TOLERANCE[kind])),
+                          "confinements_MPa": [sigma3_of(k) for k in final["achieved"] if sigma3_of(k) is not None],
+                          "confined_sigma1_MPa": {k: final["achieved"][k] for k in final["achieved"]
+                                                  if sigma3_of(k) is not None},
+                          "measured": achieved,
+                          "ucs_MPa": final["achieved"]["UCS_MPa"]["values"],
+                          "relationship_terms": fit["terms"]}
+    result["converged"] = result["converged"] and ok
+    if not ok:
+        result["not_reached"].append(kind)
+
+def plot_curves(result: dict, path: str):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+    folder = result["final_records"]
+    envelope = result.get("envelope")
+    fig, axes = plt.subplots(1, 3 if envelope else 2, figsize=(15 if envelope else 10, 4))
+    a, b = axes[0], axes[1]
+    for seed in result["seeds"]:
+        for kind, ax in (("ucs", a), ("dtt", b)):
+            curve = records.curve_path(os.path.join(folder, f"{kind}_seed{seed}.json"))
+            if os.path.exists(curve):
+                c = pd.read_csv(curve)
+                ax.plot(100 * c["axial_strain"], c["stress_Pa"] / 1e6, label=f"seed {seed}")
+    t = result["target"]
+    a.axhline(t["UCS_MPa"], color="k", ls=":", lw=0.8, label="lab UCS")
+    b.axhline(t["TS_MPa"], color="k", ls=":", lw=0.8, label="lab TS")
+    a.set_title(f"{result['rock']}: uniaxial compression")
+    b.set_title("direct tension")
+    for ax in (a, b):
+        ax.set_xlabel("axial strain (%)")
+        ax.set_ylabel("stress (MPa)")
+        ax.legend(fontsize=8)
+    if envelope:
+        plot_envelope(axes[2], result)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def brazilian_coefficients(coefficients: dict, path: str) -> dict:
+    """The regression fit with Eq 19 replaced by BTS/t on k* (``make bts-ratio``) for a calibration
+    to a Brazilian strength; without that fit, Eq 19 itself (the BTS read as a direct TS), said so."""
+    if not os.path.exists(path):
+        print(f"warning: {os.path.relpath(path, REPO)} is missing (`make bts-ratio` fits BTS/t on k*): the first "
+              "guess reads the Brazilian strength as a direct tensile strength (Eq 19); the verification loop, "
+              "which runs the Brazilian scene, corrects t", flush=True)
+        return coefficients
+    fit = json.load(open(path))
+    return dict(coefficients, eq19_TS=fit["eq19_BTS"], bts_fit_sha256=file_sha256(path))
+
+
+def envelope_of(opts: dict, o: dict):
+    """The envelope target and its fitted relationship, or (None, None) for a four-property
+    calibration: ENVELOPE=0, no target, or (rock table's m_i only) no relationship fitted yet."""
+    envelope, explicit = envelope_target_from(opts)
+    if envelope is None or not o["ENVELOPE"]:
+        return None, None
+    path = opts.get("ENVELOPE_FIT", ENVELOPE_FITS[envelope.kind])
+    if not os.path.exists(path):
+        message = (f"{os.path.relpath(path, REPO)} is missing: no relationship of {envelope.kind} on φb has been "
+                   "fitted yet (`make envelope-sweep`)")
+        if explicit:
+            raise cal.CalibrationError(message)
+        print(f"warning: {message}; calibrating UCS, TS, E and ν with phi_b {o['PHI_B']:g}° (the paper's way), "
+              f"not the rock table's {envelope.kind} {envelope.value:g}", flush=True)
+        return None, None
+    fit = json.load(open(path))
+    o["envelope_fit_sha256"] = file_sha256(path)
+    return envelope, fit
+
+
+def plot_envelope(ax, result: dict):
+    """σ1 at peak against σ3 of the final verification, the specimen's Hoek–Brown envelope (mean of
+    the seeds' fits) and the lab's (target m_i, or φ as Mohr–Coulomb, through the target UCS)."""
+    from analysis.fits import envelope as env
+    e, t = result["envelope"], result["target"]
+    s3 = [0.0] * len(e["ucs_MPa"])
+    s1 = list(e["ucs_MPa"])
+    for kind, peaks in e["confined_sigma1_MPa"].items():
+        s3 += [sigma3_of(kind)] * len(peaks["values"])
+        s1 += peaks["values"]
+    ax.plot(s3, s1, "o", label="YADE peaks (all seeds)")
+    grid = np.linspace(0, 1.1 * max(s3), 50)
+    m = e["measured"]
+    ax.plot(grid, env.hoek_brown_sigma1(grid, m["sigma_ci_MPa"]["mean"], m["m_i"]["mean"]), "-",
+            label=f"specimen: m_i {m['m_i']['mean']:.3g}, φ {m['phi_deg']['mean']:.3g}°")
+    if e["kind"] == "m_i":
+        lab = env.hoek_brown_sigma1(grid, t["UCS_MPa"], t["m_i"])
+        label = f"lab: m_i {t['m_i']:g}"
+    else:
+        q = (1 + math.sin(math.radians(t["phi_deg"]))) / (1 - math.sin(math.radians(t["phi_deg"])))
+        lab = env.mohr_coulomb_sigma1(grid, t["UCS_MPa"], q)
+        label = f"lab: φ {t['phi_deg']:g}°"
+    ax.plot(grid, lab, "k:", lw=1, label=label)
+    ax.set_xlabel("σ3 (MPa)")
+    ax.set_ylabel("σ1 at peak (MPa)")
+    ax.set_title("failure envelope")
+    ax.legend(fontsize=8)
+
+
+def main(argv=None) -> int:
+    try:
+        opts = parse(argv if argv is not None else sys.argv[1:])
+        target, wd, source = target_from(opts)
+        cal.validate_target(target)
+        o = options(opts, wd)
+        path = opts.get("COEFFICIENTS", os.path.join(REPO, "results", "regression", "coefficients.json"))
+        if not os.path.exists(path):
+            raise cal.CalibrationError(f"{path} is missing: run `make regression` first (the calibration inverts "
+                                       "the fitted relationships)")
+        coefficients = json.load(open(path))
+        o["coefficients_sha256"] = file_sha256(path)
+        envelope, envelope_fit = envelope_of(opts, o)
+        o["ENVELOPE_TARGET"] = envelope
+        if o["TS_TEST"] == "brazilian":
+            coefficients = brazilian_coefficients(coefficients, opts.get("BTS_FIT", BTS_FIT))
+        stem = target.name if o["MODULUS"] == "initial" else f"{target.name}_{o['MODULUS']}"
+        table_test = (rock_table().get(opts.get("ROCK", ""), {}).get("ts_test") or "").strip() or "direct"
+        if o["TS_TEST"] != table_test:
+            stem += f"_{o['TS_TEST']}"
+        previous = os.path.join(REPO, "results", "calibration", f"{stem}.json")
+        if o["REUSE"] and already_done(previous, target, o):
+            print(f"{target.name}: already calibrated for this target and these options "
+                  f"({os.path.relpath(previous, REPO)}; delete it to calibrate again)")
+            return 0
+        state = coefficients.get("campaign", {})
+        if not state.get("complete", True):
+            print(f"warning: {os.path.relpath(path, REPO)} was fitted on {state['sets_fitted']} of "
+                  f"{state['sets_planned']} regression sets; the first guess is rougher, the verification "
+                  "loop still decides", flush=True)
+        result = calibrate(target, coefficients, phi_b=o["PHI_B"], wd=o["WD"], seeds=tuple(range(1, o["SEEDS"] + 1)),
+                           max_iter=o["MAX_ITER"], elastic_iter=o["ELASTIC_ITER"], jobs=o["JOBS"], modulus=o["MODULUS"],
+                           slurm=o["SLURM"], envelope=envelope, envelope_fit=envelope_fit, ts_test=o["TS_TEST"],
+                           echo=lambda s: print(s, flush=True))
+    except cal.CalibrationError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    result["source"] = source
+    result["model_version"] = records.MODEL_VERSION
+    result["coefficients"] = os.path.relpath(path, REPO)
+    result["coefficients_sha256"] = o["coefficients_sha256"]
+    result["coefficients_campaign"] = coefficients.get("campaign")   # what the first guess rested on
+    if o["TS_TEST"] == "brazilian":
+        result["bts_fit_sha256"] = coefficients.get("bts_fit_sha256")   # None: Eq 19 stood in for it
+    folder = os.path.join(REPO, "results", "calibration")
+    os.makedirs(folder, exist_ok=True)
+    out = previous
+    keep_older_model(out, folder, stem)
+    if envelope is not None:
+        keep_four_property(out, folder, stem)
+        result["envelope"]["fit"] = os.path.relpath(opts.get("ENVELOPE_FIT", ENVELOPE_FITS[envelope.kind]), REPO)
+        result["envelope"]["fit_sha256"] = o["envelope_fit_sha256"]
+    tmp = out + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(result, f, indent=1)
+    os.replace(tmp, out)
+    plot_curves(result, os.path.join(folder, f"{stem}_curves.png"))
+    print(f"\n{target.name}: {'converged' if result['converged'] else 'NOT converged: ' + ', '.join(result['not_reached'])} "
+          f"after {result['full_iterations']} full iteration(s), {result['simulations']} simulations "
+          f"({result['simulations_by_kind']['elastic']} elastic probes), {result['wall_time_s']:.0f} s "
+          f"({result['simulation_time_s']:.0f} s of simulation, summed over the runs)")
+    print(f"{'property':10s} {'target':>9s} {'achieved':>18s} {'error %':>8s}")
+    for k in PROPS + ((envelope.kind,) if envelope is not None else ()):
+        a = result["achieved"][k]
+        err = result["errors_pct"][k] if k in result["errors_pct"] else result["envelope"]["error"]
+        print(f"{k:10s} {result['target'][k]:9.4g} {a['mean']:10.4g} ± {a['sd']:<6.2g} {err:8.2f}")
+    print("micro-parameters: " + ", ".join(f"{k}={v:.4g}" for k, v in result["micro_parameters"].items()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
