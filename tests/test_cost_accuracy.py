@@ -169,10 +169,9 @@ def test_a_saving_that_changes_the_result_by_itself_is_ruled_out_of_the_choice()
     assert ca.inertia_excluded(table, dict(trend, inertia_shift_pct=-0.5)) == {}
 
 
-def test_the_tolerance_is_never_finer_than_what_the_seeds_can_resolve():
-    """Paired deviations scattering by 2 % from seed to seed: 3 seeds resolve 2 x 2/√3 = 2.3 %, so a
-    setting 1.6 % off passes (at 1 % which of two such settings passed would be chance); E and ν,
-    whose paired scatter is tiny, keep the 1 % tolerance."""
+def test_the_resolution_says_what_three_seeds_can_tell_apart():
+    """Paired deviations scattering by 2 % from seed to seed: 3 seeds resolve 2 x 2/√3 = 2.3 %; the
+    choice still asks for 1 %, so a setting 1.6 % off is not chosen and nothing here is."""
     scatter = {1: -0.02, 2: 0.0, 3: 0.02}
     rows = []
     for name, (steps, fu) in {"reference": (1000, 1.0), "careful": (400, 1.016), "cheap": (100, 1.05)}.items():
@@ -183,6 +182,4 @@ def test_the_tolerance_is_never_finer_than_what_the_seeds_can_resolve():
     table = ca.settings_table(pd.DataFrame(rows))
     res = ca.resolution(table, "ucs")
     assert res["UCS_MPa"] == pytest.approx(2 * 2.0 * 1.016 / np.sqrt(3), rel=0.05) and res["E_GPa"] == 0.0
-    tol = ca.tolerances(table, "ucs")
-    assert tol["E_GPa"] == 1.0 and tol["UCS_MPa"] == pytest.approx(res["UCS_MPa"])
-    assert ca.choose(table, "ucs") == "careful"
+    assert ca.choose(table, "ucs") is None

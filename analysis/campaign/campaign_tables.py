@@ -57,8 +57,8 @@ COST_ACCURACY_SETTINGS = {
         # with the platen speed times the square root of the density): steps between v0.01 and the reference
         "ds1": dict(DENSITY_SCALING=1),
         "ds1_inertia1.7": dict(DENSITY_SCALING=1, INERTIA_SCALING=1.7),
-        # v0.005 (about 3.7 x the default's steps) was dropped unrun: v0.01 passes the tolerance the
-        # seeds can resolve at half its cost, so it could not be the choice
+        # v0.005 (about 4 x the default's steps) was dropped unrun: ds1 is within 1 % at fewer steps
+        # (about 2.9 x), so it could not be the choice
     },
     "dtt": {
         "reference": dict(V_PLATEN=0.00125),

@@ -151,10 +151,10 @@ REAL_DENSITY = 2650.0  # kg/m3, a quartz-rich rock grain
 # Loading defaults of each lab test where they differ from the common ones above, chosen by the
 # accuracy/time study (``make cost-accuracy``, results/cost_accuracy/chosen.json), except the
 # stop fraction, which the stop-rule study sets (``make stop-rule``, results/stop_rule/chosen.json).
-# UCS (model version 2, seeds 1-3): platens at 0.01 m/s with ten times the real density (setting
-# "v0.01": E, ν within 0.3 %, UCS +1.8 % of real density at 0.01 m/s, inside the 2.0 % the three
-# seeds can resolve; 1.9 x the steps of the paper's 0.02 m/s, whose UCS is 4.8 % high); scaling
-# the rotational inertia lowers UCS by itself (-1.2 ± 0.65 %) and is not used.  Stop once the
+# UCS (model version 2, seeds 1-3): the real density and platens at 0.02 m/s (setting "ds1": UCS
+# +0.4 % of real density at 0.01 m/s, trend of all seeds +0.7 %; E, ν within 0.1 %), 2.8 x the
+# steps of ten times the density, whose UCS is 4.8 % high (0.01 m/s with it: +1.8 %); scaling the
+# rotational inertia lowers UCS by itself (-1.2 ± 0.65 %) and is not used.  Stop once the
 # stress has fallen to 80 % of the peak, at least 10 % of the peak strain past it
 # (analysis.lab.loading.PEAK_CONFIRM_STRAIN): the cheapest rule that found the peak of every test
 # followed down to half its peak, with a margin of one grid step.
@@ -162,7 +162,7 @@ REAL_DENSITY = 2650.0  # kg/m3, a quartz-rich rock grain
 # "inertia1.7": TS within 0.4 % of the slowest DTT, 22 % fewer steps than without the scaling);
 # at the paper's 0.02 m/s the DTT, which fails at ~30 times less strain, is dynamic and TS comes
 # out 10-18 % high.
-TEST_DEFAULTS = {"ucs": {"STOP_FRACTION": 0.8, "V_PLATEN": 0.01},
+TEST_DEFAULTS = {"ucs": {"STOP_FRACTION": 0.8, "DENSITY_SCALING": 1.0},
                  "dtt": {"DENSITY_SCALING": 1.0, "V_PLATEN": 0.0025, "INERTIA_SCALING": 1.7}}
 # confined compression loads like the UCS test (its own accuracy/time sweep: results/biaxial_cost/)
 TEST_DEFAULTS["biaxial"] = dict(TEST_DEFAULTS["ucs"])

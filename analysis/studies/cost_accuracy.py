@@ -250,18 +250,13 @@ def resolution(table: pd.DataFrame, test: str, reference: str = REFERENCE) -> di
     return out
 
 
-def tolerances(table: pd.DataFrame, test: str, tolerance=TOLERANCE_PCT) -> dict:
-    """Per property: the tolerance, or the campaign's resolution where that is coarser."""
-    return {prop: max(tolerance, res) for prop, res in resolution(table, test).items()}
-
-
 def choose(table: pd.DataFrame, test: str, tolerance=TOLERANCE_PCT, seeds: int = None, reference: str = REFERENCE,
            excluded=()):
     """The cheapest setting of ``test`` (fewest mean steps) within the tolerance on every property
-    of the test (or within the campaign's resolution where that is coarser: ``tolerances``),
-    stable, and run on all the reference's seeds (or ``seeds``); None if there is none.
-    ``excluded``: settings ruled out for another reason (``inertia_excluded``)."""
-    tol = tolerances(table, test, tolerance)
+    of the test, stable, and run on all the reference's seeds (or ``seeds``); None if there is none.
+    ``excluded``: settings ruled out for another reason (``inertia_excluded``).  The report sets
+    the tolerance beside the campaign's ``resolution``."""
+    tol = {prop: tolerance for prop in PROPERTIES[test]}
     sub = table[(table["test"] == test) & ~table["setting"].isin(list(excluded))]
     need = seeds or int(sub.loc[f"{test}:{reference}", "seeds"])
     stable = ~(sub["max_ke_over_work"] > KE_LIMIT)
@@ -328,8 +323,10 @@ def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, s
                   "(analysis.model.parameters.TEST_DEFAULTS) follow the study only once it is complete.", ""]
     lines += [
              f"Made by `make {campaign.replace('_', '-')}` from `results/{campaign}/runs.csv`. Every setting ran on "
-             "the same seeds as its test's `reference` (UCS: real density, platens at 0.01 m/s; DTT: real density, "
-             "grips at 0.00125 m/s; confined: platens at 0.005 m/s; Brazilian: real density, jaws at 0.00125 m/s); a deviation is that of the setting's mean from the reference's mean over the same seeds, "
+             "the same seeds as its test's `reference` ("
+             + "; ".join(f"{test}: {knobs_text(table.loc[f'{test}:{REFERENCE}'])}" for test in PROPERTIES
+                         if f"{test}:{REFERENCE}" in table.index)
+             + "); a deviation is that of the setting's mean from the reference's mean over the same seeds, "
              "and `sd_paired` is the standard deviation of the per-seed paired deviations (the seed-to-seed scatter "
              "of a single run is 3-7 %, the paired one much less). Wall times are on one core of the 2-core machine "
              "while the other core ran another job of the campaign; steps are the deterministic cost.", ""]
@@ -344,27 +341,28 @@ def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, s
         lines += [f"## {test.upper()}", "", markdown_table(sub.set_index("setting")[cols]), "",
                   f"Reference means: " + ", ".join(f"{p} {ref[p]:.4g}" for p in props) + ".", ""]
         name = chosen.get(test)
-        tol = tolerances(table, test)
         res = resolution(table, test)
-        lines.append("Resolution of the comparison (2 standard errors of a setting's mean deviation, from the pooled "
-                     "paired sd): " + ", ".join(f"{p} {res[p]:.2f} %" for p in props) + "; tolerance used: "
-                     + ", ".join(f"{p} {tol[p]:.2f} %" for p in props)
-                     + f" ({TOLERANCE_PCT:g} %, or the resolution where that is coarser: a finer tolerance would pick "
-                     "by chance).")
+        coarse = [p for p in props if res[p] > TOLERANCE_PCT]
+        lines.append("Resolution of the comparison (2 standard errors of a setting's 3-seed mean deviation, from the "
+                     "pooled paired sd): " + ", ".join(f"{p} {res[p]:.2f} %" for p in props) + "."
+                     + (f" For {', '.join(coarse)} it is coarser than the {TOLERANCE_PCT:g} % tolerance: which of two "
+                        "settings near the limit passes is partly chance, so the rate trend below is the better "
+                        "estimate of each setting's bias." if coarse else ""))
         lines.append("")
         if name is None:
             lines.append(f"No setting stays within the tolerance of the reference on every property.")
         else:
             r = table.loc[f"{test}:{name}"]
             lines.append(f"Chosen: **{name}**, the cheapest setting whose {int(r['seeds'])}-seed means stay within "
-                         f"the tolerance of the reference's ({knobs_text(r)}): {r['steps']:.0f} steps, "
+                         f"{TOLERANCE_PCT:g} % of the reference's ({knobs_text(r)}): {r['steps']:.0f} steps, "
                          f"{r['wall_time_s']:.0f} s, {ref['steps'] / r['steps']:.1f} times fewer steps than the "
                          f"reference; worst deviation {r['worst_dev_pct']:.2f} %.")
             default = table.loc[f"{test}:default"] if f"{test}:default" in table.index else None
             if default is not None and name != "default":
-                lines.append(f"Against the defaults the campaign started from: {default['steps'] / r['steps']:.2f} "
-                             f"times fewer steps, {default['wall_time_s'] / r['wall_time_s']:.2f} times less wall "
-                             "time.")
+                ratio = r["steps"] / default["steps"]
+                lines.append(f"Against the defaults the campaign started from: {ratio:.2f} times the steps "
+                             f"({'more accurate' if ratio > 1 else 'cheaper'}; wall time "
+                             f"{r['wall_time_s'] / default['wall_time_s']:.2f} times).")
         lines.append("")
         if test == "ucs":
             lines += trend_text(trend)
@@ -414,7 +412,7 @@ def main(argv=None) -> int:
     state = campaign_state(len(runs), len(campaign_runner.read_table(
         os.path.join(records.REPO, "campaigns", campaign + ".table"))))
     out = {"tolerance_pct": TOLERANCE_PCT, "campaign": state,
-           "tolerance_used_pct": {test: tolerances(table, test) for test in tests}}
+           "resolution_pct": {test: resolution(table, test) for test in tests}}
     for test, name in chosen.items():
         out[test] = None if name is None else {"setting": name, **{k: float(table.loc[f"{test}:{name}", k])
                                                                   for k in KNOBS}}
