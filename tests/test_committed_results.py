@@ -25,11 +25,18 @@ def test_runs_table_has_one_row_per_record(campaign):
     assert sorted(runs["job"]) == names
 
 
+def in_progress(campaign, runs) -> bool:
+    """Whether the campaign's committed runs are fewer than its table's jobs (a re-run under way:
+    its outputs of the older model stay in git history until the new ones are complete)."""
+    from analysis.campaign import campaign_runner as cr
+    return len(runs) < len(cr.read_table(os.path.join(REPO, "campaigns", campaign + ".table")))
+
+
 def test_wd_sweep_table_is_made_from_its_runs():
     path = os.path.join(RESULTS, "wd_sweep", "table.csv")
     runs = committed("wd_sweep")
-    if not os.path.exists(path):
-        pytest.skip("w/d sweep not finished yet")
+    if not os.path.exists(path) or in_progress("wd_sweep", runs):
+        pytest.skip("w/d sweep not finished yet on the current model")
     pd.testing.assert_frame_equal(pd.read_csv(path, index_col="WD"), wd_sweep.per_ratio(wd_sweep.split_rules(runs)[0]),
                                   check_dtype=False, check_index_type=False, rtol=1e-4)
 
@@ -37,7 +44,7 @@ def test_wd_sweep_table_is_made_from_its_runs():
 def test_sensitivity_table5_is_made_from_its_runs():
     path = os.path.join(RESULTS, "sensitivity", "table5.csv")
     runs = committed("sensitivity")
-    if not os.path.exists(path):
+    if not os.path.exists(path) or in_progress("sensitivity", runs):
         pytest.skip("sensitivity campaign in progress on the current model (table 5 comes when it is complete)")
     ours = sensitivity.table5(sensitivity.settings(runs))
     table5 = pd.read_csv(path, index_col=0)

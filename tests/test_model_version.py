@@ -39,3 +39,25 @@ def test_the_campaign_runner_reruns_a_record_of_an_older_model(tmp_path):
 def test_every_scene_record_carries_the_current_version(scene):
     assert scene("uniaxial_compression")["model_version"] == records.MODEL_VERSION
     assert scene("direct_tension")["model_version"] == records.MODEL_VERSION
+
+
+def test_a_stale_record_leaves_the_campaign_before_its_job_runs_again(tmp_path, monkeypatch):
+    """The runner removes an older model's record (and its curve and picture) before re-running
+    the job, so that results/<campaign>/ and its runs.csv never mix model versions."""
+    import pandas as pd
+    folder = tmp_path / "records"
+    folder.mkdir()
+    current, stale = folder / "ucs_a.json", folder / "ucs_b.json"
+    current.write_text(json.dumps({"E_GPa": 2.0, "model_version": records.MODEL_VERSION}))
+    stale.write_text(json.dumps({"E_GPa": 1.0}))
+    for extra in ("ucs_b_curve.csv", "ucs_b_failure.png"):
+        (folder / extra).write_text("old")
+    table = tmp_path / "t.table"
+    cr.write_table(str(table), [{"description": "ucs_a", "!SCRIPT": cr.SCENES[0], "OUT": str(current), "WD": 8},
+                                {"description": "ucs_b", "!SCRIPT": cr.SCENES[0], "OUT": str(stale), "WD": 8}])
+    ran = []
+    monkeypatch.setattr(cr, "_run_batch", lambda table_path, todo, *a, **k: ran.extend(r["description"] for r in todo))
+    cr.run(str(table), collect_to=str(tmp_path / "runs.csv"), echo=lambda s: None)
+    assert ran == ["ucs_b"]
+    assert not stale.exists() and not (folder / "ucs_b_curve.csv").exists() and not (folder / "ucs_b_failure.png").exists()
+    assert list(pd.read_csv(tmp_path / "runs.csv")["job"]) == ["ucs_a"]

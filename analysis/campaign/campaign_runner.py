@@ -153,6 +153,15 @@ def run(table_path: str, jobs: int = 2, collect_to: str | None = None, echo=prin
         for leftover in (record_file(r) + ".tmp", records.curve_path(record_file(r)) + ".tmp"):
             if os.path.exists(leftover):
                 os.remove(leftover)
+        # a record of an older model version goes before its job runs again, so that the campaign's
+        # folder and runs.csv never mix model versions (the old one stays in git history)
+        if os.path.exists(record_file(r)):
+            stem = record_file(r)[:-len(".json")]
+            for old in (record_file(r), records.curve_path(record_file(r)), stem + "_failure.png"):
+                if os.path.exists(old):
+                    os.remove(old)
+    if stale:
+        collect(rows, collect_to or default_runs_csv(table_path))
     skipped = len(rows) - len(todo)
     echo(f"campaign {campaign_name(table_path)}: {len(rows)} jobs, {skipped} already done, {len(todo)} to run"
          + (f" ({stale} of them replace records of an older model version)" if stale else ""))
