@@ -332,9 +332,11 @@ def _biaxial_cost_baseline() -> dict:
 
 
 def _biaxial_cost_settings(baseline: dict) -> dict:
-    v = baseline["V_PLATEN"]
+    """Half, twice and four times the default speed, and ten times its density (the UCS test's
+    earlier loading: whether confinement tolerates it decides what an envelope costs)."""
+    v, ds = baseline["V_PLATEN"], baseline["DENSITY_SCALING"]
     return {"reference": dict(V_PLATEN=0.5 * v), "default": dict(), f"v{2 * v:g}": dict(V_PLATEN=2 * v),
-            f"v{4 * v:g}": dict(V_PLATEN=4 * v)}
+            f"v{4 * v:g}": dict(V_PLATEN=4 * v), f"ds{10 * ds:g}": dict(DENSITY_SCALING=10 * ds)}
 
 
 def biaxial_cost() -> list[dict]:
