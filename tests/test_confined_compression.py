@@ -44,16 +44,15 @@ def test_confined_specimen_compacts_then_dilates_before_the_peak(scene):
 
 
 def test_rigid_walls_hold_the_confinement_too(scene):
-    """The servo walls (RIGID_SIDES=1, the alternative boundary) at ten times the real density: there
-    they hold σ3 = 10 MPa within 2 % on this w/d 10 specimen (1.9 %).  At the real density (the
-    default since model version 2's loading study) their largest deviation is 2.9 % here and moves
-    between 3 and 6 % with the servo gain; the default pressure boundary holds σ3 exactly (above)."""
-    r = scene(BIAXIAL, SIGMA3=10, RIGID_SIDES=1, DENSITY_SCALING=10)
+    """The servo walls (RIGID_SIDES=1, the alternative boundary) hold σ3 = 10 MPa within 2 % on this
+    w/d 10 specimen at the real density (0.3 %), once they may retreat as fast as a crack burst
+    pushes them (WALL_SPEED_FACTOR: with a cap of 10 platen speeds a window held 2.9 % high)."""
+    r = scene(BIAXIAL, SIGMA3=10, RIGID_SIDES=1)
     assert r["confinement"] == "SideWalls"
     assert r["confinement_mean_MPa"] == pytest.approx(10, rel=0.01)
     assert r["confinement_max_dev_pct"] <= 2.0
     # straight rigid sides hinder the band that a flexible side lets bulge: a stronger specimen
-    assert r["sigma1_peak_MPa"] > scene(BIAXIAL, SIGMA3=10, DENSITY_SCALING=10)["sigma1_peak_MPa"]
+    assert r["sigma1_peak_MPa"] > scene(BIAXIAL, SIGMA3=10)["sigma1_peak_MPa"]
 
 
 @pytest.mark.parametrize("params, needle", [

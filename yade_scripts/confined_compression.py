@@ -47,7 +47,10 @@ ISO_TOLERANCE = 0.005    # isotropic stage: both stresses within 0.5 % of σ3 ..
 ISO_HOLD = 20            # ... for this many checks in a row
 ISO_MAX_STEPS = 400000   # give up the isotropic stage (the record says so) after this many steps
 ISO_SPEED_FACTOR = 4     # the isotropic stage may load this many times faster than the axial one (nothing fails)
-WALL_SPEED_FACTOR = 10   # rigid side walls move at most this many times the platen speed (dilatancy is fast)
+# rigid side walls move at most this many times the platen speed: a crack burst next to a wall
+# pushes it out fast, and with a cap of 10 the walls at the real density fell behind such bursts
+# (a window of σ3 = 10 MPa held 2.9 % high at w/d 10; 0.3 % with this cap, 1.2 % at density x10)
+WALL_SPEED_FACTOR = 100
 
 
 def main():

@@ -12,9 +12,11 @@ Two boundaries, with the same interface (``update(height)``, ``width()``, ``mean
 Why the flexible boundary is the default, measured on w/d 10 (seed 1, Table 4 base): at σ3 = 10 MPa
 the walls gave σ1 = 135.1 MPa against 102.7 MPa with the flexible sides (+32 %): straight rigid
 sides keep the specimen from failing along a band that bulges a side, and a lab specimen is not
-held that way.  And the walls could not hold a small σ3: at 0.1 MPa a crack next to a wall spikes
-its force by ~0.6 MPa for a few steps, so the held mean was 0.135 MPa (+35 %), while a pressure is
-held exactly.  results/envelope/ repeats the comparison at w/d 45.
+held that way.  And the walls cannot hold a small σ3: at 0.1 MPa a crack next to a wall spikes
+its force by ~0.6 MPa for a few steps, so the held mean was 0.135 MPa (+35 %); with the walls'
+speed cap raised to 100 platen speeds (confined_compression.WALL_SPEED_FACTOR) the mean is held
+(0.1006 MPa at the real density) but a window of 1 % of the peak strain still deviates by 21 %,
+while a pressure is held exactly.  results/envelope/ repeats the comparison at w/d 45.
 
 Servo: every ``update()`` each wall moves inward at
 
