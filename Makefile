@@ -18,7 +18,7 @@ PARAM_ENV = $(foreach p,$(PARAM_NAMES),FJM_$(p)='$($(p))') FJM_OUT='$(OUT)'
 # yade's banner lines go to stdout; keep the scene's own output
 QUIET_YADE := grep -v -E "^(Welcome to Yade|Using python version|TCP python prompt|XMLRPC info provider|Running script)" || true
 
-.PHONY: setup ucs biaxial brazilian dtt envelope biaxial-cost envelope-sweep brazilian-rate bts-ratio findings test clean-cache cost-accuracy benchmark sensitivity wd-sweep regression calibrate validate \
+.PHONY: setup ucs biaxial brazilian dtt envelope biaxial-cost envelope-sweep brazilian-rate bts-ratio bts-rocks findings test clean-cache cost-accuracy benchmark sensitivity wd-sweep regression calibrate validate \
         model-change stop-rule g0-rule slurm-local benchmark-executors regression-design study carving
 JOBS ?= 2
 # where campaign jobs and calibration runs execute: local (yade-batch, JOBS at a time) or slurm
@@ -163,6 +163,13 @@ brazilian-rate: setup
 bts-ratio: setup
 	$(RUNNER) campaigns/bts_ratio.table
 	$(PY) -m analysis.studies.bts_ratio
+
+## bts-rocks: a Brazilian test of every calibrated rock on each calibration seed (resumable), paired with the
+##   calibration's direct tension test of that seed; results/bts_rocks/ table.csv, report.md, bts_over_ts.png
+bts-rocks: setup
+	$(PY) -m analysis.studies.bts_rocks ROCKS='$(ROCKS)' JOBS='$(JOBS)' FIT_ONLY='$(FIT_ONLY)' \
+	    EXECUTOR='$(EXECUTOR)' PARTITION='$(PARTITION)' ACCOUNT='$(ACCOUNT)' TIME='$(TIME)' \
+	    CPUS_PER_TASK='$(CPUS_PER_TASK)' SBATCH_ARGS='$(SBATCH_ARGS)'
 
 ## carving: a 54 x 108 mm rectangle carved from a block against the specimen packed in its walls (packing
 ##   statistics at w/d 10/20/45 x 3 seeds; resumable); results/carving/ table.csv, report.md
