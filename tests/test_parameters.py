@@ -41,3 +41,20 @@ def test_make_target_fails_at_once_and_writes_nothing(tmp_path):
     assert proc.returncode != 0
     assert "E_STAR=-3 is out of range" in proc.stderr and "GPa" in proc.stderr
     assert not out.exists()
+
+
+README_TESTS = {"UCS": "ucs", "confined": "biaxial", "DTT": "dtt", "Brazilian": "brazilian"}
+
+
+@pytest.mark.parametrize("name", ["V_PLATEN", "DENSITY_SCALING", "INERTIA_SCALING", "STOP_FRACTION"])
+def test_readme_states_each_tests_loading_default(name):
+    """README's parameter table gives the loading defaults per test as `value (test, test: why), ...`:
+    they must be those the scenes run (TEST_DEFAULTS), for every test."""
+    import re
+    row = next(line for line in open(f"{REPO}/README.md") if line.startswith(f"| `{name}` |"))
+    stated = {}
+    for value, labels in re.findall(r"([\d.]+) \(([^)]*)\)", row.rsplit("|", 2)[1]):
+        for label in re.split(r"[,;:]", labels):
+            if label.strip() in README_TESTS:
+                stated[README_TESTS[label.strip()]] = float(value)
+    assert stated == {t: pytest.approx(float(parameters.defaults(t)[name])) for t in README_TESTS.values()}
