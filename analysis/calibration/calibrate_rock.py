@@ -57,6 +57,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
+from analysis import command_line
 from analysis.calibration import envelope_target as et
 from analysis.calibration import inversion as cal
 from analysis.campaign import campaign_runner, records
@@ -99,14 +100,7 @@ def rock_table() -> dict:
 
 
 def parse(argv) -> dict:
-    opts = {}
-    for arg in argv:
-        if "=" not in arg:
-            raise cal.CalibrationError(f"expected KEY=VALUE, got {arg!r}")
-        key, value = arg.split("=", 1)
-        if value != "":
-            opts[key.upper()] = value
-    return opts
+    return command_line.key_values(argv, cal.CalibrationError)
 
 
 def target_from(opts: dict):

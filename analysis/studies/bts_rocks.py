@@ -27,6 +27,7 @@ import sys
 import numpy as np
 import pandas as pd
 
+from analysis import command_line
 from analysis.calibration.calibrate_rock import rock_table, scene_inputs
 from analysis.campaign import campaign_runner as cr
 from analysis.campaign import records
@@ -43,14 +44,7 @@ class BtsRocksError(ValueError):
 
 
 def parse(argv) -> dict:
-    opts = {}
-    for arg in argv:
-        if "=" not in arg:
-            raise BtsRocksError(f"expected KEY=VALUE, got {arg!r}")
-        key, value = arg.split("=", 1)
-        if value != "":
-            opts[key.upper()] = value
-    return opts
+    return command_line.key_values(argv, BtsRocksError)
 
 
 def direct_ts(cal: dict) -> list | None:

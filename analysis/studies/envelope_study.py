@@ -30,6 +30,7 @@ import sys
 
 import numpy as np
 
+from analysis import command_line
 from analysis.campaign import campaign_runner as cr
 from analysis.fits import envelope
 from analysis.model import parameters
@@ -49,14 +50,7 @@ class EnvelopeStudyError(ValueError):
 
 
 def parse(argv) -> dict:
-    opts = {}
-    for arg in argv:
-        if "=" not in arg:
-            raise EnvelopeStudyError(f"expected KEY=VALUE, got {arg!r}")
-        key, value = arg.split("=", 1)
-        if value != "":
-            opts[key.upper()] = value
-    return opts
+    return command_line.key_values(argv, EnvelopeStudyError)
 
 
 def _int(opts, key, default, low):
