@@ -19,7 +19,7 @@ PARAM_ENV = $(foreach p,$(PARAM_NAMES),FJM_$(p)='$($(p))') FJM_OUT='$(OUT)'
 QUIET_YADE := grep -v -E "^(Welcome to Yade|Using python version|TCP python prompt|XMLRPC info provider|Running script)" || true
 
 .PHONY: setup ucs biaxial brazilian dtt envelope biaxial-cost envelope-sweep brazilian-rate bts-ratio bts-rocks findings test clean-cache cost-accuracy benchmark sensitivity wd-sweep regression calibrate validate \
-        model-change stop-rule g0-rule slurm-local benchmark-executors regression-design study carving
+        model-change stop-rule g0-rule slurm-local benchmark-executors regression-design study carving results-summary
 JOBS ?= 2
 # where campaign jobs and calibration runs execute: local (yade-batch, JOBS at a time) or slurm
 # (one job array; PARTITION, ACCOUNT, TIME per task, CPUS_PER_TASK, SBATCH_ARGS)
@@ -182,9 +182,13 @@ carving: setup
 findings: setup
 	$(PY) -m analysis.studies.findings OLD='$(OLD)'
 
+## results-summary: README's results block, from the committed results (a test checks it is up to date)
+results-summary: setup
+	$(PY) -m analysis.studies.results_summary
+
 ## study: the paper's whole study on the current model, in order and resumable (a stopped one goes on where it
 ##   stopped): sensitivity, w/d sweep, regression, the five calibrations and validation, then what changed
-study: sensitivity wd-sweep regression validate findings
+study: sensitivity wd-sweep regression validate findings results-summary
 
 ## validate: calibrate every rock of the table (keeping results already there), then Tables 6-7, R2, AAREP, Fig 12
 validate: setup
