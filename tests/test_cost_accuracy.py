@@ -116,7 +116,7 @@ def test_confined_campaign_settings_and_the_two_boundaries():
         for seed in (1, 2, 3):
             rows.append(dict(job=f"biaxial_{name}_s{seed}", steps=1000 / v, wall_time_s=10 / v, E_GPa=18.0, nu=0.16,
                              sigma1_peak_MPa=(300 + seed) * f, SIGMA3=35.0, max_ke_over_work_prepeak=0.001,
-                             **dict(KNOBS, V_PLATEN=v)))
+                             **dict(KNOBS, V_PLATEN=v, WD=30)))
     for name, f in (("pressure", 1.0), ("walls", 1.3)):
         for seed in (1, 2, 3):
             rows.append(dict(job=f"sides_{name}_s{seed}", steps=1000, wall_time_s=10, E_GPa=18.0, nu=0.16,
@@ -129,6 +129,10 @@ def test_confined_campaign_settings_and_the_two_boundaries():
     sides = ca.sides_table(runs)
     assert sides.loc["walls", "dev_sigma1_peak_MPa_pct"] == pytest.approx(30.0)
     assert sides.loc["pressure", "seeds"] == 3
+    # one envelope: 15 runs, each at most the top confinement's 500 s, scaled from w/d 30 to 45 as (w/d)^3.15
+    cost = ca.envelope_cost(table, "default")
+    assert cost["simulations"] == 15 and cost["at_most_core_hours"] == pytest.approx(15 * 500 / 3600)
+    assert cost["at_most_core_hours_wd45"] == pytest.approx(15 * 500 / 3600 * 1.5 ** 3.15)
 
 
 def test_the_rate_trend_recovers_the_slope_and_inertia_shift_from_all_seeds():

@@ -304,6 +304,22 @@ def knobs_text(row) -> str:
     return ", ".join(f"{k}={row[k]:g}" for k in KNOBS if k in row and k != "WD")
 
 
+# wall time of a lab test grows as (w/d)^3.15 from w/d 20 on (the w/d sweep's timings, model version 1)
+COST_EXPONENT = 3.15
+
+
+def envelope_cost(table: pd.DataFrame, setting: str, levels: int = 5, seeds: int = 3, wd_to: float = 45.0) -> dict:
+    """What one envelope (``levels`` confinements x ``seeds``, `make envelope`) costs at a chosen
+    confined-test setting, bounded above by the top confinement's run (confined tests near UCS/2 fail
+    at the largest strain), at the campaign's w/d and scaled to ``wd_to`` by COST_EXPONENT."""
+    r = table.loc[f"biaxial:{setting}"]
+    hours = levels * seeds * float(r["wall_time_s"]) / 3600.0
+    scale = (wd_to / float(r["WD"])) ** COST_EXPONENT
+    return {"setting": setting, "simulations": levels * seeds, "wd": float(r["WD"]),
+            "run_at_top_confinement_s": float(r["wall_time_s"]), "at_most_core_hours": hours,
+            f"at_most_core_hours_wd{wd_to:g}": hours * scale}
+
+
 def campaign_state(runs: int, planned: int) -> dict:
     """A partial campaign is said so in chosen.json and the report (the defaults follow only a
     complete one)."""
@@ -314,8 +330,9 @@ def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, s
            campaign: str = "cost_accuracy", sides: pd.DataFrame = None, trend: dict = None, excluded: dict = None):
     title = {"cost_accuracy": "Accuracy against time (base parameters, w/d 45, model version 2)",
              "brazilian_rate": "Brazilian test: accuracy against time (base parameters, w/d 45)",
-             "biaxial_cost": "Confined compression: accuracy against time (base parameters, w/d 45, σ3 = "
-                             f"{table['SIGMA3'].iloc[0] if 'SIGMA3' in table else '?'} MPa)"}.get(campaign, campaign)
+             "biaxial_cost": "Confined compression: accuracy against time (base parameters, w/d "
+                             f"{table['WD'].iloc[0]:g}, σ3 = {table['SIGMA3'].iloc[0] if 'SIGMA3' in table else '?'} MPa)"
+             }.get(campaign, campaign)
     lines = [f"# {title}", ""]
     if state and not state["complete"]:
         lines += [f"**Partial campaign: {state['runs']} of {state['planned']} runs.** The choice below rests on the "
@@ -364,6 +381,14 @@ def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, s
                              f"({'more accurate' if ratio > 1 else 'cheaper'}; wall time "
                              f"{r['wall_time_s'] / default['wall_time_s']:.2f} times).")
         lines.append("")
+        if test == "biaxial" and name is not None:
+            cost = envelope_cost(table, name)
+            lines += [f"One envelope (`make envelope`: {cost['simulations']} confined tests, 5 confinements from 0 to "
+                      f"UCS/2 x 3 seeds) at this setting costs at most {cost['at_most_core_hours']:.1f} core-hours at "
+                      f"w/d {cost['wd']:g} (every run bounded by the top confinement's "
+                      f"{cost['run_at_top_confinement_s'] / 60:.0f} min), about "
+                      f"{cost['at_most_core_hours_wd45']:.1f} at a calibrated rock's w/d 45 (time as (w/d)^"
+                      f"{COST_EXPONENT:g}).", ""]
         if test == "ucs":
             lines += trend_text(trend)
             if excluded:
@@ -416,6 +441,8 @@ def main(argv=None) -> int:
     for test, name in chosen.items():
         out[test] = None if name is None else {"setting": name, **{k: float(table.loc[f"{test}:{name}", k])
                                                                   for k in KNOBS}}
+    if out.get("biaxial"):
+        out["envelope_cost"] = envelope_cost(table, out["biaxial"]["setting"])
     with open(os.path.join(folder, "chosen.json"), "w") as f:
         json.dump(out, f, indent=1)
     if trend:
