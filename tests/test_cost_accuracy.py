@@ -85,18 +85,24 @@ def test_keeper_probe_flags_unstable_periods():
     assert keeper.loc[5, "keeper_share_pct"] == pytest.approx(10.0)
 
 
-def test_lab_test_defaults_are_the_ones_the_study_chose():
-    """results/cost_accuracy/chosen.json (made by `make cost-accuracy`) is what the scenes use."""
+@pytest.mark.parametrize("campaign, tests", [("cost_accuracy", ("ucs", "dtt")), ("brazilian_rate", ("brazilian",)),
+                                             ("biaxial_cost", ("biaxial",))])
+def test_lab_test_defaults_are_the_ones_the_study_chose(campaign, tests):
+    """results/<campaign>/chosen.json (made by `make cost-accuracy`, `make brazilian-rate`, `make
+    biaxial-cost`) is what the scenes use, once its campaign is complete."""
     import json
     import os
     from analysis.model import parameters
     from conftest import REPO
-    chosen = json.load(open(os.path.join(REPO, "results", "cost_accuracy", "chosen.json")))
+    path = os.path.join(REPO, "results", campaign, "chosen.json")
+    if not os.path.exists(path):
+        pytest.skip(f"{campaign} has not run yet")
+    chosen = json.load(open(path))
     state = chosen.get("campaign", {"complete": True})
     if not state["complete"]:
-        pytest.skip(f"cost-accuracy campaign partial ({state['runs']} of {state['planned']} runs): "
+        pytest.skip(f"{campaign} campaign partial ({state['runs']} of {state['planned']} runs): "
                     "the defaults follow only a complete study")
-    for test in ("ucs", "dtt"):
+    for test in tests:
         assert chosen[test] is not None, f"the study found no setting for {test}"
         d = parameters.defaults(test)
         # the stop fraction is the stop-rule study's (tests/test_stop_rule.py)
