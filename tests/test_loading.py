@@ -72,3 +72,23 @@ def test_post_peak_follows_the_softening_branch():
     p = parameters.validate({"POST_PEAK": 0.5}, "ucs")
     assert loading.stop_fraction(p) == 0.5
     assert loading.stop_fraction(parameters.defaults("ucs")) == parameters.defaults("ucs")["STOP_FRACTION"]
+
+
+def test_a_confined_plateau_confirms_the_peak_but_saw_tooth_hardening_does_not():
+    from analysis.lab import loading
+
+    def stop_strain(curve, broken=True):
+        track = {}
+        for strain, stress in curve:
+            if loading.plateau_confirmed(track, stress, strain, broken):
+                return strain
+        return None
+    strains = [0.0005 * i for i in range(1, 200)]
+    # elastic to 100 at 1 % strain, then flat within 0.5 %: stops once the strain has doubled
+    flat = [(e, min(100.0, 1e4 * e) * (1 + 0.005 * ((i % 2) - 0.5))) for i, e in enumerate(strains)]
+    assert stop_strain(flat) == pytest.approx(0.02, abs=0.001)
+    # saw teeth that climb 5 % every 0.5 % of strain: never a plateau
+    teeth = [(e, min(100.0, 1e4 * e) * (1 + 10 * max(0.0, e - 0.01)) * (0.97 if i % 3 else 1.0))
+             for i, e in enumerate(strains)]
+    assert stop_strain(teeth) is None
+    assert stop_strain(flat, broken=False) is None        # an elastic wobble is not a peak

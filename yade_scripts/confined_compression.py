@@ -19,7 +19,9 @@ stress, or the pressure over the strips that had a particle), ``sigma1_peak_MPa`
 ``q_peak_MPa``, E and ν (deviator against axial and local strains over the initial window, as the
 UCS scene), E50 and ν50, the volumetric strain (ε_a + ε_lateral from the sides' separation,
 compression positive) at the peak and the stress at which dilatancy starts (largest ε_v), the
-curve and the failure picture.  Stops as the UCS scene, judged on q (analysis.lab.loading).
+curve and the failure picture.  Stops as the UCS scene, judged on q (analysis.lab.loading), or, with
+σ3 > 0, on a plateau of q (``stopped_by`` "peak_plateau"; loading.plateau_confirmed): a confined
+specimen may keep more than STOP_FRACTION of its peak.
 SIGMA3=0 skips stage 1 and leaves the sides free: the UCS scene on the same specimen, step for
 step (walls servoed to zero still pushed up to 0.4 MPa near the peak, raising σ1 by 4 % at w/d 10).
 """
@@ -84,6 +86,7 @@ def main():
     strain_step = loading.sampling_strain_step(STRAIN_STEP, spec["micro"].c, spec["micro"].E_star)
     ramp = loading.ramp_time(height_initial, e_star, REAL_DENSITY * inputs["DENSITY_SCALING"])
     curve, held = [], []          # held: (axial strain, wall stress) at every check of stage 2
+    plateau = {}                  # loading.plateau_confirmed's track of the deviator
     state = {"axial": sigma3 <= 0, "hold": 0, "iso_steps": 0, "peak": 0.0, "peak_strain": 0.0, "next": 0.0,
              "work": 0.0, "approach": 0.0}
 
@@ -152,6 +155,8 @@ def main():
                       **cracks, "kinetic_energy_J": utils.kineticEnergy(), "platen_work_J": state["work"],
                       "extent_x_m": extent[0], "extent_y_m": extent[1], "platen_speed_m_s": platens.speed})
         stop = scene_io.past_failure(state, q, strain, any_broken, inputs)
+        if sigma3 > 0 and not stop and not inputs["POST_PEAK"] and loading.plateau_confirmed(plateau, q, strain, any_broken):
+            stop, state["stopped_by"] = True, "peak_plateau"
         if inputs["ELASTIC_ONLY"]:
             return (curve[-1]["cracked_fraction"] > crack_limit * (1 + 1e-9)
                     and len(curve) > lab_measurements.MIN_SAMPLES) or strain > inputs["MAX_STRAIN"]
@@ -194,7 +199,8 @@ def main():
         measures=["E", "nu"] if inputs["ELASTIC_ONLY"] else ["E", "nu", "sigma1_peak"],
         platen_speed_m_s=v,
         elastic_window_samples=elastic["window_samples"],
-        **stability)
+        **stability,
+        **({"stopped_by": state["stopped_by"]} if "stopped_by" in state else {}))
     scene_io.finish(out, record, curve, spec)
 
 

@@ -93,3 +93,26 @@ def failure_confirmed(stress, strain, peak, strain_at_peak, any_broken, fraction
     confirm = PEAK_CONFIRM_STRAIN if confirm is None else confirm
     return (stress < fraction * peak and any_broken
             and strain - strain_at_peak >= confirm * strain_at_peak)
+
+
+# A confined specimen near UCS/2 may keep most of its strength after the peak (residual strength
+# rises with σ3), so it may never fall below the stop fraction: its peak is then confirmed by a
+# plateau, the stress staying within PLATEAU_TOLERANCE of its largest value while the strain goes
+# PLATEAU_STRAIN times the strain at which that value was first reached (within the tolerance)
+# further.  A curve that keeps hardening by more than the tolerance is not stopped by it.  The span
+# is long because confined curves harden in saw teeth: at w/d 10 and σ3 = 10 MPa (rigid walls) q
+# stayed within 1 % of 103 MPa from 0.65 to 1.0 % strain, then rose to 129 MPa at 2.6 %; half
+# the strain at the peak would have stopped that test 20 % short of its strength.
+PLATEAU_TOLERANCE = 0.01
+PLATEAU_STRAIN = 1.0
+
+
+def plateau_confirmed(track: dict, stress: float, strain: float, any_broken: bool,
+                      tolerance: float = PLATEAU_TOLERANCE, span: float = PLATEAU_STRAIN) -> bool:
+    """The plateau rule above.  ``track`` carries, between calls, the stress that last rose more
+    than ``tolerance`` above the one before ("level") and the strain where it did ("from")."""
+    if stress > track.get("level", 0.0) * (1.0 + tolerance):
+        track["level"], track["from"] = stress, strain
+    start = track.get("from", 0.0)
+    return any_broken and start > 0 and strain - start >= span * start
+
