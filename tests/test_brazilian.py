@@ -68,3 +68,17 @@ def test_bts_relationship_is_fitted_in_eq19s_form_for_the_brazilian_calibration(
     assert fit["loo_error_pct"] < 1.0 and not fit["other_groups_test"]["supported"]
     assert rel["domain"]["K_STAR"] == [1.5, 3.5]
     assert "BTS/t on k*" in "\n".join(bts_ratio.relationship_markdown(rel))
+
+
+def test_one_seating_crack_by_a_jaw_counts_as_one_crack_out_of_place():
+    """The first ten cracks of the w/d 45 reference disc (seed 1, brazilian_rate): nine on the
+    diameter in its tensile zone, one by the bottom jaw where Hondros's stress is about -5 times the
+    centre's tension.  The mean stress ratio falls to 0.32 with that one crack; the fraction in
+    tension says 0.9."""
+    import math
+    from analysis.lab import lab_measurements as lm
+    xy = [[0.168, -0.94], [-0.111, 0.423], [-0.116, -0.024], [-0.087, -0.058], [-0.048, -0.408],
+          [0.008, 0.191], [0.059, 0.275], [0.034, 0.566], [0.049, 0.359], [-0.004, -0.213]]
+    assert lm.first_cracks_in_tension_fraction(xy, math.radians(10)) == pytest.approx(0.9)
+    assert lm.first_cracks_stress_ratio(xy, math.radians(10)) < 0.4
+    assert lm.first_cracks_in_tension_fraction([[0.5, 0.0]], math.radians(10)) == 0.0     # off the diameter

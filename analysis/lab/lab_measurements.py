@@ -216,3 +216,16 @@ def first_cracks_stress_ratio(xy, half_arc_rad: float, band: float = 1.0 / 3) ->
     xy = np.asarray(xy, float)
     ratio = brazilian_tensile_ratio(xy[:, 1], half_arc_rad)
     return float(np.mean(np.where(np.abs(xy[:, 0]) <= band, ratio, 0.0)))
+
+
+def first_cracks_in_tension_fraction(xy, half_arc_rad: float, threshold: float = 0.5, band: float = 1.0 / 3) -> float:
+    """Fraction of the cracks at (x, y) (disc radii, y along the loaded diameter) that formed within
+    ``band`` of the diameter where the elastic tension is at least ``threshold`` of the centre's
+    (|ρ| ≤ 0.7 or so for 20° jaws).  Unlike the mean ratio above, one seating crack by a jaw, where
+    Hondros's stress is strongly compressive, counts as one crack out of place and no more (at w/d 45
+    one such crack of ten took the mean ratio from about 0.9 to 0.32)."""
+    if len(xy) == 0:
+        return float("nan")
+    xy = np.asarray(xy, float)
+    ratio = brazilian_tensile_ratio(xy[:, 1], half_arc_rad)
+    return float(np.mean((np.abs(xy[:, 0]) <= band) & (ratio >= threshold)))

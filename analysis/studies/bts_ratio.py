@@ -28,6 +28,23 @@ JOB = re.compile(r"^(?P<test>brazilian|dtt)_(?P<point>.+)_seed(?P<seed>\d+)$")
 MICRO = ("K_STAR", "E_STAR", "T_BOND", "C_BOND", "PHI_B", "MU")
 
 
+def cracks_in_tension(runs: pd.DataFrame) -> pd.Series:
+    """Per Brazilian run, the fraction of its first cracks that formed on the loaded diameter where
+    the elastic tension is at least half the centre's (lab_measurements.first_cracks_in_tension_fraction,
+    from the record's ``first_cracks_xy`` and ``JAW_ANGLE``); NaN where the runs have no crack positions."""
+    from analysis.lab import lab_measurements
+    if "first_cracks_xy" not in runs:
+        return pd.Series(np.nan, index=runs.index)
+
+    def one(row):
+        xy = row["first_cracks_xy"]
+        xy = json.loads(xy) if isinstance(xy, str) else xy
+        if not isinstance(xy, list):
+            return np.nan
+        return lab_measurements.first_cracks_in_tension_fraction(xy, np.radians(float(row.get("JAW_ANGLE", 20.0)) / 2))
+    return runs.apply(one, axis=1)
+
+
 def ratio_table(runs: pd.DataFrame) -> pd.DataFrame:
     parsed = runs["job"].str.extract(JOB)
     if parsed["test"].isna().any():
@@ -47,6 +64,8 @@ def ratio_table(runs: pd.DataFrame) -> pd.DataFrame:
                "BTS_over_TS_sd": float(ratio.std(ddof=1)) if len(seeds) > 1 else np.nan}
         if "first_cracks_on_diameter_fraction" in bts:
             row["cracks_on_diameter"] = float(bts["first_cracks_on_diameter_fraction"].mean())
+        if "first_cracks_xy" in bts:
+            row["cracks_in_tension"] = float(cracks_in_tension(bts).mean())
         rows.append(row)
     return pd.DataFrame(rows).set_index("point")
 
@@ -86,7 +105,10 @@ def report(table: pd.DataFrame) -> str:
     lines = ["# Brazilian strength against direct tension", "",
              "Made by `make bts-ratio` from `results/bts_ratio/runs.csv`: a Brazilian test (disc of 54 mm, jaws of "
              "20°) and a direct tension test of the same micro-parameters and seed, w/d 45; the ratio is paired "
-             "per seed.", "", markdown_table(table), ""]
+             "per seed. Where the disc began to crack: `cracks_on_diameter`, the fraction of its first ten cracks "
+             "within D/6 of the loaded diameter; `cracks_in_tension`, of those where the elastic (Hondros) tension "
+             "is at least half the centre's (a valid test splits from there; a seating crack by a jaw is not).",
+             "", markdown_table(table), ""]
     if "base" in table.index:
         b = table.loc["base"]
         lines.append(f"- At the Table 4 base BTS/TS = {b['BTS_over_TS']:.2f} ± {b['BTS_over_TS_sd']:.2f} "

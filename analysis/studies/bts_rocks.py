@@ -32,6 +32,7 @@ from analysis.calibration.calibrate_rock import rock_table, scene_inputs
 from analysis.campaign import campaign_runner as cr
 from analysis.campaign import records
 from analysis.reporting import markdown_table
+from analysis.studies import bts_ratio
 
 REPO = records.REPO
 # Perras & Diederichs (2014), "A review of the tensile strength of rock": DTS = f BTS by rock class
@@ -133,6 +134,7 @@ def pair_table(rocks: list[dict], runs: pd.DataFrame) -> pd.DataFrame:
                      "published_BTS_over_TS": 1.0 / f if f else np.nan,
                      "cracks_on_diameter": float(bts.loc[seeds, "first_cracks_on_diameter_fraction"].mean())
                      if seeds and "first_cracks_on_diameter_fraction" in bts else np.nan,
+                     "cracks_in_tension": float(bts_ratio.cracks_in_tension(bts.loc[seeds]).mean()) if seeds else np.nan,
                      "ts_from": "calibration" if rock["ts_direct"] is not None else "dtt"})
     return pd.DataFrame(rows).set_index("rock")
 
