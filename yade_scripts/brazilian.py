@@ -38,6 +38,7 @@ import math
 
 import numpy as np
 import yade
+from yade import utils
 from yade.minieigenHP import Vector3
 
 from analysis.lab import lab_measurements, loading
@@ -98,7 +99,7 @@ def main():
     strain_step = loading.sampling_strain_step(STRAIN_STEP, spec["micro"].t, spec["micro"].E_star)
     n_bonds = spec["info"]["n_bonds"]
     curve = []
-    state = {"peak": 0.0, "peak_strain": 0.0, "next": 0.0}
+    state = {"peak": 0.0, "peak_strain": 0.0, "next": 0.0, "work": 0.0, "approach": 0.0}
 
     def set_jaw_speed():
         velocity = v * min(1.0, O.time / ramp)
@@ -111,16 +112,21 @@ def main():
         if O.time < ramp + CONTROL_STEPS * O.dt:
             set_jaw_speed()
         approach = O.bodies[bottom[0]].state.displ()[1] - O.bodies[top[0]].state.displ()[1]
+        # the jaws' force: the reactions that hold their particles on the prescribed motion; its work
+        # at every check, for the kinetic energy's yardstick (stability)
+        force = 0.5 * (sum(O.forces.f(i)[1] for i in top) - sum(O.forces.f(i)[1] for i in bottom))
+        state["work"] += force * (approach - state["approach"])
+        state["approach"] = approach
         strain = approach / diameter
         if strain < state["next"]:
             return False
         state["next"] = strain + strain_step
-        # the jaws' force: the reactions that hold their particles on the prescribed motion
-        force = 0.5 * (sum(O.forces.f(i)[1] for i in top) - sum(O.forces.f(i)[1] for i in bottom))
         stress = 2.0 * force / (math.pi * diameter * THICKNESS)     # the Brazilian formula, at every sample
         cracks, any_broken = scene_io.crack_columns(spec["keeper"], n_bonds)
+        lo, hi = utils.aabbExtrema()
         curve.append({"step": O.iter, "time_s": O.time, "axial_strain": strain, "displacement_m": approach,
-                      "force_N": force, "stress_Pa": stress, **cracks})
+                      "force_N": force, "stress_Pa": stress, **cracks, "kinetic_energy_J": utils.kineticEnergy(),
+                      "platen_work_J": state["work"], "extent_x_m": hi[0] - lo[0], "extent_y_m": hi[1] - lo[1]})
         return scene_io.past_failure(state, stress, strain, any_broken, inputs)
 
     scene_io.run_sampled(control, CONTROL_STEPS)
@@ -138,7 +144,8 @@ def main():
                               # where they formed, in disc radii from the centre (x across, y along the loading)
                               first_cracks_xy=[[round((x - centre[0]) / (0.5 * diameter), 3),
                                                 round((y - centre[1]) / (0.5 * diameter), 3)] for x, y, _ in first],
-                              jaw_particles=[len(bottom), len(top)], platen_speed_m_s=v)
+                              jaw_particles=[len(bottom), len(top)], platen_speed_m_s=v,
+                              **lab_measurements.stability_indicators(s, (diameter, diameter)))
     scene_io.finish(out, record, curve, spec)
 
 

@@ -235,12 +235,27 @@ def pareto_front(cost, error):
     return front
 
 
+# a setting whose mean is this far off the reference's has changed the way the test fails (a Brazilian
+# disc at density x10 ran past its split on some seeds, to a later peak 2.4 times higher): its seed
+# scatter is that of two failure modes, not the noise of the comparison
+REGIME_DEV_PCT = 25.0
+
+
+def other_failure_mode(table: pd.DataFrame, test: str) -> list:
+    """Settings of ``test`` whose mean deviation on some property exceeds REGIME_DEV_PCT."""
+    sub = table[table["test"] == test]
+    cols = [f"dev_{p}_pct" for p in PROPERTIES[test]]
+    return list(sub.loc[(sub[cols].abs() > REGIME_DEV_PCT).any(axis=1), "setting"])
+
+
 def resolution(table: pd.DataFrame, test: str, reference: str = REFERENCE) -> dict:
     """What the campaign can tell apart, per property of ``test``: twice the standard error of a
     setting's mean deviation, 2 s / √n, with s the paired per-seed sd pooled (root mean square)
-    over the settings that ran on every seed of the reference, and n those seeds.  A tolerance
-    finer than this is below the noise of the comparison: which settings pass it is chance."""
-    sub = table[(table["test"] == test) & (table["setting"] != reference)]
+    over the settings that ran on every seed of the reference (and fail the same way:
+    ``other_failure_mode``), and n those seeds.  A tolerance finer than this is below the noise of
+    the comparison: which settings pass it is chance."""
+    sub = table[(table["test"] == test) & (table["setting"] != reference)
+                & ~table["setting"].isin(other_failure_mode(table, test))]
     n = int(table.loc[f"{test}:{reference}", "seeds"])
     full = sub[sub["seeds"] >= n]
     out = {}
@@ -363,8 +378,18 @@ def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, s
         lines.append("Resolution of the comparison (2 standard errors of a setting's 3-seed mean deviation, from the "
                      "pooled paired sd): " + ", ".join(f"{p} {res[p]:.2f} %" for p in props) + "."
                      + (f" For {', '.join(coarse)} it is coarser than the {TOLERANCE_PCT:g} % tolerance: which of two "
-                        "settings near the limit passes is partly chance, so the rate trend below is the better "
-                        "estimate of each setting's bias." if coarse else ""))
+                        "settings near the limit passes is partly chance"
+                        + (", so the rate trend below is the better estimate of each setting's bias." if test == "ucs"
+                           else ".") if coarse else ""))
+        off = other_failure_mode(table, test)
+        if off:
+            lines.append("Left out of the resolution, as failing another way (mean more than "
+                         f"{REGIME_DEV_PCT:g} % off the reference): "
+                         + ", ".join(f"{o} ({table.loc[f'{test}:{o}', f'dev_{props[-1]}_pct']:+.0f} %, paired sd "
+                                     f"{table.loc[f'{test}:{o}', f'sd_paired_{props[-1]}_pct']:.0f} %)" for o in off)
+                         + (". A disc whose load did not drop 5 % at its split runs on to a later, higher peak of the "
+                            "cracked structure; at ten times the real density the split's drop is smoothed away on "
+                            "some seeds." if test == "brazilian" else "."))
         lines.append("")
         if name is None:
             lines.append(f"No setting stays within the tolerance of the reference on every property.")
