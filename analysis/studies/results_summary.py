@@ -13,7 +13,6 @@ a reader of repository files, as analysis.studies.findings), so a test can feed 
 """
 from __future__ import annotations
 
-import io
 import json
 import math
 import os
@@ -23,6 +22,7 @@ import numpy as np
 import pandas as pd
 
 from analysis.campaign import records
+from analysis.studies.findings import _csv, read_tree, reader_at
 
 REPO = records.REPO
 README = os.path.join(REPO, "README.md")
@@ -43,16 +43,6 @@ STUDIES = [("cost_accuracy", "loading defaults: what accuracy costs", "make cost
            ("stop_rule", "stop rule", "make stop-rule"),
            ("g0_rule", "installation gap rule", "make g0-rule"),
            ("carving", "carved against walled specimens", "make carving")]
-
-
-def read_tree(path):
-    full = os.path.join(REPO, path)
-    return open(full).read() if os.path.exists(full) else None
-
-
-def _csv(read, path, **kw):
-    text = read(path)
-    return pd.read_csv(io.StringIO(text), **kw) if text is not None else None
 
 
 def _json(read, path):
@@ -333,7 +323,6 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     committed = any(a.upper() in ("COMMITTED=1", "COMMITTED=YES") for a in argv)
     if committed:
-        from analysis.studies.findings import reader_at
         read = reader_at("HEAD")
     else:
         read = read_tree
