@@ -75,3 +75,27 @@ def test_confined_hard_case_is_stable(scene, case):
     assert r["confinement_mean_MPa"] == pytest.approx(params["SIGMA3"], rel=0.02)
     assert r["max_ke_over_work_prepeak"] < KE_LIMIT
     assert r["max_extent_ratio_elastic"] < EXTENT_LIMIT
+
+
+# The Brazilian disc, coarse (w/d 10, about 80 particles) at the micro-parameter extremes: each jaw
+# holds at least three particles (one alone is a pin: the disc turned out of the line of load at
+# 0.1 t with no bond broken, kinetic energy 22 % of the jaws' work), the load stays quasi-static
+# and the disc carries a load of the order of its bonds' strength.  MAX_STRAIN 1 %: k* 20 crushes
+# by the jaws at 2 % strain; stability, not the peak, is the point here.
+BRAZILIAN_HARD_CASES = {
+    "w/d=10": {}, "k*=1": dict(K_STAR=1), "k*=20": dict(K_STAR=20),
+    "t,c=0.1MPa": dict(T_BOND=0.1, C_BOND=0.1), "t,c=1000MPa": dict(T_BOND=1000, C_BOND=1000),
+}
+
+
+@pytest.mark.parametrize("case", list(BRAZILIAN_HARD_CASES))
+def test_brazilian_hard_case_is_stable(scene, case):
+    params = {"WD": 10, "MAX_STRAIN": 0.01, **BRAZILIAN_HARD_CASES[case]}
+    r = scene("brazilian", **params)
+    assert r["BTS_MPa"] is not None and math.isfinite(r["BTS_MPa"]) and r["BTS_MPa"] > 0
+    assert min(r["jaw_particles"]) >= 3 and r["jaw_arc_deg"] >= 20
+    assert r["max_ke_over_work_prepeak"] < (KE_LIMIT_BASE if not case.startswith("t,c") else KE_LIMIT)
+    assert r["max_extent_ratio_elastic"] < EXTENT_LIMIT
+    t = params.get("T_BOND", parameters.defaults("brazilian")["T_BOND"])
+    if t < 100:   # the strong disc is still elastic at 1 % strain
+        assert r["BTS_MPa"] > 0.3 * t

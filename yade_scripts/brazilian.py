@@ -6,7 +6,8 @@ Inputs: the DTT's, plus DIAMETER (m, ISRM's 54 mm by default) and JAW_ANGLE; WD 
 over the median particle diameter.  The disc is carved from a larger packed block
 (specimen_genesis.carved_packing: same porosity, radius ratio and bonding rules as the lab-test
 specimens).  Jaws: the rim particles within JAW_ANGLE/2 of the top and of the bottom (angle at the
-centre; rim: within one median diameter of the circumference) are driven toward the centre along
+centre; rim: within one median diameter of the circumference; at least MIN_JAW_PARTICLES of them,
+so a coarse disc gets a wider jaw, ``jaw_arc_deg`` in the record) are driven toward the centre along
 the loaded diameter, free sideways and in rotation, as by rigid frictionless jaws that conform to
 the disc over that arc (ISRM's curved jaws spread the load over an arc of about 10-20° at failure).
 Flat platens were tried first: they load a round disc through one particle, which crushes first
@@ -52,6 +53,7 @@ O = yade.wrapper.Omega()
 STRAIN_STEP = 2e-6   # largest platen approach over D between two samples (splitting comes at ~1e-4)
 CONTROL_STEPS = 10
 FIRST_CRACKS = 10
+MIN_JAW_PARTICLES = 3
 
 
 def central_fraction(cracks, centre, diameter, along=1.0 / 6) -> float:
@@ -65,16 +67,25 @@ def central_fraction(cracks, centre, diameter, along=1.0 / 6) -> float:
 
 
 def jaw_particles(positions, radii, centre, diameter, jaw_angle, median_d):
-    """Ids of the rim particles within jaw_angle/2 of the top and of the bottom of the disc (the
-    topmost and bottommost ones at least)."""
+    """Ids of the rim particles within jaw_angle/2 of the top and of the bottom of the disc, at
+    least the MIN_JAW_PARTICLES nearest the vertical on each side, and the arc (degrees) the wider
+    jaw then spans (jaw_angle, or more on a coarse disc).  Why the minimum: a jaw of one particle
+    is a pin, free sideways, and a disc held between two pins turns out of the line of load with
+    nothing to stop it (w/d 10, 20° jaws: one particle each, the disc slid out at 0.07 MPa without
+    a single broken bond); two or more particles at prescribed heights hold its rotation."""
     rel = np.asarray(positions, float) - centre
     dist = np.hypot(rel[:, 0], rel[:, 1])
     rim = dist + np.asarray(radii) >= 0.5 * diameter - median_d
     off_vertical = np.degrees(np.arctan2(np.abs(rel[:, 0]), np.abs(rel[:, 1])))
-    within = rim & (off_vertical <= 0.5 * jaw_angle)
-    top = [int(i) for i in np.nonzero(within & (rel[:, 1] > 0))[0]] or [int(np.argmax(rel[:, 1]))]
-    bottom = [int(i) for i in np.nonzero(within & (rel[:, 1] < 0))[0]] or [int(np.argmin(rel[:, 1]))]
-    return top, bottom
+    jaws, arc = [], jaw_angle
+    for side in (rel[:, 1] > 0, rel[:, 1] < 0):
+        candidates = np.nonzero(rim & side)[0]
+        candidates = candidates[np.argsort(off_vertical[candidates], kind="stable")]
+        within = candidates[off_vertical[candidates] <= 0.5 * jaw_angle]
+        chosen = within if len(within) >= MIN_JAW_PARTICLES else candidates[:MIN_JAW_PARTICLES]
+        arc = max(arc, 2.0 * float(np.max(off_vertical[chosen])))
+        jaws.append(sorted(int(i) for i in chosen))
+    return jaws[0], jaws[1], arc
 
 
 def main():
@@ -91,8 +102,8 @@ def main():
                                  platens=False)
     v = loading.platen_speed("dtt", inputs)
     centre = np.array(disc.centre())
-    top, bottom = jaw_particles(spec["positions"], spec["radii"], centre, diameter, inputs["JAW_ANGLE"],
-                                diameter / inputs["WD"])
+    top, bottom, jaw_arc = jaw_particles(spec["positions"], spec["radii"], centre, diameter, inputs["JAW_ANGLE"],
+                                         diameter / inputs["WD"])
     for i in top + bottom:
         O.bodies[i].state.blockedDOFs = "yzXY"           # driven along y, free sideways and in rotation
     ramp = loading.ramp_time(diameter, spec["micro"].E_star, REAL_DENSITY * inputs["DENSITY_SCALING"])
@@ -140,11 +151,11 @@ def main():
                               first_cracks_on_diameter_fraction=central_fraction(first, centre, diameter, along=0.5),
                               first_cracks_elastic_stress_ratio=lab_measurements.first_cracks_stress_ratio(
                                   [((x - centre[0]) / (0.5 * diameter), (y - centre[1]) / (0.5 * diameter))
-                                   for x, y, _ in first], math.radians(0.5 * inputs["JAW_ANGLE"])),
+                                   for x, y, _ in first], math.radians(0.5 * jaw_arc)),
                               # where they formed, in disc radii from the centre (x across, y along the loading)
                               first_cracks_xy=[[round((x - centre[0]) / (0.5 * diameter), 3),
                                                 round((y - centre[1]) / (0.5 * diameter), 3)] for x, y, _ in first],
-                              jaw_particles=[len(bottom), len(top)], platen_speed_m_s=v,
+                              jaw_particles=[len(bottom), len(top)], jaw_arc_deg=jaw_arc, platen_speed_m_s=v,
                               **lab_measurements.stability_indicators(s, (diameter, diameter)))
     scene_io.finish(out, record, curve, spec)
 
