@@ -1,0 +1,67 @@
+"""Every complete study's committed outputs are what its make target makes from the committed
+records: in a copy of the repository, the target's campaigns (all done, so they only collect
+runs.csv) and its analysis are run again and every file of the study's folder must come out
+byte-identical (issue 16: git status clean after each study target on a clean clone).  A study
+whose campaign is still running is skipped; it is covered once it is complete."""
+import os
+import re
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from analysis.campaign import campaign_runner, records
+
+REPO = records.REPO
+# make target -> the results folder its analysis writes
+STUDY_TARGETS = {"cost-accuracy": "cost_accuracy", "brazilian-rate": "brazilian_rate", "biaxial-cost": "biaxial_cost",
+                 "model-change": "model_change", "stop-rule": "stop_rule", "g0-rule": "g0_rule", "carving": "carving",
+                 "sensitivity": "sensitivity", "wd-sweep": "wd_sweep", "regression": "regression",
+                 "bts-ratio": "bts_ratio", "envelope-sweep": "envelope_sweep"}
+
+
+def target_recipe(target: str) -> tuple[list[str], list[str]]:
+    """The campaign tables a make target runs and its analysis command (python -m ... args), read
+    from the Makefile itself so that the test follows the target."""
+    text = open(os.path.join(REPO, "Makefile")).read()
+    block = re.search(rf"^{re.escape(target)}:.*\n((?:\t.*\n)+)", text, re.M)
+    assert block, f"no make target {target}"
+    tables = re.findall(r"(campaigns/\w+\.table)", block.group(1))
+    analysis = [line for line in block.group(1).splitlines() if "$(PY) -m analysis." in line and "campaign_runner" not in line]
+    assert len(analysis) == 1, f"{target}: expected one analysis line, found {analysis}"
+    return tables, analysis[0].split("$(PY)", 1)[1].split()
+
+
+def complete(tables) -> bool:
+    return all(campaign_runner.finished(row) for t in tables for row in campaign_runner.read_table(os.path.join(REPO, t)))
+
+
+@pytest.fixture(scope="module")
+def copy(tmp_path_factory):
+    root = tmp_path_factory.mktemp("regeneration") / "repo"
+    shutil.copytree(REPO, root, ignore=shutil.ignore_patterns(".git", "cache", "__pycache__", "*.pyc"))
+    return root
+
+
+def files_under(folder):
+    return sorted(os.path.relpath(os.path.join(d, f), folder) for d, _, names in os.walk(folder) for f in names
+                  if "records" not in os.path.relpath(d, folder).split(os.sep))
+
+
+@pytest.mark.parametrize("target", list(STUDY_TARGETS))
+def test_a_complete_study_regenerates_its_outputs_byte_identical(copy, target):
+    tables, analysis = target_recipe(target)
+    if not complete(tables):
+        pytest.skip(f"{target}: its campaign is not complete on the current model")
+    env = dict(os.environ, FJM_CACHE_DIR=str(copy / "cache" / "specimens"))
+    for table in tables:
+        subprocess.run([sys.executable, "-m", "analysis.campaign.campaign_runner", table], cwd=copy, env=env,
+                       check=True, capture_output=True)
+    subprocess.run([sys.executable] + analysis, cwd=copy, env=env, check=True, capture_output=True)
+    folder = STUDY_TARGETS[target]
+    ours, theirs = os.path.join(REPO, "results", folder), os.path.join(copy, "results", folder)
+    assert files_under(theirs) == files_under(ours), f"{target} made other files than are committed"
+    changed = [f for f in files_under(ours)
+               if open(os.path.join(ours, f), "rb").read() != open(os.path.join(theirs, f), "rb").read()]
+    assert not changed, f"{target} regenerates these differently: {changed}"
