@@ -31,6 +31,9 @@ def test_peak_stress_rises_with_confinement_and_the_confinement_is_held(scene):
         assert r["confinement_max_dev_pct"] <= 2.0
         assert r["q_peak_MPa"] == pytest.approx(r["sigma1_peak_MPa"] - s3, rel=0.02)
         assert r["stopped_by"] == "post_peak_drop"
+        # the first peak (the intact specimen's failure) is the largest unless the test re-hardened
+        assert r["q_first_peak_MPa"] <= r["q_peak_MPa"] and r["strain_at_first_peak"] <= r["strain_at_peak"]
+        assert r["rehardened"] == (r["q_first_peak_MPa"] < r["q_peak_MPa"])
         assert r["max_ke_over_work_prepeak"] < 0.05                    # quasi-static before the peak
         # E and ν are elastic constants: confinement moves them little
         assert r["E_GPa"] == pytest.approx(runs[0]["E_GPa"], rel=0.05)

@@ -169,3 +169,27 @@ def test_envelope_sweep_fits_the_calibrations_first_guess_relationship_per_seed(
     assert fit["domain"]["PHI_B"] == [0.0, 60.0]
     assert "tan_phi_b" in rels["phi_deg"]["terms"]
     assert "first-guess relationships" in "\n".join(es.relationship_markdown(rels))
+
+
+def test_runs_that_carried_more_after_failing_are_also_fitted_on_their_first_peaks():
+    """A confined run whose deviator fell > 10 % and then rose past its first peak (rehardened):
+    the envelope is fitted on the largest stresses, as the lab reports them, and again on the first
+    peaks; a known Mohr-Coulomb line is recovered from the first peaks."""
+    import pandas as pd
+    from analysis.studies import envelope_study as est
+    rows = []
+    for s3 in (0.0, 10.0, 20.0, 30.0):
+        for seed in (1, 2, 3):
+            first = 70 + 4.0 * s3
+            later = first * (1.2 if s3 >= 20 else 1.0)       # the high confinements re-harden
+            rows.append(dict(job=f"biaxial_s3-{s3:g}_seed{seed}", SIGMA3=s3, SEED=seed, sigma1_peak_MPa=later,
+                             sigma1_first_peak_MPa=first, rehardened="True" if later > first else "False",
+                             stopped_by="post_peak_drop", wall_time_s=60.0, confinement_max_dev_pct=0.5))
+    study = dict(name="synthetic", source="test", wd=30.0, seeds=3, micro={}, m_i_lab=None)
+    result = est.summarize(study, pd.DataFrame(rows))
+    assert result["first_peak"]["rehardened_runs"] == 6
+    assert result["first_peak"]["mohr_coulomb"]["q"] == pytest.approx(4.0, rel=1e-6)
+    assert result["mohr_coulomb"]["q"] > 4.5
+    # records without the first peak (older scenes) give no first-peak block
+    old = est.summarize(study, pd.DataFrame(rows).drop(columns=["sigma1_first_peak_MPa", "rehardened"]))
+    assert "first_peak" not in old

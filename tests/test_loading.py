@@ -92,3 +92,14 @@ def test_a_confined_plateau_confirms_the_peak_but_saw_tooth_hardening_does_not()
              for i, e in enumerate(strains)]
     assert stop_strain(teeth) is None
     assert stop_strain(flat, broken=False) is None        # an elastic wobble is not a peak
+
+
+def test_the_first_peak_is_the_failure_before_a_confined_specimen_rehardens():
+    from analysis.lab import lab_measurements
+    # rises to 116, a wobble of 5 %, a drop of 11 % with bonds broken, then carries 132
+    q = [0, 50, 100, 110, 105, 116, 103, 110, 125, 132, 80]
+    cracked = [0, 0, 0, 0, 0.01, 0.05, 0.2, 0.25, 0.3, 0.3, 0.5]
+    assert lab_measurements.first_peak_index(q, cracked) == 5
+    # the same drop with no bond broken is an elastic wobble; a curve that only softens has one peak
+    assert lab_measurements.first_peak_index(q, [0] * 10 + [0.5]) == 9
+    assert lab_measurements.first_peak_index([0, 50, 100, 90, 70], [0, 0, 0.1, 0.2, 0.4]) == 2

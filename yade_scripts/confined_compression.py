@@ -16,8 +16,10 @@ Inputs: the UCS scene's, plus SIGMA3 (MPa) and RIGID_SIDES.  Two stages:
 The record: ``sigma3_MPa`` (target), the confinement held from the start of axial loading to the
 peak (``confinement_mean_MPa``, ``confinement_max_dev_MPa`` and ``_pct``: the walls' measured
 stress, or the pressure over the strips that had a particle), ``sigma1_peak_MPa`` and
-``q_peak_MPa``, E and ν (deviator against axial and local strains over the initial window, as the
-UCS scene), E50 and ν50, the volumetric strain (ε_a + ε_lateral from the sides' separation,
+``q_peak_MPa`` (the largest, as the lab reports it), ``sigma1_first_peak_MPa`` and
+``q_first_peak_MPa`` (the first peak that q then fell more than 10 % below: the intact specimen's
+failure; ``rehardened`` when the largest came later, lab_measurements.first_peak_index), E and
+ν (deviator against axial and local strains over the initial window, as the UCS scene), E50 and ν50, the volumetric strain (ε_a + ε_lateral from the sides' separation,
 compression positive) at the peak and the stress at which dilatancy starts (largest ε_v), the
 curve and the failure picture.  Stops as the UCS scene, judged on q (analysis.lab.loading), or, with
 σ3 > 0, on a plateau of q (``stopped_by`` "peak_plateau"; loading.plateau_confirmed): a confined
@@ -175,6 +177,7 @@ def main():
                                                  n_bonds=n_bonds)
     tangent = lab_measurements.tangent_constants(s["axial_strain"], q, s["local_strain_yy"], s["local_strain_xx"])
     ipeak = int(np.argmax(q))
+    ifirst = lab_measurements.first_peak_index(q, s["cracked_fraction"])
     full = not inputs["ELASTIC_ONLY"]
     confinement_held = lab_measurements.confinement_held(held, s["axial_strain"][ipeak], sigma3)
     dilatancy = lab_measurements.dilatancy_onset(s["volumetric_strain"][:ipeak + 1], s["stress_Pa"][:ipeak + 1])
@@ -186,6 +189,11 @@ def main():
         isotropic_stage_steps=int(state["iso_steps"]),
         sigma1_peak_MPa=float(s["stress_Pa"][ipeak]) / 1e6 if full else None,
         q_peak_MPa=float(q[ipeak]) / 1e6 if full else None,
+        # the intact specimen's failure where the largest stress came after a drop of > 10 %
+        sigma1_first_peak_MPa=float(s["stress_Pa"][ifirst]) / 1e6 if full else None,
+        q_first_peak_MPa=float(q[ifirst]) / 1e6 if full else None,
+        strain_at_first_peak=float(s["axial_strain"][ifirst]),
+        rehardened=bool(full and ifirst != ipeak),
         **{k + "_MPa": val / 1e6 for k, val in confinement_held.items() if k != "max_dev_pct"},
         confinement_max_dev_pct=confinement_held["max_dev_pct"],
         E_GPa=elastic["E"] / 1e9,

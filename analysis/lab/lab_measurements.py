@@ -151,6 +151,27 @@ def confinement_held(checks, strain_at_peak: float, sigma3: float, window: float
             "max_dev_pct": 100.0 * dev / sigma3 if sigma3 > 0 else nan}
 
 
+# A confined specimen can fail, lose a tenth or more of its deviator and then carry more again as a
+# confined assembly of broken pieces (w/d 12, σ3 = 10 MPa: q 116 MPa at 0.76 % strain, down to 103,
+# then up to 132 at 1.65 %).  The peak of the record is the largest stress, as the lab reports it;
+# the first peak is the intact specimen's failure, kept beside it so the envelope can be read both ways.
+FIRST_PEAK_DROP = 0.10
+
+
+def first_peak_index(stress, cracked_fraction, drop: float = FIRST_PEAK_DROP) -> int:
+    """Index of the first peak that the stress later falls more than ``drop`` below, with bonds
+    broken (a wobble of the elastic stage does not count); the largest stress's if none does."""
+    stress = np.asarray(stress, float)
+    cracked = np.asarray(cracked_fraction, float)
+    best = 0
+    for i in range(len(stress)):
+        if stress[i] > stress[best]:
+            best = i
+        elif stress[i] < (1.0 - drop) * stress[best] and cracked[i] > 0:
+            return best
+    return int(np.argmax(stress)) if len(stress) else 0
+
+
 def dilatancy_onset(volumetric_strain, stress) -> float:
     """Stress where the specimen turns from compaction to dilation before the peak (the largest
     volumetric strain, compression positive; Martin & Chandler's crack-damage stress σ_cd), or

@@ -17,7 +17,9 @@
 4. Fits (analysis.fits.envelope): Mohr–Coulomb (c, φ) and Hoek–Brown (σci, m_i) with errors and
    intervals; writes results/envelope/<name>.json, <name>.png (σ1–σ3 points, both fits, and the
    lab's Hoek–Brown envelope where campaigns/rocks.csv gives m_i) and <name>_failures.png (the
-   seed-1 failure pictures across σ3).
+   seed-1 failure pictures across σ3).  Where a run's largest stress came after its deviator had
+   fallen more than 10 % (``rehardened``), both fits are also made on the first peaks (the intact
+   specimen's failure): ``first_peak`` in the JSON, open markers in the figure.
 
 Records stop at MAX_STRAIN = ENVELOPE_MAX_STRAIN: confined specimens fail at larger strain than
 unconfined ones; a run that still has not peaked there is reported, and left out of the fits.
@@ -152,6 +154,23 @@ def peaks(runs) -> dict:
             "found": found, "seed": runs["SEED"].to_numpy(int), "job": runs["job"].tolist()}
 
 
+def rehardened(runs) -> np.ndarray:
+    """Per run: did its largest stress come after the deviator had fallen more than 10 % below a
+    first peak (the confined scene's ``rehardened``; False for records without it)?"""
+    if "rehardened" not in runs:
+        return np.zeros(len(runs), bool)
+    return runs["rehardened"].astype(str).str.lower().eq("true").to_numpy()
+
+
+def first_peak_fits(sigma3, sigma1_first) -> dict:
+    """Both fits on the first peaks (the intact specimen's failure), or why they could not be made."""
+    try:
+        return {"mohr_coulomb": envelope.fit_mohr_coulomb(sigma3, sigma1_first),
+                "hoek_brown": envelope.fit_hoek_brown(sigma3, sigma1_first)}
+    except envelope.EnvelopeError as err:
+        return {"error": str(err)}
+
+
 def summarize(study: dict, runs) -> dict:
     p = peaks(runs)
     s3, s1 = p["sigma3"][p["found"]], p["sigma1"][p["found"]]
@@ -172,6 +191,11 @@ def summarize(study: dict, runs) -> dict:
                                          "sigma1_sd_MPa": float(vals.std(ddof=1)) if len(vals) > 1 else None})
     result["mohr_coulomb"] = envelope.fit_mohr_coulomb(s3, s1)
     result["hoek_brown"] = envelope.fit_hoek_brown(s3, s1)
+    if "sigma1_first_peak_MPa" in runs:
+        first, again = runs["sigma1_first_peak_MPa"].to_numpy(float), rehardened(runs)
+        result["sigma1_first_peak_MPa"], result["rehardened"] = first.tolist(), again.tolist()
+        result["first_peak"] = {"rehardened_runs": int((again & p["found"]).sum()),
+                                **first_peak_fits(s3, first[p["found"]])}
     return result
 
 
@@ -188,6 +212,10 @@ def plot(result: dict, path: str):
     ax.plot(s3[found], s1[found], "o", color="k", label="peaks (each seed)")
     if (~found).any():
         ax.plot(s3[~found], s1[~found], "x", color="grey", label="no peak before MAX_STRAIN (left out)")
+    again = np.array(result.get("rehardened", [False] * len(s3)), bool) & found
+    if again.any():
+        ax.plot(s3[again], np.array(result["sigma1_first_peak_MPa"])[again], "o", mfc="none", color="C1",
+                label="first peak of a run that then carried more (q fell > 10 % first)")
     ax.plot(grid, envelope.mohr_coulomb_sigma1(grid, mc["sigma_c_MPa"], mc["q"]), "-", color="C0",
             label=f"Mohr–Coulomb: φ = {mc['phi_deg']:.1f}°, c = {mc['c_MPa']:.1f} MPa")
     ax.plot(grid, envelope.hoek_brown_sigma1(grid, hb["sigma_ci_MPa"], hb["m_i"]), "--", color="C3",
@@ -236,7 +264,10 @@ def summary_table(results: list) -> "pd.DataFrame":
         mc, hb = r["mohr_coulomb"], r["hoek_brown"]
         rows.append({"rock": r["rock"], "m_i_lab": r.get("m_i_lab"), "m_i": hb["m_i"], "m_i_lo": hb["m_i_ci95"][0],
                      "m_i_hi": hb["m_i_ci95"][1], "sigma_ci_MPa": hb["sigma_ci_MPa"], "phi_deg": mc["phi_deg"],
-                     "c_MPa": mc["c_MPa"], "R2_hb": hb["R2"], "simulations": r["simulations"],
+                     "c_MPa": mc["c_MPa"], "R2_hb": hb["R2"],
+                     "rehardened_runs": r.get("first_peak", {}).get("rehardened_runs"),
+                     "m_i_first_peak": r.get("first_peak", {}).get("hoek_brown", {}).get("m_i"),
+                     "simulations": r["simulations"],
                      "wall_time_h": r["wall_time_s"] / 3600.0, "model_version": r.get("model_version")})
     return pd.DataFrame(rows).set_index("rock").sort_index() if rows else pd.DataFrame()
 
@@ -288,6 +319,12 @@ def main(argv=None) -> int:
     print(f"{study['name']}: Mohr-Coulomb phi = {mc['phi_deg']:.1f} deg, c = {mc['c_MPa']:.1f} MPa; "
           f"Hoek-Brown m_i = {hb['m_i']:.1f} [{hb['m_i_ci95'][0]:.1f}, {hb['m_i_ci95'][1]:.1f}], "
           f"sigma_ci = {hb['sigma_ci_MPa']:.1f} MPa -> {os.path.join(folder, study['name'] + '.json')}")
+    first = result.get("first_peak", {})
+    if first.get("rehardened_runs"):
+        fits = (f"m_i = {first['hoek_brown']['m_i']:.1f}, phi = {first['mohr_coulomb']['phi_deg']:.1f} deg"
+                if "hoek_brown" in first else first.get("error", ""))
+        print(f"{first['rehardened_runs']} run(s) carried more after their deviator fell > 10 %; "
+              f"on the first peaks: {fits}")
     return 0
 
 

@@ -29,6 +29,7 @@ import pandas as pd
 
 from analysis.fits import envelope
 from analysis.campaign import records
+from analysis.studies import envelope_study
 from analysis.reporting import markdown_table
 
 JOB = re.compile(r"^biaxial_(?P<point>.+)_s3-(?P<sigma3>[0-9.]+)_seed(?P<seed>\d+)$")
@@ -60,6 +61,11 @@ def fit_points(runs: pd.DataFrame) -> pd.DataFrame:
                    c_MPa=mc["c_MPa"], c_lo=mc["c_ci95_MPa"][0], c_hi=mc["c_ci95_MPa"][1], R2_mc=mc["R2"],
                    m_i=hb["m_i"], m_i_lo=hb["m_i_ci95"][0], m_i_hi=hb["m_i_ci95"][1],
                    sigma_ci_MPa=hb["sigma_ci_MPa"], R2_hb=hb["R2"])
+        if "sigma1_first_peak_MPa" in group:     # the same fits on the intact specimens' failures
+            first = envelope_study.first_peak_fits(s3, group["sigma1_first_peak_MPa"].to_numpy(float)[found])
+            row.update(rehardened=int((envelope_study.rehardened(group) & found).sum()),
+                       m_i_first_peak=first.get("hoek_brown", {}).get("m_i"),
+                       phi_first_peak_deg=first.get("mohr_coulomb", {}).get("phi_deg"))
         rows.append(row)
     return pd.DataFrame(rows).set_index("point")
 
