@@ -54,6 +54,9 @@ STRAIN_STEP = 2e-6   # largest platen approach over D between two samples (split
 CONTROL_STEPS = 10
 FIRST_CRACKS = 10
 MIN_JAW_PARTICLES = 3
+# the split shows as a drop at w/d 30 and 45; at w/d 10 the cracked halves carried on without one
+# to 2-8 times the w/d 45 BTS (seeds 1-3), so a coarser disc is run but warned of
+SPLIT_SEEN_WD = 30
 
 
 def central_fraction(cracks, centre, diameter, along=1.0 / 6) -> float:
@@ -92,6 +95,9 @@ def main():
     start = time.time()
     inputs, out = scene_io.read_inputs("brazilian")
     diameter = inputs["DIAMETER"]
+    if inputs["WD"] < SPLIT_SEEN_WD:
+        print(f"warning: WD={inputs['WD']:g} is below {SPLIT_SEEN_WD}: a disc this coarse may carry on past its "
+              f"split without a 5 % drop, and BTS is then a later peak of the cracked disc", file=sys.stderr, flush=True)
     try:
         disc = outlines.Disc(diameter)
         outlines.check_size(disc, diameter / inputs["WD"], label=f"DIAMETER={diameter:g} m at WD={inputs['WD']:g}")
