@@ -69,7 +69,7 @@ dtt: setup
 	@$(PY) -m analysis.model.parameters dtt $(PARAM_ARGS)
 	@$(PARAM_ENV) $(YADE) yade_scripts/direct_tension.py 2>&1 | $(QUIET_YADE)
 
-## test: the test suite (tiny specimens and a real single-node SLURM, about 4 minutes)
+## test: the test suite (tiny specimens and a real single-node SLURM, 15-20 minutes on two cores)
 test: setup
 	$(PY) -m pytest -q tests
 
