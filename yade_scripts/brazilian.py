@@ -74,7 +74,7 @@ def jaw_particles(positions, radii, centre, diameter, jaw_angle, median_d):
     least the MIN_JAW_PARTICLES nearest the vertical on each side, and the arc (degrees) the wider
     jaw then spans (jaw_angle, or more on a coarse disc).  Why the minimum: a jaw of one particle
     is a pin, free sideways, and a disc held between two pins turns out of the line of load with
-    nothing to stop it (w/d 10, 20° jaws: one particle each, the disc slid out at 0.07 MPa without
+    nothing to stop it (w/d 10, 20° jaws: one particle each, the disc slid out at 0.36 MPa, 0.09 t, without
     a single broken bond); two or more particles at prescribed heights hold its rotation."""
     rel = np.asarray(positions, float) - centre
     dist = np.hypot(rel[:, 0], rel[:, 1])
