@@ -82,3 +82,15 @@ def test_one_seating_crack_by_a_jaw_counts_as_one_crack_out_of_place():
     assert lm.first_cracks_in_tension_fraction(xy, math.radians(10)) == pytest.approx(0.9)
     assert lm.first_cracks_stress_ratio(xy, math.radians(10)) < 0.4
     assert lm.first_cracks_in_tension_fraction([[0.5, 0.0]], math.radians(10)) == 0.0     # off the diameter
+
+
+def test_cracks_in_tension_are_judged_by_the_jaws_actual_arc():
+    """A coarse disc's jaw is widened to hold three particles (w/d 10: up to 32°, against the 20°
+    input): Hondros's tension then turns to compression nearer the centre, so a crack at 0.6 R on
+    the diameter is in tension under a 20° jaw (ratio 0.74) and not under a 32° one (0.42)."""
+    import pandas as pd
+    from analysis.studies import bts_ratio
+    runs = pd.DataFrame([{"first_cracks_xy": "[[0.0, 0.6]]", "JAW_ANGLE": 20.0, "jaw_arc_deg": 20.0},
+                         {"first_cracks_xy": "[[0.0, 0.6]]", "JAW_ANGLE": 20.0, "jaw_arc_deg": 32.0},
+                         {"first_cracks_xy": "[[0.0, 0.6]]", "JAW_ANGLE": 20.0}])   # older record: the input
+    assert bts_ratio.cracks_in_tension(runs).tolist() == [1.0, 0.0, 1.0]

@@ -31,7 +31,8 @@ MICRO = ("K_STAR", "E_STAR", "T_BOND", "C_BOND", "PHI_B", "MU")
 def cracks_in_tension(runs: pd.DataFrame) -> pd.Series:
     """Per Brazilian run, the fraction of its first cracks that formed on the loaded diameter where
     the elastic tension is at least half the centre's (lab_measurements.first_cracks_in_tension_fraction,
-    from the record's ``first_cracks_xy`` and ``JAW_ANGLE``); NaN where the runs have no crack positions."""
+    from the record's ``first_cracks_xy`` and the jaw's actual arc ``jaw_arc_deg``, which a coarse disc widens
+    beyond ``JAW_ANGLE`` so that each jaw holds a few particles); NaN where the runs have no crack positions."""
     from analysis.lab import lab_measurements
     if "first_cracks_xy" not in runs:
         return pd.Series(np.nan, index=runs.index)
@@ -41,7 +42,10 @@ def cracks_in_tension(runs: pd.DataFrame) -> pd.Series:
         xy = json.loads(xy) if isinstance(xy, str) else xy
         if not isinstance(xy, list):
             return np.nan
-        return lab_measurements.first_cracks_in_tension_fraction(xy, np.radians(float(row.get("JAW_ANGLE", 20.0)) / 2))
+        arc = pd.to_numeric(row.get("jaw_arc_deg"), errors="coerce")
+        if not np.isfinite(arc):  # records made before the jaw's arc was recorded: the input was the arc
+            arc = float(row.get("JAW_ANGLE", 20.0))
+        return lab_measurements.first_cracks_in_tension_fraction(xy, np.radians(arc) / 2)
     return runs.apply(one, axis=1)
 
 
