@@ -6,7 +6,7 @@ PY := /usr/bin/python3
 YADE := yade -n -x
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 DEBIAN_PACKAGES := yade python3-numpy python3-scipy python3-pandas python3-statsmodels \
-                   python3-matplotlib python3-pytest slurmctld slurmd slurm-client munge
+                   python3-matplotlib python3-pytest python3-pytest-xdist slurmctld slurmd slurm-client munge
 
 # Lab-test inputs (paper's units); empty means the default of analysis/model/parameters.py
 # (Table 3/4 of the paper).
@@ -33,7 +33,7 @@ ROCK ?= $(if $(NAME),,granite)
 ## setup: install YADE and Debian's python3 packages (idempotent, quick when already there)
 setup:
 	@if command -v yade >/dev/null 2>&1 && command -v yade-batch >/dev/null 2>&1 && \
-	    $(PY) -c "import numpy, scipy, pandas, statsmodels, matplotlib, pytest" 2>/dev/null; then \
+	    $(PY) -c "import numpy, scipy, pandas, statsmodels, matplotlib, pytest, xdist" 2>/dev/null; then \
 	  echo "setup: yade and python packages present"; \
 	else \
 	  $(SUDO) apt-get update && \
@@ -69,9 +69,10 @@ dtt: setup
 	@$(PY) -m analysis.model.parameters dtt $(PARAM_ARGS)
 	@$(PARAM_ENV) $(YADE) yade_scripts/direct_tension.py 2>&1 | $(QUIET_YADE)
 
-## test: the test suite (tiny specimens and a real single-node SLURM, 15-20 minutes on two cores)
+## test: the test suite (tiny specimens and a real single-node SLURM), in two pytest-xdist workers, one per
+##   core (each test is one single-threaded scene or less): about 10 minutes on two cores
 test: setup
-	$(PY) -m pytest -q tests
+	$(PY) -m pytest -q -n 2 tests
 
 clean-cache:
 	rm -rf cache/specimens
