@@ -12,6 +12,7 @@ plugins.  ``/etc/slurm/slurm.conf`` is pointed at it when no other configuration
 """
 from __future__ import annotations
 
+import fcntl
 import os
 import shutil
 import socket
@@ -65,6 +66,15 @@ def start(timeout: float = 60.0) -> str:
                               "slurm-client and munge)")
     if os.geteuid() != 0:
         raise SlurmLocalError("starting a local SLURM needs root (munged, slurmctld and slurmd)")
+    os.makedirs(FOLDER, exist_ok=True)
+    # one start at a time: two test workers (or two shells) starting the cluster at once would both
+    # write its configuration and start a second set of daemons; the second waits, then finds it idle
+    with open(os.path.join(FOLDER, "start.lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        return _start(timeout)
+
+
+def _start(timeout: float) -> str:
     if os.path.exists(CONF) and idle():
         return PARTITION
     for sub in ("state", "spool"):
