@@ -48,7 +48,7 @@ def test_a_table_with_a_bad_value_is_refused_before_anything_runs(tmp_path):
 
 def test_killed_campaign_resumes_with_exactly_one_record_per_job(tmp_path):
     jobs = smoke_jobs(tmp_path)
-    table = tmp_path / "smoke.table"
+    table = tmp_path / "killed_smoke.table"
     cr.write_table(str(table), jobs, comment="smoke campaign")
     cmd = [sys.executable, "-m", "analysis.campaign.campaign_runner", str(table), "-j", "2",
            "--runs-csv", str(tmp_path / "runs.csv")]
