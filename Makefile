@@ -12,7 +12,7 @@ DEBIAN_PACKAGES := yade python3-numpy python3-scipy python3-pandas python3-stats
 # (Table 3/4 of the paper).
 PARAM_NAMES := E_STAR K_STAR T_BOND C_BOND PHI_B MU BROKEN_ROLLING G0 G0_RATIO WD SEED POROSITY RMAX_RMIN WIDTH HEIGHT \
                V_PLATEN RATE_SCALED DENSITY_SCALING INERTIA_SCALING KEEPER_STEPS DT_SAFETY DAMPING STOP_FRACTION KE_TARGET MAX_STRAIN POST_PEAK \
-               ELASTIC_ONLY ALL_EFFECTS PICTURE VTK SIGMA3 RIGID_SIDES DIAMETER JAW_ANGLE
+               ELASTIC_ONLY ALL_EFFECTS PICTURE VTK CARVED SIGMA3 RIGID_SIDES DIAMETER JAW_ANGLE
 PARAM_ARGS = $(foreach p,$(PARAM_NAMES),$(p)=$($(p)))
 PARAM_ENV = $(foreach p,$(PARAM_NAMES),FJM_$(p)='$($(p))') FJM_OUT='$(OUT)'
 # yade's banner lines go to stdout; keep the scene's own output
@@ -172,7 +172,8 @@ bts-rocks: setup
 	    CPUS_PER_TASK='$(CPUS_PER_TASK)' SBATCH_ARGS='$(SBATCH_ARGS)'
 
 ## carving: a 54 x 108 mm rectangle carved from a block against the specimen packed in its walls (packing
-##   statistics at w/d 10/20/45 x 3 seeds; resumable); results/carving/ table.csv, report.md
+##   statistics at w/d 10/20/45 x 3 seeds; UCS with capped ends at w/d 45 x 3 seeds; resumable);
+##   results/carving/ table.csv, ucs.csv, report.md
 carving: setup
 	$(RUNNER) campaigns/carving.table
 	$(PY) -m analysis.studies.carving

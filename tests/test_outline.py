@@ -95,3 +95,36 @@ def test_carving_study_pairs_walled_and_carved_specimens_by_seed():
     assert table.loc[20.0, "diff_interior_porosity"] == pytest.approx(-0.0113, abs=1e-4)
     assert table.loc[20.0, "diff_interior_bonds_per_particle"] == pytest.approx(0.1)
     assert "w/d 20: interior porosity 0.1690 walled, 0.1577 carved" in carving.report(table)
+
+
+def test_a_carved_specimen_with_capped_ends_fails_in_its_body(scene):
+    """CARVED=1: the UCS test of a rectangle carved from a block.  Its rough ends are capped (every
+    particle within a median diameter of an end rides with the platen), so it does not crush at a
+    few protruding particles: the first cracks form in its body, and the platens' E differs from the
+    central gauge's only by the caps' rigid depth (2 of 16 diameters at w/d 8)."""
+    r = scene("uniaxial_compression", WD=8, CARVED=1)
+    assert min(r["capped_particles"]) >= 3
+    end = 1.0 / 16
+    assert sum(h < end or h > 1 - end for h in r["first_crack_heights"]) <= 1
+    assert r["E_GPa"] == pytest.approx(r["E_gauge_GPa"], rel=0.25) and r["UCS_MPa"] > 0
+
+
+def test_carved_ucs_tests_are_paired_with_walled_tests_at_the_same_seed_and_inputs():
+    import pandas as pd
+    from analysis.model import parameters
+    from analysis.studies import carving
+    base = dict(parameters.defaults("ucs"), WD=45, test="uniaxial_compression")
+    carved = pd.DataFrame([dict(base, job=f"ucs_carved_wd45_seed{s}", SEED=s, CARVED=1, UCS_MPa=u, E_GPa=18.6,
+                                E_gauge_GPa=18.5, nu=0.16) for s, u in ((1, 71.0), (2, 74.0), (3, 70.0))])
+    walled = pd.DataFrame([dict(base, job=f"ucs_ds1_s{s}", SEED=s, UCS_MPa=u, E_GPa=18.5, E_gauge_GPa=e, nu=0.16)
+                           for s, u, e in ((3, 68.0, 18.3), (1, 69.0, 18.4), (2, 72.0, 18.5))]
+                          + [dict(base, job="ucs_ds10_s1", SEED=1, DENSITY_SCALING=10.0, UCS_MPa=75.0, E_GPa=18.6,
+                                  E_gauge_GPa=18.4, nu=0.16)])
+    twins = carving.walled_twins(carved, walled)
+    assert list(twins["job"]) == ["ucs_ds1_s1", "ucs_ds1_s2", "ucs_ds1_s3"]
+    ucs = carving.compare_ucs(carved, twins)
+    assert ucs.loc["UCS_MPa", "diff_pct"] == pytest.approx(100 * 2.0 / 69.666667, rel=1e-4)
+    assert ucs.loc["UCS_MPa", "diff_in_sd"] == pytest.approx(2.0 / 2.081666, rel=1e-4)
+    assert "Within two seed-sd: UCS_MPa" in "\n".join(carving.report_ucs(ucs, 45))
+    with pytest.raises(LookupError, match="ucs_carved_wd45_seed1"):
+        carving.walled_twins(carved, walled[walled["DENSITY_SCALING"] == 10.0])

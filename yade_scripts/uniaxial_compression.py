@@ -10,6 +10,11 @@ once the stress has fallen below STOP_FRACTION of the peak, PEAK_CONFIRM_STRAIN 
 past it (analysis.lab.loading; POST_PEAK follows the softening further), or at MAX_STRAIN; with
 ELASTIC_ONLY=1 it measures E and ν only and stops once the initial window has ended.
 
+CARVED=1: the 54 x 108 mm rectangle is carved from a larger packed block (specimen_genesis.carved_packing,
+as the Brazilian disc), the particles within one median diameter of each end ride with their platen
+from the start (a capped end; ``capped_particles`` in the record) and the stress is over the
+outline's width.
+
 Platen speed: reached smoothly over two elastic wave transits, then fixed at V_PLATEN scaled so
 that the specimen fails after as many wave transits as at the Table 4 base (analysis.lab.loading;
 RATE_SCALED=0: V_PLATEN as it is), or, with KE_TARGET > 0, governed by how far the specimen is from
@@ -30,7 +35,7 @@ from yade import utils
 from yade.minieigenHP import Vector3
 
 from analysis.lab import lab_measurements, loading
-from analysis.model import parameters
+from analysis.model import outline as outlines, parameters
 from analysis.model.flatjoint import stress_from_force
 from analysis.model.parameters import REAL_DENSITY
 from yade_scripts.specimen import bonded_specimen, specimen_genesis
@@ -60,14 +65,27 @@ def switch_on_every_effect(spec, wall_mat):
 def main():
     start = time.time()
     inputs, out = scene_io.read_inputs("ucs")
-    spec = bonded_specimen.build(inputs, specimen_genesis.packing(inputs), platens=True)
+    carved = bool(inputs["CARVED"])
+    if carved:
+        made = specimen_genesis.carved_packing(inputs, outlines.Rectangle(inputs["WIDTH"], inputs["HEIGHT"]))
+    else:
+        made = specimen_genesis.packing(inputs)
+    spec = bonded_specimen.build(inputs, made, platens=True)
     v = loading.platen_speed("ucs", inputs)
     platens = bonded_specimen.Platens(spec)
     bottom, top = platens.bottom, platens.top
+    if carved:
+        # a carved end is rough by up to a particle diameter: the platen would seat on a few
+        # protruding particles and crush them first (w/d 15, a cap half as deep: UCS 53 against
+        # 93 MPa, the first cracks at the ends); a lab specimen's ends are ground flat or capped.
+        # The caps are rigid, so E by the platens is high by about their depth over the height
+        # (2 % at w/d 45, 18 % at w/d 8); the central gauge's E_gauge is not affected.
+        platens.cap(spec, depth=inputs["WIDTH"] / inputs["WD"])
     if inputs["ALL_EFFECTS"]:
         switch_on_every_effect(spec, O.bodies[top].material)
     height0 = spec["ymax"] - spec["ymin"]
-    width = spec["xmax"] - spec["xmin"]
+    # stress over the outline's width: a carved specimen's rim particles stick out of it
+    width = inputs["WIDTH"] if carved else spec["xmax"] - spec["xmin"]
     ymid = 0.5 * (spec["ymin"] + spec["ymax"])
     central = [int(i) for i in spec["ids"][np.abs(spec["positions"][:, 1] - ymid) < height0 / 4]]
     central_xy0 = spec["positions"][central]
@@ -152,6 +170,7 @@ def main():
         **({"stopped_by": "initial_window_end"} if inputs["ELASTIC_ONLY"] and s["cracked_fraction"][-1] > crack_limit else {}),
         UCS_MPa=None if inputs["ELASTIC_ONLY"] else float(s["stress_Pa"][ipeak]) / 1e6,
         platen_speed_m_s=v,
+        **({"capped_particles": [len(platens.driven[bottom]), len(platens.driven[top])]} if carved else {}),
         elastic_window_samples=elastic["window_samples"],
         elastic_window_stress_MPa=[x / 1e6 for x in elastic["window_stress_Pa"]],
         elastic_window_cracked_fraction=elastic["window_cracked_fraction"],

@@ -421,14 +421,21 @@ CARVING_WD = (10, 20, 45)
 CARVING_SEEDS = (1, 2, 3)
 
 
+CARVING_UCS_WD = 45
+
+
 def carving() -> list[dict]:
+    # appended: UCS tests of the carved rectangle (capped ends) at the studies' resolution; their
+    # walled twins are the accuracy/time study's runs at the loading defaults
     return [_job(CARVING, "carving", f"wd{wd}_seed{seed}", "carving", WD=wd, SEED=seed)
-            for wd in CARVING_WD for seed in CARVING_SEEDS]
+            for wd in CARVING_WD for seed in CARVING_SEEDS] + \
+        [_job(UCS, "ucs", f"carved_wd{CARVING_UCS_WD}_seed{seed}", "carving", WD=CARVING_UCS_WD, SEED=seed, CARVED=1)
+         for seed in CARVING_SEEDS]
 
 
 CAMPAIGNS = {
     "carving": (carving, "A 54 x 108 mm rectangle carved from a block against the specimen packed in its walls: "
-                "packing statistics, w/d 10/20/45 x seeds 1-3"),
+                "packing statistics, w/d 10/20/45 x seeds 1-3; UCS of the carved rectangle, w/d 45 x seeds 1-3"),
     "cost_accuracy": (cost_accuracy, "Accuracy against time at the base parameters, w/d 45 (issue: cost-accuracy)"),
     "sensitivity": (sensitivity, "One-at-a-time sensitivity around Table 4, w/d 45: a UCS test and a DTT per setting"),
     "sensitivity_fixed_speed": (sensitivity_fixed_speed, "The sensitivity sweeps whose loading speed the rate scaling "

@@ -117,6 +117,10 @@ SPECS = {s.name: s for s in [
          meaning="1: save a picture of the failed specimen (cracks by mode) beside the curve"),
     Spec("VTK", 0, "", 0, 1, integer=True,
          meaning="1: also write YADE's VTK files of the final state (spheres, bonds) for ParaView"),
+    # uniaxial compression only
+    Spec("CARVED", 0, "", 0, 1, integer=True,
+         meaning="UCS test: 1 = the specimen is carved from a larger packed block (as the Brazilian disc) and its "
+                 "rough ends are capped (the particles within a median diameter of each end ride with the platen)"),
     # confined (biaxial) compression only
     Spec("SIGMA3", 0.0, "MPa", 0.0, 1e4, meaning="confining stress on the specimen's sides (confined compression)"),
     # Brazilian (diametral compression) only
@@ -135,7 +139,7 @@ SPECIMEN = ["WD", "SEED", "POROSITY", "RMAX_RMIN", "WIDTH", "HEIGHT"]
 LOADING = ["V_PLATEN", "RATE_SCALED", "DENSITY_SCALING", "INERTIA_SCALING", "KEEPER_STEPS", "DT_SAFETY", "DAMPING", "STOP_FRACTION", "KE_TARGET", "MAX_STRAIN", "POST_PEAK", "ELASTIC_ONLY", "ALL_EFFECTS", "PICTURE", "VTK"]
 ALL = MICRO + SPECIMEN + LOADING
 # inputs only some tests have
-TEST_ONLY = {"biaxial": ["SIGMA3", "RIGID_SIDES"], "brazilian": ["DIAMETER", "JAW_ANGLE"]}
+TEST_ONLY = {"ucs": ["CARVED"], "biaxial": ["SIGMA3", "RIGID_SIDES"], "brazilian": ["DIAMETER", "JAW_ANGLE"]}
 # the side walls hold σ3 at most at this fraction of E*: bond overlaps then stay below about 5 % of a
 # particle diameter (δ/2R ≈ σ3/E*), the limit of the small-overlap contact law
 SIGMA3_MAX_OVER_E_STAR = 0.05

@@ -311,6 +311,17 @@ class Platens:
                     st.blockedDOFs = "yzXY"
                     st.vel = Vector3(st.vel[0], sense * self.speed, 0)
 
+    def cap(self, spec: dict, depth: float):
+        """Drive, from the start, every particle whose far side lies within ``depth`` of a platen:
+        a rough end capped by a rigid cap that fits it (still frictionless, and a particle the
+        specimen pulls off its cap is released, as from a platen)."""
+        top_of = spec["positions"][:, 1] + spec["radii"]
+        bottom_of = spec["positions"][:, 1] - spec["radii"]
+        for wall, near in ((self.top, top_of >= spec["ymax"] - depth), (self.bottom, bottom_of <= spec["ymin"] + depth)):
+            for pid in spec["ids"][near]:
+                self.driven[wall].add(int(pid))
+                O.bodies[int(pid)].state.blockedDOFs = "yzXY"
+
     def force(self, wall: int) -> float:
         """Compressive force of a platen on the specimen (N): its walls' contacts plus the
         reactions that hold its driven particles on their prescribed motion."""
