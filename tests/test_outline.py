@@ -109,7 +109,7 @@ def test_a_carved_specimen_with_capped_ends_fails_in_its_body(scene):
     assert r["E_GPa"] == pytest.approx(r["E_gauge_GPa"], rel=0.25) and r["UCS_MPa"] > 0
 
 
-def test_carved_ucs_tests_are_paired_with_walled_tests_at_the_same_seed_and_inputs():
+def test_carved_ucs_tests_are_compared_with_walled_tests_at_the_same_seeds_and_inputs():
     import pandas as pd
     from analysis.model import parameters
     from analysis.studies import carving
@@ -124,7 +124,9 @@ def test_carved_ucs_tests_are_paired_with_walled_tests_at_the_same_seed_and_inpu
     assert list(twins["job"]) == ["ucs_ds1_s1", "ucs_ds1_s2", "ucs_ds1_s3"]
     ucs = carving.compare_ucs(carved, twins)
     assert ucs.loc["UCS_MPa", "diff_pct"] == pytest.approx(100 * 2.0 / 69.666667, rel=1e-4)
-    assert ucs.loc["UCS_MPa", "diff_in_sd"] == pytest.approx(2.0 / 2.081666, rel=1e-4)
-    assert "Within two seed-sd: UCS_MPa" in "\n".join(carving.report_ucs(ucs, 45))
+    # two samples of three: sd 2.0817 (walled) and 2.0817 (carved), standard error sqrt(2/3) sd
+    assert ucs.loc["UCS_MPa", "diff_in_se"] == pytest.approx(2.0 / (2.081666 * (2 / 3) ** 0.5), rel=1e-4)
+    assert "Within two standard errors (the seed scatter of a 3-seed mean): UCS_MPa" in \
+        "\n".join(carving.report_ucs(ucs, 45))
     with pytest.raises(LookupError, match="ucs_carved_wd45_seed1"):
         carving.walled_twins(carved, walled[walled["DENSITY_SCALING"] == 10.0])

@@ -6,8 +6,9 @@ w/d 10, 20, 45 x seeds 1-3, and UCS tests of the carved rectangle, CARVED=1, at 
 mean and seed-to-seed sd of the walled and the carved specimen's porosity and bonds per particle,
 whole and away from the boundary, and the carved-minus-walled difference in units of the seeds' sd
 (the question of the issue: does carving give the lab specimen's material?); then UCS, E, E_gauge
-and ν of the carved rectangle against the walled specimen's UCS tests on the same seeds at the same
-inputs, which the accuracy/time study ran at the loading defaults (results/cost_accuracy/runs.csv).
+and ν of the carved rectangle against the walled specimen's UCS tests at the same inputs and seeds,
+which the accuracy/time study ran at the loading defaults (results/cost_accuracy/runs.csv), as two
+samples (a seed makes unrelated packings for the two geneses).
 """
 from __future__ import annotations
 
@@ -61,16 +62,19 @@ def walled_twins(carved: pd.DataFrame, walled_runs: pd.DataFrame) -> pd.DataFram
 
 
 def compare_ucs(carved: pd.DataFrame, walled: pd.DataFrame) -> pd.DataFrame:
-    """Per measure: walled and carved means, the carved-minus-walled difference paired by seed (%),
-    and in units of the walled seeds' sd."""
+    """Per measure: walled and carved means and seed-to-seed sds, the difference of the means (%),
+    and that difference over its standard error.  The same seed makes unrelated packings for the
+    two geneses (the carved block is a larger box), so the tests are two samples, not pairs."""
     rows = []
     for m in UCS_MEASURES:
         w, c = walled[m].astype(float).to_numpy(), carved[m].astype(float).to_numpy()
-        sd = float(np.std(w, ddof=1)) if len(w) > 1 else float("nan")
-        diff = c - w
+        sw = float(np.std(w, ddof=1)) if len(w) > 1 else float("nan")
+        sc = float(np.std(c, ddof=1)) if len(c) > 1 else float("nan")
+        se = float(np.sqrt(sw ** 2 / len(w) + sc ** 2 / len(c)))
+        diff = float(c.mean() - w.mean())
         rows.append({"measure": m, "seeds": len(w), "walled": float(w.mean()), "carved": float(c.mean()),
-                     "walled_sd": sd, "diff_pct": float(100 * diff.mean() / w.mean()),
-                     "diff_in_sd": float(diff.mean() / sd) if sd > 0 else float("nan")})
+                     "walled_sd": sw, "carved_sd": sc, "diff_pct": float(100 * diff / w.mean()),
+                     "diff_in_se": diff / se if se > 0 else float("nan")})
     return pd.DataFrame(rows).set_index("measure")
 
 
@@ -80,11 +84,13 @@ def report_ucs(ucs: pd.DataFrame | None, wd=None) -> list[str]:
         return lines + ["Not run yet (`make carving` runs it: UCS tests with CARVED=1 at w/d 45, seeds 1-3)."]
     lines += [f"UCS tests at w/d {wd:g} of the carved rectangle (CARVED=1: its rough ends capped, the particles "
               "within a median diameter of each end riding with the platen from the start; stress over the "
-              "outline's width) against the walled specimen's on the same seeds at the same inputs (the "
-              "accuracy/time study's runs at the loading defaults). Differences are carved minus walled, paired by "
-              "seed, in % and in units of the walled seeds' sd.", "", markdown_table(ucs), ""]
-    within = [m for m, r in ucs.iterrows() if abs(r["diff_in_sd"]) <= 2.0]
-    lines.append(f"Within two seed-sd: {', '.join(within) if within else 'none'}"
+              "outline's width) against the walled specimen's at the same inputs and seeds (the accuracy/time "
+              "study's runs at the loading defaults). A seed makes unrelated packings for the two geneses, so "
+              "the tests are two samples: `diff_pct` is carved mean minus walled mean, `diff_in_se` that "
+              "difference over its standard error (both seed sds).", "", markdown_table(ucs), ""]
+    within = [m for m, r in ucs.iterrows() if abs(r["diff_in_se"]) <= 2.0]
+    lines.append(f"Within two standard errors (the seed scatter of a {int(ucs['seeds'].min())}-seed mean): "
+                 f"{', '.join(within) if within else 'none'}"
                  f"{'; not: ' + ', '.join(m for m in ucs.index if m not in within) if len(within) < len(ucs) else ''}.")
     return lines
 
