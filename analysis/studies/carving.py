@@ -37,7 +37,8 @@ def compare(runs: pd.DataFrame) -> pd.DataFrame:
         row = {"WD": float(wd), "seeds": int(len(g))}
         for m in MEASURES:
             walls, carved = g[f"walls_{m}"].astype(float), g[f"carved_{m}"].astype(float)
-            diff = carved.to_numpy() - walls.to_numpy()      # paired by seed (same genesis seed)
+            # two samples: one seed gives unrelated packings for the two geneses, so no pairing is used
+            diff = carved.to_numpy() - walls.to_numpy()
             sd = float(np.sqrt(0.5 * (walls.var(ddof=1) + carved.var(ddof=1)))) if len(g) > 1 else float("nan")
             row.update({f"walls_{m}": float(walls.mean()), f"carved_{m}": float(carved.mean()),
                         f"diff_{m}": float(diff.mean()), f"diff_{m}_in_sd": float(diff.mean() / sd) if sd > 0 else np.nan})
@@ -102,8 +103,9 @@ def report(table: pd.DataFrame, ucs: pd.DataFrame | None = None, ucs_wd=None) ->
              "Made by `make carving` from `results/carving/runs.csv`: for each w/d and seed, the 54 × 108 mm lab "
              "specimen (radius expansion between four walls) and the same rectangle carved from a block packed with "
              "margins (as the Brazilian disc is), before any loading. Interior: particles more than 1.5 median "
-             "diameters inside the packing's extent. Differences are carved minus walled, paired by seed, also in "
-             "units of the seeds' sd.", "", markdown_table(shown), ""]
+             "diameters inside the packing's extent. Differences are the carved mean minus the walled mean (one seed "
+             "gives unrelated packings for the two geneses, so the specimens are two samples), also in units of the "
+             "seeds' pooled sd.", "", markdown_table(shown), ""]
     for wd, r in table.iterrows():
         lines.append(f"- w/d {wd:g}: interior porosity {r['walls_interior_porosity']:.4f} walled, "
                      f"{r['carved_interior_porosity']:.4f} carved ({r['diff_interior_porosity']:+.4f}, "
