@@ -61,9 +61,11 @@ def packing(inputs: dict) -> dict:
         return {"positions": data["positions"], "radii": data["radii"], "info": info}
     result = build(inputs)
     os.makedirs(cache_dir(), exist_ok=True)
-    tmp = path + ".tmp.npz"
+    # atomic: a killed genesis never leaves a half-written packing; the temporary name is the process's
+    # own, since two jobs of a campaign (or two test workers) may build the same packing at once
+    tmp = f"{path}.{os.getpid()}.tmp.npz"
     np.savez(tmp, positions=result["positions"], radii=result["radii"], info=json.dumps(result["info"]))
-    os.replace(tmp, path)  # atomic: a killed genesis never leaves a half-written packing
+    os.replace(tmp, path)
     result["info"]["from_cache"] = False
     return result
 
