@@ -71,6 +71,8 @@ def claims(ours: pd.DataFrame, paper: pd.DataFrame) -> list[str]:
             ok = parameter in col.sort_values(ascending=False).index[:2]
             rank = list(col.sort_values(ascending=False).index).index(parameter) + 1
             verdict = "reproduced" if ok else "not reproduced"
+            if ok and col[parameter] < 0.5 * paper.loc[parameter, prop]:
+                verdict = "reproduced in rank only, with less than half the paper's COV"
             lines.append(f"- {prop} driven by {LABELS[parameter]}: {verdict} (COV {col[parameter]:.2f} %, "
                          f"rank {rank} of 5 for UCS; paper {paper.loc[parameter, prop]:.2f} %).")
         else:
@@ -137,6 +139,10 @@ def plot_rate_effect(effect: pd.DataFrame, path: str):
     plt.close(fig)
 
 
+# a difference of rises below this (percentage points) is within one run's scatter (3-7 % in UCS)
+RATE_GAP_NEGLIGIBLE_PCT = 1.0
+
+
 def rate_lines(effect: pd.DataFrame, slow: pd.DataFrame = None) -> list[str]:
     lines = ["## Loading rate", "",
              "The runs above load every set after as many elastic wave transits as the base "
@@ -170,11 +176,18 @@ def rate_lines(effect: pd.DataFrame, slow: pd.DataFrame = None) -> list[str]:
     if len(e) > 1 and not e["fixed_speed"].isna().any():
         rise = {k: 100 * (e[k].iloc[-1] / e[k].iloc[0] - 1) for k in ("fixed_speed", "rate_scaled")}
         share = 1 - rise["rate_scaled"] / rise["fixed_speed"] if rise["fixed_speed"] > 0 else float("nan")
+        gap = rise["fixed_speed"] - rise["rate_scaled"]
         lines += ["", f"From E* = {e['level'].iloc[0]:g} to {e['level'].iloc[-1]:g} GPa, UCS rises by "
-                  f"{rise['fixed_speed']:.1f} % at the fixed speed but by {rise['rate_scaled']:.1f} % when every set "
-                  f"is loaded equally quasi-statically: {100 * share:.0f} % of the fixed-speed rise is a loading-rate "
-                  "effect. The paper's Eq 20 has a positive E*/c term (UCS/c grows by 0.1419 per GPa/MPa); at a fixed "
-                  "platen speed part of that term may be the same rate effect."]
+                  f"{rise['fixed_speed']:.1f} % at the fixed speed and by {rise['rate_scaled']:.1f} % when every set "
+                  "is loaded equally quasi-statically."]
+        if abs(gap) < RATE_GAP_NEGLIGIBLE_PCT:
+            lines[-1] += (f" The loading rate adds {gap:+.1f} points to that rise, less than one single run's "
+                          "scatter: at these loading defaults the E* dependence of UCS (the E*/c term of the "
+                          "paper's Eq 20) is not a loading-rate effect.")
+        else:
+            lines[-1] += (f" {100 * share:.0f} % of the fixed-speed rise is a loading-rate effect. The paper's Eq 20 "
+                          "has a positive E*/c term (UCS/c grows by 0.1419 per GPa/MPa); at a fixed platen speed "
+                          "part of that term may be the same rate effect.")
     return lines + ["", "![rate effect](rate_effect.png)", ""]
 
 
