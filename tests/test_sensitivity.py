@@ -60,5 +60,13 @@ def test_rate_effect_pairs_each_level_with_its_fixed_speed_run():
     assert base["fixed_over_scaled_pct"].iloc[0] == pytest.approx(0.0)   # base: the same run
     e50 = effect[(effect["parameter"] == "E_STAR") & (effect["level"] == 50) & (effect["property"] == "UCS")]
     assert e50["fixed_over_scaled_pct"].iloc[0] == pytest.approx(100 * 0.01 * 50 / 40)
-    text = "\n".join(sa.rate_lines(effect))
-    assert "COV" in text and "is a loading-rate effect" in text
+    assert "COV" in "\n".join(sa.rate_lines(effect))
+
+    def scaled_effect(factor):
+        out = effect.copy()
+        out["fixed_speed"] = out["rate_scaled"] * (1 + factor * (effect["fixed_speed"] / effect["rate_scaled"] - 1))
+        return "\n".join(sa.rate_lines(out))
+    # the made-up effect adds about 1 point to UCS's rise along E*: half of it is within one run's
+    # scatter and not claimed; three times it is reported as a rate effect
+    assert "is not a loading-rate effect" in scaled_effect(0.5)
+    assert "of the fixed-speed rise is a loading-rate effect" in scaled_effect(3.0)
