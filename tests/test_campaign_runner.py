@@ -137,6 +137,17 @@ def test_finished_jobs_are_recognised_in_yade_batch_output():
     assert cr.finished_job(line, ["other"]) is None
 
 
+def test_jobs_run_longest_first():
+    ucs, dtt = "yade_scripts/uniaxial_compression.py", "yade_scripts/direct_tension.py"
+    todo = [dict(description="ucs_wd10", WD="10", **{"!SCRIPT": ucs}),
+            dict(description="dtt_wd45", WD="45", **{"!SCRIPT": dtt}),
+            dict(description="ucs_wd45", WD="45", **{"!SCRIPT": ucs}),
+            dict(description="probe_wd45", WD="45", ELASTIC_ONLY="1", **{"!SCRIPT": ucs}),
+            dict(description="ucs_wd10_b", WD="10", **{"!SCRIPT": ucs})]
+    assert [r["description"] for r in cr.run_order(todo)] == ["ucs_wd45", "probe_wd45", "dtt_wd45", "ucs_wd10", "ucs_wd10_b"]
+    assert cr.cost_weight(todo[1]) / cr.cost_weight(todo[2]) == pytest.approx(cr.SCENE_COST["direct_tension.py"])
+
+
 def test_time_left_weighs_jobs_by_specimen_size():
     # two w/d-10 jobs took 100 s; one w/d-20 job costs (20/10)³ = 8 of them
     done = [{"WD": "10"}, {"WD": "10"}]

@@ -188,6 +188,7 @@ def run(table_path: str, jobs: int = 2, collect_to: str | None = None, echo=prin
 
 
 def _run_batch(table_path, todo, jobs, logs, total, skipped, echo, on_done=lambda: None):
+    todo = run_order(todo)      # yade-batch runs the lines in the order given
     lines = ",".join(str(r["_line"]) for r in todo)
     cmd = ["yade-batch", "-j", str(jobs), "--job-threads", "1", "--log", os.path.join(logs, "@.log"),
            "--lines", lines, os.path.abspath(table_path)]
@@ -218,11 +219,30 @@ def finished_job(line: str, names) -> str | None:
     return None
 
 
+# a test's cost relative to a UCS test at the same w/d (wall times at w/d 45, model version 2
+# defaults, two jobs at a time: UCS 15-23 min, DTT about 2.6, Brazilian disc about 2.4; a confined
+# test is followed to larger strains; an elastic probe stops after about a sixth of a UCS test)
+SCENE_COST = {"uniaxial_compression.py": 1.0, "direct_tension.py": 0.15, "brazilian.py": 0.13,
+              "confined_compression.py": 2.0}
+ELASTIC_ONLY_COST = 1 / 6
+
+
 def cost_weight(row: dict) -> float:
     """Relative cost of a job: a specimen of w/d has ~(w/d)² particles and needs ~w/d times more
-    steps to load, so (w/d)³; jobs without a WD column weigh the same."""
+    steps to load, so (w/d)³, times its scene's SCENE_COST; jobs without a WD column weigh the same."""
     wd = row.get("WD")
-    return float(wd) ** 3 if wd not in (None, "") else 1.0
+    weight = float(wd) ** 3 if wd not in (None, "") else 1.0
+    scene = os.path.basename(str(row.get("!SCRIPT", "")))
+    weight *= SCENE_COST.get(scene, 1.0)
+    if str(row.get("ELASTIC_ONLY", "0")).strip() not in ("", "0"):
+        weight *= ELASTIC_ONLY_COST
+    return weight
+
+
+def run_order(todo: list) -> list:
+    """The jobs longest first (ties in table order), so that the campaign does not end on one long
+    job while the other cores idle (a w/d 60 test last in the w/d sweep costs 40 minutes alone)."""
+    return sorted(todo, key=lambda r: -cost_weight(r))
 
 
 def time_left(elapsed: float, done: list, remaining: list) -> float:
