@@ -13,7 +13,7 @@ def test_bts_scales_with_t_and_comes_near_the_direct_tension_strength(scene):
     assert strong["BTS_MPa"] / base["BTS_MPa"] == pytest.approx(2.0, rel=0.2)
     # the split, not the later crushing of the cracked disc: of the order of TS (2.3-2.4 MPa at the base)
     assert 1.5 < base["BTS_MPa"] < 6.0
-    assert base["stopped_by"] == "post_peak_drop" and base["jaw_particles"][0] >= 3
+    assert base["stopped_by"] == "split" and base["jaw_particles"][0] >= 3
     # the disc splits along its loaded diameter (not at the jaws), its first cracks where the
     # elastic tension is highest (Hondros: within 4 % of the centre's over the central third, 74 %
     # at 0.6 R, compressive beyond 0.75 R for jaws of 20°)

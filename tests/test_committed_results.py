@@ -64,3 +64,18 @@ def test_a_carved_rectangle_has_the_lab_specimens_statistics_at_the_studies_reso
     assert table.loc[10.0, "diff_interior_porosity"] < table.loc[45.0, "diff_interior_porosity"] < 0.0
     pd.testing.assert_frame_equal(pd.read_csv(os.path.join(RESULTS, "carving", "table.csv"), index_col="WD"), table,
                                   check_dtype=False, check_index_type=False, rtol=1e-4)
+
+
+def test_every_committed_brazilian_strength_is_the_split_of_its_curve():
+    """BTS is the first peak the jaws' load falls loading.SPLIT_DROP below (the split), not a later
+    peak of the cracked disc, in every committed Brazilian record."""
+    from analysis.campaign import records
+    from analysis.lab import lab_measurements, loading
+    paths = [p for p in glob.glob(os.path.join(RESULTS, "*", "records", "brazilian*.json"))
+             + glob.glob(os.path.join(RESULTS, "*", "*", "records", "brazilian*.json"))]
+    if not paths:
+        pytest.skip("no Brazilian record committed")
+    for path in paths:
+        rec, curve = records.read(path), pd.read_csv(path[:-5] + "_curve.csv")
+        split = lab_measurements.first_peak_index(curve["stress_Pa"], curve["cracked_fraction"], loading.SPLIT_DROP)
+        assert rec["BTS_MPa"] == pytest.approx(curve["stress_Pa"][split] / 1e6, rel=1e-9), os.path.basename(path)

@@ -103,3 +103,31 @@ def test_the_first_peak_is_the_failure_before_a_confined_specimen_rehardens():
     # the same drop with no bond broken is an elastic wobble; a curve that only softens has one peak
     assert lab_measurements.first_peak_index(q, [0] * 10 + [0.5]) == 9
     assert lab_measurements.first_peak_index([0, 50, 100, 90, 70], [0, 0, 0.1, 0.2, 0.4]) == 2
+
+
+def brazilian_stop(stress, cracked, strain, post_peak=0.0):
+    """Sample index where the Brazilian stop rule fires on a curve, and its track."""
+    track = {}
+    for i, (s, c, e) in enumerate(zip(stress, cracked, strain)):
+        if loading.split_confirmed(track, s, e, c > 0, fraction=post_peak):
+            return i, track
+    return None, track
+
+
+def test_the_brazilian_split_is_the_first_four_percent_drop_even_if_the_cracked_disc_carries_more():
+    from analysis.lab import lab_measurements
+    # a 3 % local drop at 2.0, the split at 2.55 (a 4.5 % drop), then the cracked disc carries 6.3
+    stress = [0, 1.0, 2.0, 1.94, 2.3, 2.55, 2.435, 2.45, 2.6, 2.8, 3.0, 4.0, 6.3, 5.0]
+    cracked = [0, 0, 0.01, 0.012, 0.02, 0.05, 0.055, 0.056, 0.06, 0.06, 0.07, 0.1, 0.15, 0.2]
+    strain = [0.1 * i for i in range(len(stress))]
+    split = lab_measurements.first_peak_index(stress, cracked, loading.SPLIT_DROP)
+    assert stress[split] == 2.55
+    # the stop rule sees the same split and stops once the strain has gone 10 % of the split's beyond it
+    stop, track = brazilian_stop(stress, cracked, strain)
+    assert track["split"] == (2.55, strain[split])
+    assert stop == 6 and strain[stop] - strain[split] >= loading.PEAK_CONFIRM_STRAIN * strain[split]
+    # POST_PEAK follows the cracked disc until its load is below that fraction of BTS
+    assert brazilian_stop(stress, cracked, strain, post_peak=0.99)[0] == 6
+    assert brazilian_stop(stress, cracked, strain, post_peak=0.5)[0] is None
+    # the same drops with no bond broken are elastic wobbles: no split, the test runs on
+    assert brazilian_stop(stress, [0] * len(stress), strain)[0] is None

@@ -25,8 +25,11 @@ at the centre, by Hondros's solution for the jaw arc: analysis.lab.lab_measureme
 at the centre, 0 off the diameter, negative in the compressed zones by the jaws), the jaw
 particles and the failure picture.  BTS is the load at the split: the disc then carries more as a
 cracked structure (its halves and the broken interfaces still bear the jaws' compression; w/d 30:
-split at 3.1 MPa, a 13 % drop, then up to 11.8 MPa), so the test stops at the first confirmed drop
-(STOP_FRACTION 0.95 by default, analysis.lab.loading's rule); POST_PEAK follows the rest.
+split at 3.1 MPa, a 13 % drop, then up to 11.8 MPa).  The split is the first peak the load then
+falls loading.SPLIT_DROP (4 %) below with bonds broken, even if the load rises again; the test
+stops once the strain has gone PEAK_CONFIRM_STRAIN times the split's beyond it
+(loading.split_confirmed; ``stopped_by`` "split"), or, with POST_PEAK, once the load is also below
+that fraction of BTS.  STOP_FRACTION is not used by this test.
 """
 import os
 import sys
@@ -42,6 +45,7 @@ import yade
 from yade import utils
 from yade.minieigenHP import Vector3
 
+from analysis.campaign import records
 from analysis.lab import lab_measurements, loading
 from analysis.model import outline as outlines
 from analysis.model.flatjoint import THICKNESS
@@ -97,7 +101,7 @@ def main():
     diameter = inputs["DIAMETER"]
     if inputs["WD"] < SPLIT_SEEN_WD:
         print(f"warning: WD={inputs['WD']:g} is below {SPLIT_SEEN_WD}: a disc this coarse may carry on past its "
-              f"split without a 5 % drop, and BTS is then a later peak of the cracked disc", file=sys.stderr, flush=True)
+              f"split without a 4 % drop, and BTS is then a later peak of the cracked disc", file=sys.stderr, flush=True)
     try:
         disc = outlines.Disc(diameter)
         outlines.check_size(disc, diameter / inputs["WD"], label=f"DIAMETER={diameter:g} m at WD={inputs['WD']:g}")
@@ -116,7 +120,8 @@ def main():
     strain_step = loading.sampling_strain_step(STRAIN_STEP, spec["micro"].t, spec["micro"].E_star)
     n_bonds = spec["info"]["n_bonds"]
     curve = []
-    state = {"peak": 0.0, "peak_strain": 0.0, "next": 0.0, "work": 0.0, "approach": 0.0}
+    state = {"next": 0.0, "work": 0.0, "approach": 0.0}
+    split = {}                                  # loading.split_confirmed's track of the split
 
     def set_jaw_speed():
         velocity = v * min(1.0, O.time / ramp)
@@ -144,14 +149,17 @@ def main():
         curve.append({"step": O.iter, "time_s": O.time, "axial_strain": strain, "displacement_m": approach,
                       "force_N": force, "stress_Pa": stress, **cracks, "kinetic_energy_J": utils.kineticEnergy(),
                       "platen_work_J": state["work"], "extent_x_m": hi[0] - lo[0], "extent_y_m": hi[1] - lo[1]})
-        return scene_io.past_failure(state, stress, strain, any_broken, inputs)
+        return (loading.split_confirmed(split, stress, strain, any_broken, fraction=inputs["POST_PEAK"])
+                or strain > inputs["MAX_STRAIN"])
 
     scene_io.run_sampled(control, CONTROL_STEPS)
     s = scene_io.columns(curve)
-    ipeak = int(np.argmax(s["stress_Pa"]))
+    ipeak = lab_measurements.first_peak_index(s["stress_Pa"], s["cracked_fraction"], loading.SPLIT_DROP)
     first = spec["keeper"].crack_positions(first=FIRST_CRACKS)
     record = scene_io.outcome("brazilian", inputs, spec, s, ipeak, start,
                               measures=["BTS"], BTS_MPa=float(s["stress_Pa"][ipeak]) / 1e6,
+                              stopped_by="split" if "split" in split else records.NO_PEAK,
+                              split_drop=loading.SPLIT_DROP,
                               peak_force_N=float(s["force_N"][ipeak]),
                               first_cracks_central_fraction=central_fraction(first, centre, diameter),
                               first_cracks_on_diameter_fraction=central_fraction(first, centre, diameter, along=0.5),
@@ -162,7 +170,7 @@ def main():
                               first_cracks_xy=[[round((x - centre[0]) / (0.5 * diameter), 3),
                                                 round((y - centre[1]) / (0.5 * diameter), 3)] for x, y, _ in first],
                               jaw_particles=[len(bottom), len(top)], jaw_arc_deg=jaw_arc, platen_speed_m_s=v,
-                              **lab_measurements.stability_indicators(s, (diameter, diameter)))
+                              **lab_measurements.stability_indicators(s, (diameter, diameter), ipeak))
     scene_io.finish(out, record, curve, spec)
 
 

@@ -181,7 +181,7 @@ def dilatancy_onset(volumetric_strain, stress) -> float:
     return float(np.asarray(stress, float)[i]) if 0 < i < len(ev) - 1 else float("nan")
 
 
-def stability_indicators(curve: dict, size) -> dict:
+def stability_indicators(curve: dict, size, ipeak: int = None) -> dict:
     """Signs of a numerically sound compression test, from its curve columns.
 
     * ``max_extent_ratio_elastic``: largest size of the box around all particles during the elastic
@@ -190,9 +190,11 @@ def stability_indicators(curve: dict, size) -> dict:
     * ``max_ke_over_work_prepeak``: largest kinetic energy over the work done by the platens, from
       10 % of the peak stress up to the peak (quasi-static loading keeps it small);
     * ``peak_after_elastic``: the peak comes after the elastic window.
+
+    The peak is the largest stress's sample unless ``ipeak`` is given (the Brazilian split).
     """
     stress = np.asarray(curve["stress_Pa"], float)
-    ipeak = int(np.argmax(stress))
+    ipeak = int(np.argmax(stress)) if ipeak is None else int(ipeak)
     window = elastic_window(stress, curve["cracked_fraction"])
     elastic = np.zeros(len(stress), bool)
     elastic[:int(np.nonzero(window)[0].max()) + 1] = True

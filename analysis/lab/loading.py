@@ -95,6 +95,36 @@ def failure_confirmed(stress, strain, peak, strain_at_peak, any_broken, fraction
             and strain - strain_at_peak >= confirm * strain_at_peak)
 
 
+# A Brazilian disc splits with a drop of the jaws' load, then its cracked halves carry more (they
+# are still compressed between the jaws): BTS is the load at the split, the first peak that the load
+# then falls SPLIT_DROP below with bonds broken, even if it rises again.  4 %: over the 36 Brazilian
+# curves of brazilian_rate and bts_ratio, every split drop was 4.5 % or more (9.8 % or more in all but
+# one disc, k* 3.5 seed 2, whose damage band had spanned the diameter at its 4.5 % drop at 2.55 MPa
+# and which then carried on to 6.27 MPa) and every earlier local drop 3.1 % or less; the test used to
+# stop at the 5 % of the other tests, and missed that split.
+SPLIT_DROP = 0.04
+
+
+def split_confirmed(track: dict, stress: float, strain: float, any_broken: bool, fraction: float = 0.0,
+                    drop: float = SPLIT_DROP, confirm=None) -> bool:
+    """The Brazilian stop rule: the split has been seen (the load fell ``drop`` below its peak with
+    bonds broken; ``track`` keeps "peak", "peak_strain" and then "split", the (load, strain) of that
+    peak) and the strain has gone ``confirm`` times the strain at the split beyond it (the crack
+    runs through the disc in the picture), and, if ``fraction`` > 0 (POST_PEAK), the load is below
+    ``fraction`` of the split's.  The split is analysis.lab.lab_measurements.first_peak_index(...,
+    drop) of the same samples."""
+    confirm = PEAK_CONFIRM_STRAIN if confirm is None else confirm
+    if "split" not in track:
+        if stress > track.get("peak", 0.0):
+            track["peak"], track["peak_strain"] = stress, strain
+        elif stress < (1.0 - drop) * track.get("peak", 0.0) and any_broken:
+            track["split"] = (track["peak"], track["peak_strain"])
+    if "split" not in track:
+        return False
+    load, at = track["split"]
+    return strain - at >= confirm * at and (fraction <= 0 or stress < fraction * load)
+
+
 # A confined specimen near UCS/2 may keep most of its strength after the peak (residual strength
 # rises with σ3), so it may never fall below the stop fraction: its peak is then confirmed by a
 # plateau, the stress staying within PLATEAU_TOLERANCE of its largest value while the strain goes

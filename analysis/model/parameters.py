@@ -171,7 +171,8 @@ TEST_DEFAULTS = {"ucs": {"STOP_FRACTION": 0.8, "DENSITY_SCALING": 1.0},
 # confined compression loads like the UCS test (its own accuracy/time sweep: results/biaxial_cost/)
 TEST_DEFAULTS["biaxial"] = dict(TEST_DEFAULTS["ucs"])
 # The Brazilian disc splits at the first peak, then carries more load as a cracked structure (w/d 30:
-# split at 3.1 MPa, a 13 % drop, then up to 11.8 MPa): it stops at a 5 % drop.  Loading from its
+# split at 3.1 MPa, a 13 % drop, then up to 11.8 MPa): BTS is that peak (loading.SPLIT_DROP; its
+# STOP_FRACTION is recorded but not used).  Loading from its
 # rate sweep (results/brazilian_rate/, w/d 45, 3 seeds): the real density at 0.0025 m/s is within
 # 0.12 % of the reference (0.00125 m/s); at ten times the real density the split's drop was smoothed
 # away on some seeds and the test ran on to a later peak (BTS up to 2.4 times the split's).

@@ -31,6 +31,7 @@ import numpy as np
 import pandas as pd
 
 from analysis.campaign import campaign_runner, records
+from analysis.lab import loading
 from analysis.reporting import markdown_table
 
 TOLERANCE_PCT = 1.0
@@ -387,7 +388,7 @@ def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, s
                          f"{REGIME_DEV_PCT:g} % off the reference): "
                          + ", ".join(f"{o} ({table.loc[f'{test}:{o}', f'dev_{props[-1]}_pct']:+.0f} %, paired sd "
                                      f"{table.loc[f'{test}:{o}', f'sd_paired_{props[-1]}_pct']:.0f} %)" for o in off)
-                         + (". A disc whose load did not drop 5 % at its split runs on to a later, higher peak of the "
+                         + (f". A disc whose load did not drop {100 * loading.SPLIT_DROP:g} % at its split runs on to a later, higher peak of the "
                             "cracked structure; at ten times the real density the split's drop is smoothed away on "
                             "some seeds." if test == "brazilian" else "."))
         lines.append("")
