@@ -193,3 +193,14 @@ def test_the_resolution_says_what_three_seeds_can_tell_apart():
     res = ca.resolution(table, "ucs")
     assert res["UCS_MPa"] == pytest.approx(2 * 2.0 * 1.016 / np.sqrt(3), rel=0.05) and res["E_GPa"] == 0.0
     assert ca.choose(table, "ucs") is None
+
+
+def test_a_brazilian_setting_that_shows_its_split_by_a_hair_is_ruled_out():
+    from analysis.studies import cost_accuracy as ca
+    cracked = [0, 0, 0.01, 0.02, 0.03, 0.04]
+    clear = ([0, 1.0, 2.0, 2.5, 2.2, 2.1], cracked)          # falls 16 % below its split
+    narrow = ([0, 1.0, 2.0, 2.5, 2.39, 2.45], cracked)        # 4.4 %: seen by the 4 % rule, not by 5 %
+    margins = ca.split_margins({"reference": [clear, narrow], "slow": [clear, clear], "fast": [clear, narrow]})
+    assert margins["slow"] == pytest.approx(0.16) and margins["fast"] == pytest.approx(0.044)
+    excluded = ca.split_margin_excluded(margins)
+    assert list(excluded) == ["fast"] and "4.4 %" in excluded["fast"] and "at least 5 %" in excluded["fast"]

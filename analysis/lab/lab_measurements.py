@@ -172,6 +172,13 @@ def first_peak_index(stress, cracked_fraction, drop: float = FIRST_PEAK_DROP) ->
     return int(np.argmax(stress)) if len(stress) else 0
 
 
+def drop_after(stress, index: int) -> float:
+    """How far the stress fell below its value at ``index`` afterwards, as a fraction of it (the
+    Brazilian split's margin over the SPLIT_DROP that detects it)."""
+    stress = np.asarray(stress, float)
+    return float(1.0 - np.min(stress[index:]) / stress[index]) if stress[index] > 0 else float("nan")
+
+
 def dilatancy_onset(volumetric_strain, stress) -> float:
     """Stress where the specimen turns from compaction to dilation before the peak (the largest
     volumetric strain, compression positive; Martin & Chandler's crack-damage stress σ_cd), or

@@ -208,6 +208,44 @@ def inertia_excluded(table: pd.DataFrame, trend: dict, test: str = "ucs") -> dic
     return {str(s): why for s in sub["setting"]}
 
 
+# A loading setting must show the Brazilian split with a margin: on every seed the load falls at least
+# SPLIT_MARGIN below BTS before the test stops.  At ten times the real density the split's drop is
+# smoothed: at 0.005 and 0.01 m/s it was missed on seed 2 (BTS 2.4 and 3.1 times the split's), and at
+# 0.0025 m/s, within 1 % of the reference, seed 2 fell 4.1 % against the 4 % that detects it; the real
+# density's slowest seed fell 5.8 % (reference) and 9.8 % (0.0025 m/s).  A split seen so narrowly is
+# missed on some seeds of a larger campaign.
+SPLIT_MARGIN = 1.25 * loading.SPLIT_DROP
+
+
+def split_margins(curves: dict) -> dict:
+    """{setting: the smallest, over its seeds, fall of the load below the split (fraction)} from
+    {setting: [(stress, cracked_fraction), ...]}."""
+    from analysis.lab import lab_measurements
+    out = {}
+    for setting, runs in curves.items():
+        drops = [lab_measurements.drop_after(s, lab_measurements.first_peak_index(s, c, loading.SPLIT_DROP))
+                 for s, c in runs]
+        out[setting] = float(np.min(drops)) if drops else float("nan")
+    return out
+
+
+def split_margin_excluded(margins: dict, margin: float = SPLIT_MARGIN, reference: str = REFERENCE) -> dict:
+    """Brazilian settings whose split some seed showed by less than ``margin``, with why."""
+    return {s: (f"on some seed the load fell only {100 * m:.1f} % below its split before the stop (at least "
+                f"{100 * margin:g} % asked, {margin / loading.SPLIT_DROP:g} times the {100 * loading.SPLIT_DROP:g} % "
+                "that detects the split): a split seen so narrowly is missed on some seeds of a larger campaign")
+            for s, m in margins.items() if s != reference and m < margin}
+
+
+def brazilian_curves(runs: pd.DataFrame, folder: str) -> dict:
+    """{setting: [(stress, cracked_fraction) per seed]} of the Brazilian runs, from their curves."""
+    out = {}
+    for _, r in runs[runs["test"] == "brazilian"].iterrows():
+        c = pd.read_csv(os.path.join(folder, "records", r["curve_csv"]))
+        out.setdefault(r["setting"], []).append((c["stress_Pa"].to_numpy(), c["cracked_fraction"].to_numpy()))
+    return out
+
+
 def trend_text(trend: dict) -> list:
     if not trend:
         return []
@@ -343,7 +381,8 @@ def campaign_state(runs: int, planned: int) -> dict:
 
 
 def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, state: dict = None,
-           campaign: str = "cost_accuracy", sides: pd.DataFrame = None, trend: dict = None, excluded: dict = None):
+           campaign: str = "cost_accuracy", sides: pd.DataFrame = None, trend: dict = None, excluded: dict = None,
+           brazilian_excluded: dict = None):
     title = {"cost_accuracy": "Accuracy against time (base parameters, w/d 45, model version 2)",
              "brazilian_rate": "Brazilian test: accuracy against time (base parameters, w/d 45)",
              "biaxial_cost": "Confined compression: accuracy against time (base parameters, w/d "
@@ -369,7 +408,7 @@ def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, s
             continue
         cols = ["seeds", "steps", "wall_time_s", "ms_per_step"] + [c for p in props for c in (p, f"dev_{p}_pct",
                                                                                         f"sd_paired_{p}_pct")] \
-            + ["max_ke_over_work", "pareto"]
+            + ["max_ke_over_work", "pareto"] + (["min_split_drop_pct"] if "min_split_drop_pct" in sub else [])
         ref = sub.loc[f"{test}:{REFERENCE}"]
         lines += [f"## {test.upper()}", "", markdown_table(sub.set_index("setting")[cols]), "",
                   f"Reference means: " + ", ".join(f"{p} {ref[p]:.4g}" for p in props) + ".", ""]
@@ -415,6 +454,10 @@ def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, s
                       f"{cost['run_at_top_confinement_s'] / 60:.0f} min), about "
                       f"{cost['at_most_core_hours_wd45']:.1f} at a calibrated rock's w/d 45 (time as (w/d)^"
                       f"{COST_EXPONENT:g}).", ""]
+        if test == "brazilian" and brazilian_excluded:
+            lines += [f"Ruled out of the choice: {', '.join(sorted(brazilian_excluded))}, because "
+                      f"{next(iter(brazilian_excluded.values()))} (`min_split_drop_pct`, the smallest over the "
+                      "seeds).", ""]
         if test == "ucs":
             lines += trend_text(trend)
             if excluded:
@@ -452,6 +495,11 @@ def main(argv=None) -> int:
     tests = [t for t in PROPERTIES if t in set(table["test"])]
     trend = rate_trend(runs) if "ucs" in tests else None
     excluded = {"ucs": inertia_excluded(table, trend)} if trend else {}
+    if "brazilian" in tests:
+        margins = split_margins(brazilian_curves(split_jobs(runs), folder))
+        table["min_split_drop_pct"] = [100 * margins.get(s, np.nan) if t == "brazilian" else np.nan
+                                       for t, s in zip(table["test"], table["setting"])]
+        excluded["brazilian"] = split_margin_excluded(margins)
     chosen = {test: choose(table, test, excluded=excluded.get(test, {})) for test in tests}
     text_table = table.copy()
     table.to_csv(os.path.join(folder, "table.csv"))
@@ -476,8 +524,12 @@ def main(argv=None) -> int:
         out["ucs_excluded"] = excluded["ucs"]
         with open(os.path.join(folder, "chosen.json"), "w") as f:
             json.dump(out, f, indent=1)
+    if excluded.get("brazilian"):
+        out["brazilian_excluded"] = excluded["brazilian"]
+        with open(os.path.join(folder, "chosen.json"), "w") as f:
+            json.dump(out, f, indent=1)
     report(text_table, keeper, chosen, os.path.join(folder, "report.md"), state, campaign, sides, trend,
-           excluded.get("ucs", {}))
+           excluded.get("ucs", {}), excluded.get("brazilian", {}))
     print(table[["seeds", "steps", "wall_time_s", "worst_dev_pct"]].round(3).to_string())
     print(f"chosen: {chosen}")
     return 0
