@@ -174,8 +174,9 @@ TEST_DEFAULTS["biaxial"] = dict(TEST_DEFAULTS["ucs"])
 # split at 3.1 MPa, a 13 % drop, then up to 11.8 MPa): BTS is that peak (loading.SPLIT_DROP; its
 # STOP_FRACTION is recorded but not used).  Loading from its
 # rate sweep (results/brazilian_rate/, w/d 45, 3 seeds): the real density at 0.0025 m/s is within
-# 0.12 % of the reference (0.00125 m/s); at ten times the real density the split's drop was smoothed
-# away on some seeds and the test ran on to a later peak (BTS up to 2.4 times the split's).
+# 0.19 % of the reference (0.00125 m/s); at ten times the real density the split's drop was smoothed
+# (missed on a seed at 0.005 and 0.01 m/s, BTS 2.4 and 3.1 times the split's; seen by 4.1 % only
+# at 0.0025 m/s, which the study's split margin rules out).
 TEST_DEFAULTS["brazilian"] = {"DENSITY_SCALING": 1.0, "V_PLATEN": 0.0025, "STOP_FRACTION": 0.95}
 TESTS = tuple(TEST_DEFAULTS)
 

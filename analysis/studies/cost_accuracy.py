@@ -275,7 +275,7 @@ def pareto_front(cost, error):
 
 
 # a setting whose mean is this far off the reference's has changed the way the test fails (a Brazilian
-# disc at density x10 ran past its split on some seeds, to a later peak 2.4 times higher): its seed
+# disc at density x10 ran past its split on some seeds, to a later peak up to 3.1 times higher): its seed
 # scatter is that of two failure modes, not the noise of the comparison
 REGIME_DEV_PCT = 25.0
 
