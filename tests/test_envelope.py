@@ -193,3 +193,23 @@ def test_runs_that_carried_more_after_failing_are_also_fitted_on_their_first_pea
     # records without the first peak (older scenes) give no first-peak block
     old = est.summarize(study, pd.DataFrame(rows).drop(columns=["sigma1_first_peak_MPa", "rehardened"]))
     assert "first_peak" not in old
+
+
+def test_envelope_sweep_keeps_a_point_of_t_over_c_out_of_the_phi_b_and_mu_sweeps():
+    """A point that changes t (φb and μ at the base's) is its own line of the report, not a member of
+    the φb or μ sweep."""
+    import pandas as pd
+    from analysis.studies import envelope_sweep as es
+    rows = []
+    for point, (phib, mu, t, slope) in {"base": (35, 0.5, 4, 3.0), "phib0": (0, 0.5, 4, 2.0),
+                                         "mu1": (35, 1.0, 4, 3.0), "t8": (35, 0.5, 8, 4.0)}.items():
+        for s3 in (0.0, 12.0, 24.0, 36.0):
+            for seed in (1, 2, 3):
+                rows.append(dict(job=f"biaxial_{point}_s3-{s3:g}_seed{seed}", SIGMA3=s3, PHI_B=phib, MU=mu,
+                                 K_STAR=2.0, T_BOND=t, C_BOND=40.0, BROKEN_ROLLING=1,
+                                 sigma1_peak_MPa=70 + slope * s3, stopped_by="post_peak_drop"))
+    table = es.fit_points(pd.DataFrame(rows))
+    sw = es.sweeps(table)
+    assert list(sw["PHI_B"].index) == ["phib0", "base"] and list(sw["MU"].index) == ["base", "mu1"]
+    text = es.report(table)
+    assert "- T_BOND 4 → 8: φ 36.9° against 30.0°" in text

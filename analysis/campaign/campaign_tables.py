@@ -358,11 +358,15 @@ def biaxial_cost() -> list[dict]:
 ENVELOPE_SWEEP_SIGMA3 = (0.0, 12.0, 24.0, 36.0)
 ENVELOPE_SWEEP_SEEDS = (1, 2, 3)
 ENVELOPE_SWEEP_WD = 30
-# seven points (about 84 runs, some 11 core-hours: the σ3 = 36 MPa runs fail at about 4 % strain)
+# nine points (108 runs, some 14 core-hours: the σ3 = 36 MPa runs fail at about 4 % strain).  A
+# point of k* and one of t/c (0.2, granite's calibrated ratio, against the base's 0.1) let the
+# calibration's m_i relationship (issue 18) test those groups too: Hoek's m_i follows UCS/TS for many
+# rocks, so t/c may set it as much as φb does.
 ENVELOPE_SWEEP_POINTS = {
     "base": dict(),
     "phib0": dict(PHI_B=0), "phib15": dict(PHI_B=15), "phib60": dict(PHI_B=60),
     "mu0.1": dict(MU=0.1), "mu1": dict(MU=1.0),
+    "k3.5": dict(K_STAR=3.5), "t8": dict(T_BOND=8),
     "norolling": dict(BROKEN_ROLLING=0),
 }
 
@@ -452,8 +456,8 @@ CAMPAIGNS = {
     "brazilian_rate": (brazilian_rate, "Brazilian test, accuracy against time at the base (w/d 45, seeds 1-3)"),
     "bts_ratio": (bts_ratio, "BTS against direct tension: a Brazilian test and a DTT per point (base, k*, t, phi_b), "
                   "seeds 1-3, w/d 45"),
-    "envelope_sweep": (envelope_sweep, "What controls the envelope: phi_b, mu and the broken interfaces' rotation "
-                       "limit at the base, four confinements x three seeds, w/d 30"),
+    "envelope_sweep": (envelope_sweep, "What controls the envelope: phi_b, mu, k*, t/c and the broken interfaces' "
+                       "rotation limit around the base, four confinements x three seeds, w/d 30"),
 }
 
 

@@ -1,18 +1,19 @@
-"""What controls the failure envelope: φb, μ and the broken interfaces' rotation limit (`make envelope-sweep`).
+"""What controls the failure envelope: φb, μ, k*, t/c and the broken interfaces' rotation limit (`make envelope-sweep`).
 
 Reads ``results/envelope_sweep/runs.csv`` (job names ``biaxial_<point>_s3-<σ3>_seed<k>``; the points
 of ``analysis.campaign.campaign_tables.ENVELOPE_SWEEP_POINTS``), fits Mohr–Coulomb and Hoek–Brown
 (``analysis.fits.envelope``) to each point's peaks, and writes under ``results/envelope_sweep/``:
 
-* ``table.csv``  one row per point: φb, μ, rotation limit, UCS (σ3 = 0 mean), φ and c with their
+* ``table.csv``  one row per point: φb, μ, k*, t, c, rotation limit, UCS (σ3 = 0 mean), φ and c with their
   95 % intervals, m_i and σci with theirs, R² of both fits, the runs that found no peak;
 * ``phi_mi.png`` φ and m_i against φb and against μ (the base marked), and the point without the
   rotation limit beside the base;
 * ``report.md``  the table, the trends (φ and m_i per degree of φb and per unit of μ, by least
-  squares over the points of each sweep) and what the interlock adds;
+  squares over the points of each sweep; the change at the k* and t/c points) and what the
+  interlock adds;
 * ``relationship_m_i.json``, ``relationship_phi_deg.json``  the calibration's first-guess
   relationships (``analysis.calibration.envelope_target.fit_relationship``): ln m_i and φ of each
-  seed's own envelope (its peaks at the four confinements) on tan φb and μ, terms tested, 95 %
+  seed's own envelope (its peaks at the four confinements) on tan φb, μ, k* and t/c, terms tested, 95 %
   intervals, leave-one-out error; the points with the rotation limit only (it is not calibrated).
 
 Runs that reached MAX_STRAIN without a peak are left out of the fits and counted.
@@ -34,6 +35,8 @@ from analysis.reporting import markdown_table
 
 JOB = re.compile(r"^biaxial_(?P<point>.+)_s3-(?P<sigma3>[0-9.]+)_seed(?P<seed>\d+)$")
 BASE = "base"
+# the micro-parameters a point may change beyond φb and μ (held at the base's along each sweep)
+OTHER_MICRO = ("K_STAR", "T_BOND", "C_BOND")
 
 
 def fit_points(runs: pd.DataFrame) -> pd.DataFrame:
@@ -48,6 +51,7 @@ def fit_points(runs: pd.DataFrame) -> pd.DataFrame:
         s3 = group["SIGMA3"].to_numpy(float)[found]
         s1 = group["sigma1_peak_MPa"].to_numpy(float)[found]
         row = {"point": point, "PHI_B": float(group["PHI_B"].iloc[0]), "MU": float(group["MU"].iloc[0]),
+               **{k: float(group[k].iloc[0]) for k in OTHER_MICRO if k in group},
                "BROKEN_ROLLING": int(group["BROKEN_ROLLING"].iloc[0]) if "BROKEN_ROLLING" in group else 1,
                "runs": int(len(group)), "no_peak": int((~found).sum()),
                "UCS_MPa": float(group.loc[group["SIGMA3"] == 0, "sigma1_peak_MPa"].mean())}
@@ -107,7 +111,7 @@ def relationships(seeds: pd.DataFrame) -> dict:
 def relationship_markdown(rels: dict) -> list:
     lines = ["", "## The calibration's first-guess relationships", "",
              "Each seed's own envelope (its peaks at the four confinements) at every point with the rotation limit; "
-             "candidate terms tan φb and μ (the others are fixed in this sweep), each kept only if it earns its "
+             "candidate terms tan φb, μ, k* and t/c (one point each for the last two), each kept only if it earns its "
              "place (F-test at 5 % and AIC). `make calibrate MI=…` (or PHI=…) inverts them for φb.", ""]
     for kind, fit in rels.items():
         response = "ln m_i" if kind == "m_i" else "φ (°)"
@@ -128,7 +132,7 @@ def sweeps(table: pd.DataFrame) -> dict:
     base = table.loc[BASE] if BASE in table.index else None
     out = {}
     for knob in ("PHI_B", "MU"):
-        others = [k for k in ("PHI_B", "MU") if k != knob]
+        others = [k for k in ("PHI_B", "MU") + OTHER_MICRO if k != knob and k in table]
         same = np.ones(len(table), bool) & (table["BROKEN_ROLLING"] == 1).to_numpy()
         if base is not None:
             for k in others:
@@ -173,11 +177,11 @@ def plot(table: pd.DataFrame, path: str):
 
 def report(table: pd.DataFrame) -> str:
     sw = sweeps(table)
-    cols = [c for c in ("PHI_B", "MU", "BROKEN_ROLLING", "runs", "no_peak", "UCS_MPa", "phi_deg", "phi_lo", "phi_hi",
+    cols = [c for c in ("PHI_B", "MU") + OTHER_MICRO + ("BROKEN_ROLLING", "runs", "no_peak", "UCS_MPa", "phi_deg", "phi_lo", "phi_hi",
                         "c_MPa", "m_i", "m_i_lo", "m_i_hi", "sigma_ci_MPa", "R2_mc", "R2_hb") if c in table]
-    lines = ["# What controls the failure envelope (φb, μ, the rotation limit)", "",
+    lines = ["# What controls the failure envelope (φb, μ, k*, t/c, the rotation limit)", "",
              "Made by `make envelope-sweep` from `results/envelope_sweep/runs.csv`: confined compression at the "
-             "Table 4 base with one micro-parameter changed at a time, four confinements × three seeds each, "
+             "Table 4 base with one micro-parameter changed at a time (φb, μ, k*, t, the rotation limit), four confinements × three seeds each, "
              "w/d 30; Mohr–Coulomb (φ, c) and Hoek–Brown (m_i, σci) fitted to each point's peaks, 95 % intervals.",
              "", markdown_table(table[cols]), "", "![φ and m_i](phi_mi.png)", ""]
     for knob, unit in (("PHI_B", "degree of φb"), ("MU", "unit of μ")):
@@ -188,6 +192,15 @@ def report(table: pd.DataFrame) -> str:
             lines[-1] += (f"φ changes by {trend(pts, knob, 'phi_deg'):+.3g}° and m_i by "
                           f"{trend(pts, knob, 'm_i'):+.3g} per {unit} (least squares), UCS by "
                           f"{trend(pts, knob, 'UCS_MPa'):+.3g} MPa.")
+    if BASE in table.index:
+        b = table.loc[BASE]
+        for point in table.index:
+            changed = [k for k in OTHER_MICRO if k in table and not np.isclose(table.loc[point, k], b[k])]
+            if changed and np.isclose(table.loc[point, "BROKEN_ROLLING"], 1):
+                p = table.loc[point]
+                lines.append(f"- {', '.join(f'{k} {b[k]:g} → {p[k]:g}' for k in changed)}: φ {p.get('phi_deg', np.nan):.1f}° "
+                             f"against {b.get('phi_deg', np.nan):.1f}°, m_i {p.get('m_i', np.nan):.1f} against "
+                             f"{b.get('m_i', np.nan):.1f}, UCS {p['UCS_MPa']:.1f} against {b['UCS_MPa']:.1f} MPa.")
     if BASE in table.index and "norolling" in table.index:
         b, n = table.loc[BASE], table.loc["norolling"]
         lines.append(f"- Without the broken interfaces' rotation limit (they carry no moment, as a broken parallel "
