@@ -223,3 +223,20 @@ def test_modulus_option_chooses_which_moduli_meet_the_targets(tmp_path, cache_di
     m = result["moduli"]
     assert result["achieved"]["E_GPa"]["mean"] == pytest.approx(m["E50_GPa"]["mean"])
     assert m["E50_GPa"]["mean"] < m["E_GPa"]["mean"]          # cracking softens the specimen by half the UCS
+
+
+def test_a_verification_starts_the_costliest_runs_first_and_keeps_each_kinds_seed_order(tmp_path, monkeypatch):
+    """Three UCS tests and three DTTs on two workers: the UCS tests go first (so the DTTs fill the
+    second core while the third UCS test runs); the properties keep the seeds' order."""
+    from analysis.calibration import calibrate_rock as cr
+    started = []
+
+    def fake(kind, micro, wd, seed, folder):
+        started.append((kind, seed))
+        return {"UCS_MPa": 100.0 + seed, "E_GPa": 50.0, "nu": 0.2, "stopped_by": "post_peak_drop"} if kind == "ucs" \
+            else {"TS_MPa": 10.0 + seed, "stopped_by": "post_peak_drop"}
+    monkeypatch.setattr(cr, "run_scene", fake)
+    achieved, _ = cr.verify(dict(E_STAR=20.0, K_STAR=2.0, T_BOND=4.0, C_BOND=40.0, PHI_B=35.0), 10, (1, 2, 3),
+                            str(tmp_path), jobs=1, kinds=("ucs", "dtt"))
+    assert started == [("ucs", 1), ("ucs", 2), ("ucs", 3), ("dtt", 1), ("dtt", 2), ("dtt", 3)]
+    assert achieved["UCS_MPa"]["values"] == [101.0, 102.0, 103.0] and achieved["TS_MPa"]["values"] == [11.0, 12.0, 13.0]

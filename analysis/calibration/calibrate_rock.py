@@ -311,7 +311,12 @@ def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initi
     mean, sd and values of each property they measure.  Each run is announced to ``echo`` as it
     finishes (what it measured, how long it took)."""
     os.makedirs(folder, exist_ok=True)
-    tasks = [(kind, seed) for seed in seeds for kind in kinds]
+    # the costliest runs first (stable, so each kind keeps the seeds' order): with two workers, three
+    # UCS tests and three DTTs then end together (2 UCS times) instead of one core idling while the
+    # last UCS test runs alone (2.15)
+    tasks = sorted(((kind, seed) for seed in seeds for kind in kinds),
+                   key=lambda task: -campaign_runner.SCENE_COST.get(os.path.basename(scene_inputs(task[0], micro, wd,
+                                                                                               task[1])[0]), 1.0))
 
     def one(task):
         kind, seed = task
