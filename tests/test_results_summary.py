@@ -54,3 +54,19 @@ def test_the_block_replaces_only_what_lies_between_its_markers():
     text = f"head\n{rs.BEGIN}\nold\n{rs.END}\ntail\n"
     assert rs.replace_block(text, "new\n") == f"head\n{rs.BEGIN}\nnew\n{rs.END}\ntail\n"
     assert rs.current_block(rs.replace_block(text, "new\n")) == "new\n"
+
+
+def test_the_brazilian_line_gives_the_loading_choice_and_bts_over_ts_from_their_tables():
+    import pandas as pd
+    from analysis.studies import results_summary as rs
+    chosen = {"brazilian": {"setting": "ds1"}}
+    rate = pd.DataFrame({"DENSITY_SCALING": [1.0], "V_PLATEN": [0.0025], "dev_BTS_MPa_pct": [0.185], "seeds": [3],
+                         "steps": [127763.0]}, index=["brazilian:ds1"])
+    ratio = pd.DataFrame({"K_STAR": [2.0, 1.5, 2.0], "T_BOND": [4.0, 4.0, 8.0], "PHI_B": [35.0] * 3,
+                          "BTS_over_TS": [1.14, 1.29, 1.13], "BTS_over_TS_sd": [0.02, 0.12, 0.02]},
+                         index=["base", "k1.5", "t8"])
+    line = rs.brazilian_section(chosen, rate, ratio, {"eq19_BTS": {"R2": 0.639, "loo_error_pct": 4.21}})[0]
+    assert "loading `ds1` (density ×1, 0.0025 m/s): +0.18 % of the reference's BTS on 3 seeds, 127,763 steps" in line
+    assert "BTS/TS 1.14 ± 0.02 at the base, 1.29 at k* 1.5, 1.13–1.13 at the points of t and φb" in line
+    assert "R² 0.64, leave-one-out error 4.2 %" in line
+    assert rs.brazilian_section(None, None, None, None) == []

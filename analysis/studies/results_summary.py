@@ -242,6 +242,34 @@ def bts_section(table: pd.DataFrame) -> list[str]:
     return ["- **BTS/TS of the calibrated rocks** ([report](results/bts_rocks/report.md)): " + ", ".join(parts) + "."]
 
 
+def brazilian_section(chosen: dict, rate: pd.DataFrame, ratio: pd.DataFrame, relationship: dict) -> list[str]:
+    """The Brazilian test's loading choice and BTS against direct tension (bts-ratio)."""
+    out = []
+    if chosen and chosen.get("brazilian") and rate is not None:
+        name = chosen["brazilian"]["setting"]
+        r = rate.loc[f"brazilian:{name}"]
+        out.append(f"loading `{name}` (density ×{r['DENSITY_SCALING']:g}, {r['V_PLATEN']:g} m/s): "
+                   f"{r['dev_BTS_MPa_pct']:+.2f} % of the reference's BTS on {int(r['seeds'])} seeds, "
+                   f"{r['steps']:,.0f} steps")
+    if ratio is not None and "base" in ratio.index:
+        b = ratio.loc["base"]
+        ks = ratio[(ratio["T_BOND"] == b["T_BOND"]) & (ratio["PHI_B"] == b["PHI_B"]) & (ratio.index != "base")]
+        others = ratio.loc[(ratio["K_STAR"] == b["K_STAR"]) & (ratio.index != "base"), "BTS_over_TS"]
+        text = f"BTS/TS {b['BTS_over_TS']:.2f} ± {b['BTS_over_TS_sd']:.2f} at the base"
+        text += "".join(f", {r['BTS_over_TS']:.2f} at k* {r['K_STAR']:g}" for _, r in ks.sort_values("K_STAR").iterrows())
+        if len(others):
+            text += f", {others.min():.2f}–{others.max():.2f} at the points of t and φb"
+        out.append(text)
+    fit = (relationship or {}).get("eq19_BTS")
+    if fit:
+        out.append(f"BTS/t on k* (the first guess of `TS_TEST=brazilian`): R² {fit['R2']:.2f}, leave-one-out "
+                   f"error {fit['loo_error_pct']:.1f} %")
+    if not out:
+        return []
+    return ["- **Brazilian test** ([loading](results/brazilian_rate/report.md), "
+            "[BTS against TS](results/bts_ratio/report.md)): BTS is the split; " + "; ".join(out) + "."]
+
+
 def findings_section(findings_md: str | None) -> list[str]:
     if findings_md is None:
         return []
@@ -289,6 +317,11 @@ def summary(read) -> str:
                            wd_sweep.COV_LIMIT_PCT)
     if done("regression"):
         body += regression_section(_json(read, "results/regression/coefficients.json"))
+    if done("brazilian_rate") and done("bts_ratio"):
+        body += brazilian_section(_json(read, "results/brazilian_rate/chosen.json"),
+                                  _csv(read, "results/brazilian_rate/table.csv", index_col=0),
+                                  _csv(read, "results/bts_ratio/table.csv", index_col=0),
+                                  _json(read, "results/bts_ratio/relationship.json"))
     cals = {r: _json(read, f"results/calibration/{r}.json") for r in current_cals}
     rock_rows = {}
     table = _csv(read, "campaigns/rocks.csv")
