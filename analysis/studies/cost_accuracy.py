@@ -517,17 +517,13 @@ def main(argv=None) -> int:
                                                                   for k in KNOBS}}
     if out.get("biaxial"):
         out["envelope_cost"] = envelope_cost(table, out["biaxial"]["setting"])
-    with open(os.path.join(folder, "chosen.json"), "w") as f:
-        json.dump(out, f, indent=1)
     if trend:
         out["ucs_rate_trend"] = trend
         out["ucs_excluded"] = excluded["ucs"]
-        with open(os.path.join(folder, "chosen.json"), "w") as f:
-            json.dump(out, f, indent=1)
     if excluded.get("brazilian"):
         out["brazilian_excluded"] = excluded["brazilian"]
-        with open(os.path.join(folder, "chosen.json"), "w") as f:
-            json.dump(out, f, indent=1)
+    with open(os.path.join(folder, "chosen.json"), "w") as f:
+        json.dump(out, f, indent=1)
     report(text_table, keeper, chosen, os.path.join(folder, "report.md"), state, campaign, sides, trend,
            excluded.get("ucs", {}), excluded.get("brazilian", {}))
     print(table[["seeds", "steps", "wall_time_s", "worst_dev_pct"]].round(3).to_string())
