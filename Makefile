@@ -26,7 +26,11 @@ JOBS ?= 2
 EXECUTOR ?= local
 SLURM_ARGS = --partition '$(PARTITION)' --account '$(ACCOUNT)' --time '$(TIME)' \
              --cpus-per-task '$(or $(CPUS_PER_TASK),1)' --sbatch-args '$(SBATCH_ARGS)'
-RUNNER = $(PY) -m analysis.campaign.campaign_runner --executor '$(EXECUTOR)' $(SLURM_ARGS) -j $(JOBS)
+# FINISH_BY=HH:MM: when this machine stops (a session's end); the runner then orders the jobs so that
+# the last hour runs ones that end before it, instead of starting long ones that would be lost
+RUNNER = $(PY) -m analysis.campaign.campaign_runner --executor '$(EXECUTOR)' $(SLURM_ARGS) -j $(JOBS) \
+         --finish-by '$(FINISH_BY)'
+
 # the main job's rock when none is named (neither ROCK= nor NAME=)
 ROCK ?= $(if $(NAME),,granite)
 
@@ -139,6 +143,7 @@ envelope: setup
 	$(PY) -m analysis.studies.envelope_study ROCK='$(if $(NAME),,$(ROCK))' NAME='$(NAME)' UCS='$(UCS)' MI='$(MI)' \
 	    E_STAR='$(E_STAR)' K_STAR='$(K_STAR)' T_BOND='$(T_BOND)' C_BOND='$(C_BOND)' PHI_B='$(PHI_B)' MU='$(MU)' \
 	    WD='$(WD)' SEEDS='$(SEEDS)' LEVELS='$(LEVELS)' JOBS='$(JOBS)' FIT_ONLY='$(FIT_ONLY)' ANY_MODEL='$(ANY_MODEL)' \
+	    FINISH_BY='$(FINISH_BY)' \
 	    EXECUTOR='$(EXECUTOR)' PARTITION='$(PARTITION)' ACCOUNT='$(ACCOUNT)' TIME='$(TIME)' \
 	    CPUS_PER_TASK='$(CPUS_PER_TASK)' SBATCH_ARGS='$(SBATCH_ARGS)'
 
@@ -169,7 +174,7 @@ bts-ratio: setup
 ## bts-rocks: a Brazilian test of every calibrated rock on each calibration seed (resumable), paired with the
 ##   calibration's direct tension test of that seed; results/bts_rocks/ table.csv, report.md, bts_over_ts.png
 bts-rocks: setup
-	$(PY) -m analysis.studies.bts_rocks ROCKS='$(ROCKS)' JOBS='$(JOBS)' FIT_ONLY='$(FIT_ONLY)' \
+	$(PY) -m analysis.studies.bts_rocks ROCKS='$(ROCKS)' JOBS='$(JOBS)' FIT_ONLY='$(FIT_ONLY)' FINISH_BY='$(FINISH_BY)' \
 	    EXECUTOR='$(EXECUTOR)' PARTITION='$(PARTITION)' ACCOUNT='$(ACCOUNT)' TIME='$(TIME)' \
 	    CPUS_PER_TASK='$(CPUS_PER_TASK)' SBATCH_ARGS='$(SBATCH_ARGS)'
 

@@ -1,5 +1,6 @@
 """The campaign runner on a smoke campaign: tables checked, jobs resumed after kill -9."""
 import csv
+import json
 import os
 import re
 import signal
@@ -63,8 +64,12 @@ def test_killed_campaign_resumes_with_exactly_one_record_per_job(tmp_path):
     first.wait()
     finished = sorted(p.name for p in records.glob("*.json"))
     assert 1 <= len(finished) < len(jobs)
-    second = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
+    # resumed with a stop in sight: the order is planned on the finished records' wall times
+    second = subprocess.run(cmd + ["--finish-by", f"{time.time() + 3600:.0f}"], cwd=REPO, env=env,
+                            capture_output=True, text=True, timeout=600)
     assert second.returncode == 0, second.stdout + second.stderr
+    left = len(jobs) - len(finished)
+    assert f"{left} of the {left} jobs planned to end before it" in second.stdout
     assert f"{len(finished)} already done" in second.stdout
     assert "progress: " in second.stdout and "about" in second.stdout
     # jobs of seconds each: every estimate is minutes, not the hours a miscounted job gives
@@ -154,3 +159,49 @@ def test_time_left_weighs_jobs_by_specimen_size():
     assert cr.time_left(100.0, done, [{"WD": "20"}]) == pytest.approx(400.0)
     assert cr.time_left(100.0, [{}, {}], [{}, {}, {}]) == pytest.approx(150.0)   # no WD: equal weights
     assert cr._duration(cr.time_left(0.0, [], [{}])) == "unknown time"
+
+
+def test_near_a_stop_the_jobs_that_end_before_it_go_first():
+    # two cores, 60 min left; UCS tests take 25 min, DTTs 4 min (estimates)
+    ucs, dtt = "yade_scripts/uniaxial_compression.py", "yade_scripts/direct_tension.py"
+    todo = ([dict(description=f"ucs{i}", WD="45", **{"!SCRIPT": ucs}) for i in range(6)]
+            + [dict(description=f"dtt{i}", WD="45", **{"!SCRIPT": dtt}) for i in range(6)])
+    minutes = {ucs: 25 * 60, dtt: 4 * 60}
+    order, ending = cr.deadline_order(todo, 2, 3600.0, lambda r: minutes[r["!SCRIPT"]], margin=1.0)
+    names = [r["description"] for r in order]
+    # each core: one UCS (0-25 min), a second one would end at 50 min: both cores take two UCS
+    # tests, then fill 50-60 min with two DTTs each; the rest (two UCS, two DTTs) come after
+    assert names[:4] == ["ucs0", "ucs1", "ucs2", "ucs3"]
+    assert names[4:8] == ["dtt0", "dtt1", "dtt2", "dtt3"]
+    assert sorted(names[8:]) == ["dtt4", "dtt5", "ucs4", "ucs5"] and names[8:10] == ["ucs4", "ucs5"]
+    assert ending == 8 and sorted(names) == sorted(r["description"] for r in todo)
+    # with the margin, a job must end before the stop even if it takes 1.5 times its estimate:
+    # a second UCS (25-50 min, 62.5 with the margin) no longer fits, so the cores turn to DTTs
+    order, ending = cr.deadline_order(todo, 2, 3600.0, lambda r: minutes[r["!SCRIPT"]], margin=1.5)
+    assert [r["description"] for r in order][:2] == ["ucs0", "ucs1"]
+    assert all(r["!SCRIPT"] == dtt for r in order[2:8]) and ending == 2 + 6
+    # far from any stop, the plain longest-first order
+    far, ending = cr.deadline_order(todo, 2, 1e9, lambda r: minutes[r["!SCRIPT"]])
+    assert far == cr.run_order(todo) and ending == len(todo)
+
+
+def test_finish_by_is_a_clock_time_or_refused_naming_it():
+    now = time.mktime((2026, 12, 16, 18, 30, 0, 0, 0, -1))
+    assert cr.parse_finish_by("21:15", now) - now == pytest.approx(2 * 3600 + 45 * 60)
+    assert cr.parse_finish_by("08:00", now) - now == pytest.approx(13.5 * 3600)     # the next 08:00
+    assert cr.parse_finish_by("", now) is None
+    assert cr.parse_finish_by(str(now + 60), now) == pytest.approx(now + 60)
+    for bad in ("25:00", "9pm", str(now - 60)):
+        with pytest.raises(cr.CampaignError, match="FINISH_BY"):
+            cr.parse_finish_by(bad, now)
+
+
+def test_the_time_per_unit_of_cost_is_measured_on_the_campaign_s_own_records(tmp_path):
+    ucs = "yade_scripts/uniaxial_compression.py"
+    rows = []
+    for i, wall in enumerate((900.0, 1200.0, 3000.0)):
+        out = tmp_path / f"r{i}.json"
+        out.write_text(json.dumps({"wall_time_s": wall}))
+        rows.append(dict(description=f"r{i}", WD="10", OUT=str(out), **{"!SCRIPT": ucs}))
+    assert cr.seconds_per_cost(rows) == pytest.approx(1200.0 / 10 ** 3)       # the median, per (w/d)³
+    assert cr.seconds_per_cost([]) == cr.FALLBACK_SECONDS_PER_COST

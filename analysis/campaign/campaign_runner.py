@@ -19,7 +19,11 @@ array it had submitted instead of submitting it twice).
 
 Command line:  /usr/bin/python3 -m analysis.campaign.campaign_runner campaigns/<name>.table [-j N]
                    [--executor local|slurm] [--partition P] [--account A] [--time HH:MM:SS]
-                   [--cpus-per-task N] [--sbatch-args "..."]
+                   [--cpus-per-task N] [--sbatch-args "..."] [--finish-by HH:MM]
+
+``--finish-by`` (``make … FINISH_BY=21:15``) says when the machine will stop, e.g. the end of a
+session: jobs in flight then are lost, so the jobs are ordered to fill the last hour with ones that
+end before it (``deadline_order``).
 """
 from __future__ import annotations
 
@@ -136,7 +140,9 @@ def as_task(row: dict) -> slurm_executor.Task:
 
 
 def run(table_path: str, jobs: int = 2, collect_to: str | None = None, echo=print, executor: str = "local",
-        slurm: slurm_executor.SlurmOptions | None = None) -> dict:
+        slurm: slurm_executor.SlurmOptions | None = None, finish_by: float | None = None) -> dict:
+    """Run the table's unfinished jobs; ``finish_by`` (epoch seconds, local executor only) is when the
+    machine will stop: see ``deadline_order``."""
     if executor not in EXECUTORS:
         raise CampaignError(f"EXECUTOR={executor}: must be one of {', '.join(EXECUTORS)}")
     rows = read_table(table_path)
@@ -177,7 +183,13 @@ def run(table_path: str, jobs: int = 2, collect_to: str | None = None, echo=prin
     elif todo:
         # runs.csv is refreshed after every finished job: a campaign stopped at any point leaves a
         # table that matches its records
-        _run_batch(table_path, todo, jobs, logs, len(rows), skipped, echo, on_done=lambda: collect(rows, runs_csv))
+        order = run_order(todo)
+        if finish_by is not None:
+            per_cost = seconds_per_cost([r for r in rows if finished(r)])
+            order, ending = deadline_order(todo, jobs, finish_by - time.time(), lambda r: per_cost * cost_weight(r))
+            echo(f"finish by {time.strftime('%H:%M', time.localtime(finish_by))}: {ending} of the {len(order)} jobs "
+                 f"planned to end before it (the longest that fit, then the short ones), the rest after it")
+        _run_batch(table_path, order, jobs, logs, len(rows), skipped, echo, on_done=lambda: collect(rows, runs_csv))
     failed = [r for r in todo if not finished(r)]
     for r in failed:
         echo(f"FAILED {r['description']}: log {os.path.join(logs, r['description'] + '.log')}")
@@ -188,7 +200,7 @@ def run(table_path: str, jobs: int = 2, collect_to: str | None = None, echo=prin
 
 
 def _run_batch(table_path, todo, jobs, logs, total, skipped, echo, on_done=lambda: None):
-    todo = run_order(todo)      # yade-batch runs the lines in the order given
+    # yade-batch runs the lines in the order given
     lines = ",".join(str(r["_line"]) for r in todo)
     cmd = ["yade-batch", "-j", str(jobs), "--job-threads", "1", "--log", os.path.join(logs, "@.log"),
            "--lines", lines, os.path.abspath(table_path)]
@@ -243,6 +255,80 @@ def run_order(todo: list) -> list:
     """The jobs longest first (ties in table order), so that the campaign does not end on one long
     job while the other cores idle (a w/d 60 test last in the w/d sweep costs 40 minutes alone)."""
     return sorted(todo, key=lambda r: -cost_weight(r))
+
+
+# seconds per unit of cost_weight when a campaign has no finished record to measure it on: a UCS
+# test at w/d 45 of model version 2 takes about 20 min beside another job
+FALLBACK_SECONDS_PER_COST = 1200.0 / 45 ** 3
+# a job counts as ending before the stop only if it would with this much more time than estimated
+# (UCS tests of one campaign take 0.6-2 times their median, by their micro-parameters)
+DEADLINE_MARGIN = 1.5
+
+
+def seconds_per_cost(done: list) -> float:
+    """Median wall time per unit of cost of a campaign's finished jobs (their records'
+    wall_time_s), or FALLBACK_SECONDS_PER_COST if none has one."""
+    rates = []
+    for r in done:
+        wall = records.read(record_file(r)).get("wall_time_s")
+        if isinstance(wall, (int, float)) and wall > 0:
+            rates.append(wall / cost_weight(r))
+    if not rates:
+        return FALLBACK_SECONDS_PER_COST
+    rates.sort()
+    mid = len(rates) // 2
+    return rates[mid] if len(rates) % 2 else 0.5 * (rates[mid - 1] + rates[mid])
+
+
+def deadline_order(todo: list, jobs: int, seconds_left: float, estimate, margin: float = DEADLINE_MARGIN):
+    """The run order for a machine that stops in ``seconds_left`` (a session's end), and how many of
+    the jobs are planned to end before it.
+
+    A job still running at the stop is lost, and a long one loses the most. So the order is
+    planned on ``jobs`` slots with each job's estimated seconds (``estimate(row)``): whenever a
+    slot frees, it takes the longest job that would still end before the stop with ``margin``
+    times its estimate; when none would, the longest left (it runs again after the stop if it does
+    not end). Without a stop in sight this is ``run_order``: the tail of a session runs the short
+    jobs the plain order leaves to the end of the campaign."""
+    pending = run_order(todo)
+    slots = [0.0] * max(1, jobs)
+    order, ending = [], 0
+    while pending:
+        slot = min(range(len(slots)), key=slots.__getitem__)
+        start = slots[slot]
+        pick = next((r for r in pending if start + margin * estimate(r) <= seconds_left), None)
+        if pick is not None:
+            ending += 1
+        else:
+            pick = pending[0]
+        pending.remove(pick)
+        order.append(pick)
+        slots[slot] = start + estimate(pick)
+    return order, ending
+
+
+def parse_finish_by(text: str, now: float | None = None) -> float | None:
+    """Epoch seconds of FINISH_BY: "HH:MM" (the next time the clock reads it) or epoch seconds;
+    None for ""."""
+    text = (text or "").strip()
+    if not text:
+        return None
+    now = time.time() if now is None else now
+    clock = re.fullmatch(r"(\d{1,2}):(\d{2})", text)
+    if clock:
+        hour, minute = int(clock.group(1)), int(clock.group(2))
+        if hour > 23 or minute > 59:
+            raise CampaignError(f"FINISH_BY={text}: must be a clock time HH:MM (00:00-23:59) or epoch seconds")
+        local = time.localtime(now)
+        target = time.mktime((local.tm_year, local.tm_mon, local.tm_mday, hour, minute, 0, 0, 0, -1))
+        return target + 86400 if target <= now else target
+    try:
+        value = float(text)
+    except ValueError:
+        raise CampaignError(f"FINISH_BY={text}: must be a clock time HH:MM (00:00-23:59) or epoch seconds") from None
+    if value <= now:
+        raise CampaignError(f"FINISH_BY={text}: epoch seconds in the past (now {now:.0f})")
+    return value
 
 
 def time_left(elapsed: float, done: list, remaining: list) -> float:
@@ -355,11 +441,15 @@ def main(argv=None) -> int:
     ap.add_argument("-j", "--jobs", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--runs-csv", default=None)
     ap.add_argument("--executor", default="local")
+    ap.add_argument("--finish-by", default="",
+                    help="when this machine stops (HH:MM or epoch seconds): the session's last hour runs "
+                         "jobs that end before it")
     add_slurm_arguments(ap)
     args = ap.parse_args(argv)
     try:
         summary = run(args.table, args.jobs, args.runs_csv, echo=lambda s: print(s, flush=True),
-                      executor=args.executor or "local", slurm=slurm_options(args))
+                      executor=args.executor or "local", slurm=slurm_options(args),
+                      finish_by=parse_finish_by(args.finish_by))
     except CampaignError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -196,6 +196,7 @@ def main(argv=None) -> int:
         rocks = resolve(opts)
         if opts.get("EXECUTOR", "local") == "slurm":
             cr.slurm_options_from(opts)
+        cr.parse_finish_by(opts.get("FINISH_BY", ""))
         try:
             jobs_n = int(opts.get("JOBS", 2))
         except ValueError:
@@ -214,7 +215,8 @@ def main(argv=None) -> int:
     runs_csv = os.path.join(results, "runs.csv")
     if not opts.get("FIT_ONLY"):
         slurm = cr.slurm_options_from(opts) if opts.get("EXECUTOR", "local") == "slurm" else None
-        cr.run(table_path, jobs=jobs_n, collect_to=runs_csv, executor=opts.get("EXECUTOR", "local"), slurm=slurm)
+        cr.run(table_path, jobs=jobs_n, collect_to=runs_csv, executor=opts.get("EXECUTOR", "local"), slurm=slurm,
+               finish_by=cr.parse_finish_by(opts.get("FINISH_BY", "")))
     table = pair_table(rocks, records.read_runs(runs_csv))
     base = base_row(os.path.join(root, "results", "bts_ratio", "table.csv"))
     text = report(table, base)

@@ -143,7 +143,7 @@ def run_campaign(study: dict, job_list: list, opts: dict, label: str) -> str:
     if not opts.get("FIT_ONLY"):
         slurm = cr.slurm_options_from(opts) if opts.get("EXECUTOR", "local") == "slurm" else None
         cr.run(table, jobs=_int(opts, "JOBS", 2, 1), collect_to=runs_csv, executor=opts.get("EXECUTOR", "local"),
-               slurm=slurm)
+               slurm=slurm, finish_by=cr.parse_finish_by(opts.get("FINISH_BY", "")))
     return runs_csv
 
 
@@ -293,6 +293,7 @@ def main(argv=None) -> int:
         study = resolve(opts)
         if opts.get("EXECUTOR", "local") == "slurm":
             cr.slurm_options_from(opts)          # refused now, before any job, if SLURM is not usable
+        cr.parse_finish_by(opts.get("FINISH_BY", ""))
     except (EnvelopeStudyError, parameters.ParameterError, cr.CampaignError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
