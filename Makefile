@@ -198,10 +198,10 @@ results-summary: setup
 ##   stopped): sensitivity, w/d sweep, regression, the five calibrations and validation, then what changed
 study: sensitivity wd-sweep regression validate findings results-summary
 
-## validate: calibrate every rock of the table (keeping results already there), then Tables 6-7, R2, AAREP, Fig 12
+## validate: calibrate every rock of the table (keeping results already there; locally JOBS rocks at a time, one
+##   worker each, logs in cache/logs/validate/), then Tables 6-7, R2, AAREP, Fig 12
 validate: setup
-	for rock in $$(tail -n +2 campaigns/rocks.csv | cut -d, -f1); do \
-	  $(PY) -m analysis.calibration.calibrate_rock ROCK=$$rock JOBS='$(JOBS)' REUSE=1 EXECUTOR='$(EXECUTOR)' \
+	$(PY) -m analysis.calibration.calibrate_all JOBS='$(JOBS)' EXECUTOR='$(EXECUTOR)' \
 	    PARTITION='$(PARTITION)' ACCOUNT='$(ACCOUNT)' TIME='$(TIME)' CPUS_PER_TASK='$(CPUS_PER_TASK)' \
-	    SBATCH_ARGS='$(SBATCH_ARGS)' || exit 1; done
+	    SBATCH_ARGS='$(SBATCH_ARGS)'
 	$(PY) -m analysis.calibration.validation

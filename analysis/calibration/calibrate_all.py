@@ -1,0 +1,107 @@
+"""Calibrate every rock of ``campaigns/rocks.csv`` (``make validate``'s first step), keeping the
+results already there (REUSE=1).
+
+    /usr/bin/python3 -m analysis.calibration.calibrate_all [JOBS=2] [EXECUTOR=local|slurm] [SLURM options]
+
+Locally, the rocks run JOBS at a time, each calibration with one worker, instead of one rock at a
+time with JOBS workers. A calibration's iteration is three UCS tests and three shorter tensile tests
+(its elastic stage, three probes), which two workers finish in the time of two UCS tests (two
+probes) while one of them idles for part of it: about 13 % (25 %) of the machine. Two rocks side by
+side keep both cores busy. Each calibration's output goes to ``cache/logs/validate/<rock>.log``,
+and its summary line is echoed when it ends. With EXECUTOR=slurm the rocks go one after
+the other, each submitting its iterations as job arrays (the cluster does the packing).
+"""
+from __future__ import annotations
+
+import csv
+import os
+import subprocess
+import sys
+import time
+
+from analysis import command_line
+from analysis.campaign import records
+
+REPO = records.REPO
+ROCKS_CSV = os.path.join(REPO, "campaigns", "rocks.csv")
+PASSED = ("EXECUTOR", "PARTITION", "ACCOUNT", "TIME", "CPUS_PER_TASK", "SBATCH_ARGS")
+
+
+class CalibrateAllError(ValueError):
+    """Bad input (refused before any simulation)."""
+
+
+def rock_names(path: str = ROCKS_CSV) -> list[str]:
+    with open(path, newline="") as f:
+        return [row["name"] for row in csv.DictReader(f)]
+
+
+def command(rock: str, workers: int, opts: dict) -> list[str]:
+    passed = [f"{k}={opts[k]}" for k in PASSED if opts.get(k)]
+    return [sys.executable, "-m", "analysis.calibration.calibrate_rock", f"ROCK={rock}", f"JOBS={workers}",
+            "REUSE=1"] + passed
+
+
+def run_all(rocks: list[str], streams: int, make_command, log_dir: str, echo=print, poll_s: float = 2.0) -> list[str]:
+    """Run ``make_command(rock)`` for every rock, ``streams`` at a time (in table order), each with its
+    output in ``log_dir/<rock>.log``; the rocks whose calibration failed."""
+    os.makedirs(log_dir, exist_ok=True)
+    pending, running, failed = list(rocks), {}, []
+    while pending or running:
+        while pending and len(running) < streams:
+            rock = pending.pop(0)
+            log = os.path.join(log_dir, f"{rock}.log")
+            handle = open(log, "w")
+            running[rock] = (subprocess.Popen(make_command(rock), cwd=REPO, stdout=handle,
+                                              stderr=subprocess.STDOUT), handle, log)
+            echo(f"{rock}: calibrating (log {os.path.relpath(log, REPO)})")
+        time.sleep(poll_s)
+        for rock, (proc, handle, log) in list(running.items()):
+            if proc.poll() is None:
+                continue
+            handle.close()
+            del running[rock]
+            with open(log) as f:
+                lines = [line.rstrip() for line in f if line.strip()]
+            # the calibration's own summary ("granite: converged after ...", "already calibrated", an error)
+            said = [line for line in lines if line.startswith((f"{rock}:", "error:"))]
+            last = said[-1] if said else (lines[-1] if lines else "(no output)")
+            if proc.returncode != 0:
+                failed.append(rock)
+                echo(f"{rock}: FAILED (exit {proc.returncode}): {last}; log {log}")
+            else:
+                echo(f"{rock}: {last}")
+    return failed
+
+
+def main(argv=None) -> int:
+    try:
+        opts = command_line.key_values(sys.argv[1:] if argv is None else argv, CalibrateAllError)
+        try:
+            jobs = int(opts.get("JOBS", 2))
+        except ValueError:
+            raise CalibrateAllError(f"JOBS={opts['JOBS']!r} is not an integer (at least 1)") from None
+        if jobs < 1:
+            raise CalibrateAllError(f"JOBS={jobs} is out of range: at least 1")
+        unknown = sorted(set(opts) - set(PASSED) - {"JOBS"})
+        if unknown:
+            raise CalibrateAllError(f"unknown option {unknown[0]}: allowed JOBS, {', '.join(PASSED)}")
+    except CalibrateAllError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    rocks = rock_names()
+    if opts.get("EXECUTOR", "local") == "slurm":
+        streams, workers = 1, jobs
+    else:
+        streams = max(1, min(jobs, len(rocks)))
+        workers = max(1, jobs // streams)
+    failed = run_all(rocks, streams, lambda rock: command(rock, workers, opts),
+                     os.path.join(REPO, "cache", "logs", "validate"), echo=lambda s: print(s, flush=True))
+    if failed:
+        print(f"error: calibration failed for {', '.join(failed)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,42 @@
+"""make validate's first step: every rock calibrated, JOBS rocks side by side (no YADE: stand-in commands)."""
+import os
+import sys
+import time
+
+from analysis.calibration import calibrate_all as ca
+
+
+def test_rocks_run_side_by_side_and_a_failure_is_named(tmp_path):
+    stamps = tmp_path / "stamps"
+    stamps.mkdir()
+
+    def stand_in(rock):
+        # records when it started and ended, says what a calibration says, fails for "coal"
+        code = (f"import time,sys; open(r'{stamps}/{rock}.start','w').write(repr(time.time())); time.sleep(0.6); "
+                f"open(r'{stamps}/{rock}.end','w').write(repr(time.time())); print('iteration 0'); "
+                f"print('{rock}: converged after 1 full iteration(s)'); print('UCS 1 2 3'); "
+                f"sys.exit(1 if '{rock}' == 'coal' else 0)")
+        return [sys.executable, "-c", code]
+    said = []
+    failed = ca.run_all(["granite", "sandstone", "coal"], 2, stand_in, str(tmp_path / "logs"), echo=said.append,
+                        poll_s=0.05)
+    assert failed == ["coal"]
+    when = {r: (float((stamps / f"{r}.start").read_text()), float((stamps / f"{r}.end").read_text()))
+            for r in ("granite", "sandstone", "coal")}
+    # two at a time: the first two overlap, the third starts once one of them has ended
+    assert when["sandstone"][0] < when["granite"][1] and when["granite"][0] < when["sandstone"][1]
+    assert when["coal"][0] >= min(when["granite"][1], when["sandstone"][1])
+    assert "granite: granite: converged after 1 full iteration(s)" in said
+    assert any(s.startswith("coal: FAILED (exit 1)") for s in said)
+    assert (tmp_path / "logs" / "granite.log").read_text().count("\n") == 3
+
+
+def test_each_local_calibration_gets_one_worker_and_the_slurm_options_pass_on():
+    cmd = ca.command("granite", 1, {"EXECUTOR": "slurm", "PARTITION": "p", "JOBS": "2"})
+    assert cmd[-5:] == ["ROCK=granite", "JOBS=1", "REUSE=1", "EXECUTOR=slurm", "PARTITION=p"]
+    assert "granite" in ca.rock_names() and len(ca.rock_names()) == 5
+
+
+def test_bad_input_is_refused_naming_the_parameter(capsys):
+    assert ca.main(["JOBS=0"]) == 2 and "JOBS=0" in capsys.readouterr().err
+    assert ca.main(["ROCKS=x"]) == 2 and "unknown option ROCKS" in capsys.readouterr().err
