@@ -10,7 +10,10 @@ def test_rocks_run_side_by_side_and_a_failure_is_named(tmp_path):
     stamps = tmp_path / "stamps"
     stamps.mkdir()
 
-    def stand_in(rock):
+    workers = {}
+
+    def stand_in(rock, n):
+        workers[rock] = n
         # records when it started and ended, says what a calibration says, fails for "coal"
         code = (f"import time,sys; open(r'{stamps}/{rock}.start','w').write(repr(time.time())); time.sleep(0.6); "
                 f"open(r'{stamps}/{rock}.end','w').write(repr(time.time())); print('iteration 0'); "
@@ -21,6 +24,7 @@ def test_rocks_run_side_by_side_and_a_failure_is_named(tmp_path):
     failed = ca.run_all(["granite", "sandstone", "coal"], 2, stand_in, str(tmp_path / "logs"), echo=said.append,
                         poll_s=0.05)
     assert failed == ["coal"]
+    assert workers == {"granite": 1, "sandstone": 1, "coal": 2}     # the last one alone takes both cores
     when = {r: (float((stamps / f"{r}.start").read_text()), float((stamps / f"{r}.end").read_text()))
             for r in ("granite", "sandstone", "coal")}
     # two at a time: the first two overlap, the third starts once one of them has ended

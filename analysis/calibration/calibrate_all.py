@@ -3,8 +3,8 @@ results already there (REUSE=1).
 
     /usr/bin/python3 -m analysis.calibration.calibrate_all [JOBS=2] [EXECUTOR=local|slurm] [SLURM options]
 
-Locally, the rocks run JOBS at a time, each calibration with one worker, instead of one rock at a
-time with JOBS workers. A calibration's iteration is three UCS tests and three shorter tensile tests
+Locally, the rocks run JOBS at a time, each calibration with one worker (the last one with JOBS),
+instead of one rock at a time with JOBS workers. A calibration's iteration is three UCS tests and three shorter tensile tests
 (its elastic stage, three probes), which two workers finish in the time of two UCS tests (two
 probes) while one of them idles for part of it: about 13 % (25 %) of the machine. Two rocks side by
 side keep both cores busy. Each calibration's output goes to ``cache/logs/validate/<rock>.log``,
@@ -42,17 +42,20 @@ def command(rock: str, workers: int, opts: dict) -> list[str]:
             "REUSE=1"] + passed
 
 
-def run_all(rocks: list[str], streams: int, make_command, log_dir: str, echo=print, poll_s: float = 2.0) -> list[str]:
-    """Run ``make_command(rock)`` for every rock, ``streams`` at a time (in table order), each with its
-    output in ``log_dir/<rock>.log``; the rocks whose calibration failed."""
+def run_all(rocks: list[str], jobs: int, make_command, log_dir: str, echo=print, poll_s: float = 2.0) -> list[str]:
+    """Run ``make_command(rock, workers)`` for every rock, ``jobs`` at a time (in table order) with
+    one worker each, except the last rock, which takes all ``jobs`` workers (with five rocks it would
+    otherwise run alone on one core); each rock's output in ``log_dir/<rock>.log``. The rocks whose
+    calibration failed."""
     os.makedirs(log_dir, exist_ok=True)
     pending, running, failed = list(rocks), {}, []
     while pending or running:
-        while pending and len(running) < streams:
+        while pending and len(running) < jobs:
             rock = pending.pop(0)
+            workers = 1 if pending else jobs
             log = os.path.join(log_dir, f"{rock}.log")
             handle = open(log, "w")
-            running[rock] = (subprocess.Popen(make_command(rock), cwd=REPO, stdout=handle,
+            running[rock] = (subprocess.Popen(make_command(rock, workers), cwd=REPO, stdout=handle,
                                               stderr=subprocess.STDOUT), handle, log)
             echo(f"{rock}: calibrating (log {os.path.relpath(log, REPO)})")
         time.sleep(poll_s)
@@ -90,12 +93,9 @@ def main(argv=None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     rocks = rock_names()
-    if opts.get("EXECUTOR", "local") == "slurm":
-        streams, workers = 1, jobs
-    else:
-        streams = max(1, min(jobs, len(rocks)))
-        workers = max(1, jobs // streams)
-    failed = run_all(rocks, streams, lambda rock: command(rock, workers, opts),
+    # on SLURM one rock at a time: its iterations are job arrays, and the cluster packs them
+    side_by_side = 1 if opts.get("EXECUTOR", "local") == "slurm" else jobs
+    failed = run_all(rocks, side_by_side, lambda rock, workers: command(rock, jobs if side_by_side == 1 else workers, opts),
                      os.path.join(REPO, "cache", "logs", "validate"), echo=lambda s: print(s, flush=True))
     if failed:
         print(f"error: calibration failed for {', '.join(failed)}", file=sys.stderr)
