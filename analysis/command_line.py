@@ -13,3 +13,15 @@ def key_values(argv, error=ValueError) -> dict:
         if value != "":
             opts[key.upper()] = value
     return opts
+
+
+def integer(opts: dict, key: str, default: int, low: int, error=ValueError) -> int:
+    """``opts[key]`` (else ``default``) as an integer of at least ``low``; anything else raises
+    ``error`` naming the option and its range."""
+    try:
+        value = int(opts.get(key, default))
+    except ValueError:
+        raise error(f"{key}={opts[key]!r} is not an integer (at least {low})") from None
+    if value < low:
+        raise error(f"{key}={value} is out of range: at least {low}")
+    return value

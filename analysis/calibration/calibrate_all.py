@@ -80,12 +80,7 @@ def run_all(rocks: list[str], jobs: int, make_command, log_dir: str, echo=print,
 def main(argv=None) -> int:
     try:
         opts = command_line.key_values(sys.argv[1:] if argv is None else argv, CalibrateAllError)
-        try:
-            jobs = int(opts.get("JOBS", 2))
-        except ValueError:
-            raise CalibrateAllError(f"JOBS={opts['JOBS']!r} is not an integer (at least 1)") from None
-        if jobs < 1:
-            raise CalibrateAllError(f"JOBS={jobs} is out of range: at least 1")
+        jobs = command_line.integer(opts, "JOBS", 2, 1, CalibrateAllError)
         unknown = sorted(set(opts) - set(PASSED) - {"JOBS"})
         if unknown:
             raise CalibrateAllError(f"unknown option {unknown[0]}: allowed JOBS, {', '.join(PASSED)}")

@@ -197,12 +197,7 @@ def main(argv=None) -> int:
         if opts.get("EXECUTOR", "local") == "slurm":
             cr.slurm_options_from(opts)
         cr.parse_finish_by(opts.get("FINISH_BY", ""))
-        try:
-            jobs_n = int(opts.get("JOBS", 2))
-        except ValueError:
-            raise BtsRocksError(f"JOBS={opts['JOBS']!r} is not an integer (at least 1)") from None
-        if jobs_n < 1:
-            raise BtsRocksError(f"JOBS={jobs_n} is out of range: at least 1")
+        jobs_n = command_line.integer(opts, "JOBS", 2, 1, BtsRocksError)
     except ValueError as err:       # BtsRocksError, ParameterError, CampaignError, a bad JOBS
         print(f"error: {err}", file=sys.stderr)
         return 2

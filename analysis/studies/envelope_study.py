@@ -56,13 +56,7 @@ def parse(argv) -> dict:
 
 
 def _int(opts, key, default, low):
-    try:
-        value = int(opts.get(key, default))
-    except ValueError:
-        raise EnvelopeStudyError(f"{key}={opts[key]!r} is not an integer (at least {low})") from None
-    if value < low:
-        raise EnvelopeStudyError(f"{key}={value} is out of range: at least {low}")
-    return value
+    return command_line.integer(opts, key, default, low, EnvelopeStudyError)
 
 
 def resolve(opts: dict) -> dict:
