@@ -205,3 +205,16 @@ def test_the_time_per_unit_of_cost_is_measured_on_the_campaign_s_own_records(tmp
         rows.append(dict(description=f"r{i}", WD="10", OUT=str(out), **{"!SCRIPT": ucs}))
     assert cr.seconds_per_cost(rows) == pytest.approx(1200.0 / 10 ** 3)       # the median, per (w/d)³
     assert cr.seconds_per_cost([]) == cr.FALLBACK_SECONDS_PER_COST
+
+
+def test_a_job_s_cost_grows_with_slower_loading_lighter_specimens_and_confinement():
+    ucs, conf = "yade_scripts/uniaxial_compression.py", "yade_scripts/confined_compression.py"
+    base = cr.cost_weight({"!SCRIPT": ucs, "WD": "30", "V_PLATEN": "0.02", "DENSITY_SCALING": "1"})
+    assert cr.cost_weight({"!SCRIPT": ucs, "WD": "30", "V_PLATEN": "0.01", "DENSITY_SCALING": "1"}) == pytest.approx(2 * base)
+    assert cr.cost_weight({"!SCRIPT": ucs, "WD": "30", "V_PLATEN": "0.02", "DENSITY_SCALING": "100"}) == pytest.approx(base / 10)
+    unconfined = cr.cost_weight({"!SCRIPT": conf, "WD": "30", "SIGMA3": "0"})
+    # the base (c 40, t 4: UCS about 70 MPa) at σ3 = 35 MPa takes about nine times the steps
+    half = cr.cost_weight({"!SCRIPT": conf, "WD": "30", "SIGMA3": "35", "C_BOND": "40", "T_BOND": "4"})
+    assert unconfined == pytest.approx(base) and 8 < half / unconfined < 10
+    quarter = cr.cost_weight({"!SCRIPT": conf, "WD": "30", "SIGMA3": "17.5"})
+    assert 1 < quarter / unconfined < half / unconfined

@@ -313,10 +313,11 @@ def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initi
     os.makedirs(folder, exist_ok=True)
     # the costliest runs first (stable, so each kind keeps the seeds' order): with two workers, three
     # UCS tests and three DTTs then end together (2 UCS times) instead of one core idling while the
-    # last UCS test runs alone (2.15)
-    tasks = sorted(((kind, seed) for seed in seeds for kind in kinds),
-                   key=lambda task: -campaign_runner.SCENE_COST.get(os.path.basename(scene_inputs(task[0], micro, wd,
-                                                                                               task[1])[0]), 1.0))
+    # last UCS test runs alone (2.15); confined tests, longer the higher their σ3, before them
+    def cost(task):
+        scene, inputs = scene_inputs(task[0], micro, wd, task[1])
+        return campaign_runner.cost_weight(dict(inputs, **{"!SCRIPT": scene}))
+    tasks = sorted(((kind, seed) for seed in seeds for kind in kinds), key=lambda task: -cost(task))
 
     def one(task):
         kind, seed = task

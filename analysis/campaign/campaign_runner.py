@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import os
 import re
 import subprocess
@@ -231,23 +232,54 @@ def finished_job(line: str, names) -> str | None:
     return None
 
 
-# a test's cost relative to a UCS test at the same w/d (wall times at w/d 45, model version 2
-# defaults, two jobs at a time: UCS 15-23 min, DTT about 2.6, Brazilian disc about 2.4; a confined
-# test is followed to larger strains; an elastic probe stops after about a sixth of a UCS test)
+# a test's cost relative to a UCS test at the same w/d and loading (wall times at w/d 45, model
+# version 2 defaults, two jobs at a time: UCS 15-40 min, DTT about 3, Brazilian disc about 2.4; an
+# elastic probe stops after about a sixth of a UCS test).  A confined test runs to a larger strain
+# the higher its σ3: CONFINED_COST_PER_SIGMA3 below.
 SCENE_COST = {"uniaxial_compression.py": 1.0, "direct_tension.py": 0.15, "brazilian.py": 0.13,
-              "confined_compression.py": 2.0}
+              "confined_compression.py": 1.0}
 ELASTIC_ONLY_COST = 1 / 6
+# steps of a confined test over the UCS test's, per unit of σ3 over the UCS: 1 + 17 σ3/UCS fits
+# calibrated-granite runs at w/d 15 (σ3 = 0.27 and 0.55 UCS: 4.6 and 10.8 times the UCS test's
+# steps; peaks at 0.8 and 2.4 % strain, the second one re-hardened after its first peak at 1.1 %).
+# The UCS is estimated from the bond strengths as 1.75 min(c, 10 t) (the base: 69 MPa at c 40,
+# t 4; that granite: 176 at c 98, t 22).
+CONFINED_COST_PER_SIGMA3 = 17.0
+UCS_OVER_BOND_STRENGTH = 1.75
+
+
+def _number(row: dict, key: str):
+    value = row.get(key)
+    try:
+        return float(value) if value not in (None, "") else None
+    except ValueError:
+        return None
 
 
 def cost_weight(row: dict) -> float:
     """Relative cost of a job: a specimen of w/d has ~(w/d)² particles and needs ~w/d times more
-    steps to load, so (w/d)³, times its scene's SCENE_COST; jobs without a WD column weigh the same."""
-    wd = row.get("WD")
-    weight = float(wd) ** 3 if wd not in (None, "") else 1.0
+    steps to load, so (w/d)³, times its scene's SCENE_COST; a slower platen or a lighter specimen
+    than its test's default takes more steps (V_default/V √(DS_default/DS)), a confined test more
+    the higher its σ3 (CONFINED_COST_PER_SIGMA3).  Jobs without a WD column weigh the same."""
+    wd = _number(row, "WD")
+    weight = wd ** 3 if wd is not None else 1.0
     scene = os.path.basename(str(row.get("!SCRIPT", "")))
     weight *= SCENE_COST.get(scene, 1.0)
     if str(row.get("ELASTIC_ONLY", "0")).strip() not in ("", "0"):
         weight *= ELASTIC_ONLY_COST
+    test = TEST_OF_SCENE.get(f"yade_scripts/{scene}")
+    if test is not None:
+        own = parameters.defaults(test)
+        v, ds = _number(row, "V_PLATEN"), _number(row, "DENSITY_SCALING")
+        if v:
+            weight *= float(own["V_PLATEN"]) / v
+        if ds:
+            weight *= math.sqrt(float(own["DENSITY_SCALING"]) / ds)
+        sigma3 = _number(row, "SIGMA3")
+        if test == "biaxial" and sigma3:
+            c = _number(row, "C_BOND") or float(own["C_BOND"])
+            t = _number(row, "T_BOND") or float(own["T_BOND"])
+            weight *= 1.0 + CONFINED_COST_PER_SIGMA3 * sigma3 / (UCS_OVER_BOND_STRENGTH * min(c, 10.0 * t))
     return weight
 
 
