@@ -141,6 +141,29 @@ def test_confined_campaign_settings_and_the_two_boundaries():
     assert cost["at_most_core_hours_wd45"] == pytest.approx(15 * 500 / 3600 * 1.5 ** 3.15)
 
 
+
+def test_the_resolution_runs_are_compared_with_the_study_s_default_unpaired():
+    rows = []
+    for seed, (s20, s30) in enumerate(((300.0, 306.0), (310.0, 312.0), (320.0, 330.0)), start=1):
+        rows.append(dict(job=f"biaxial_reference_s{seed}", steps=4000, wall_time_s=40, E_GPa=18.0, nu=0.16,
+                         sigma1_peak_MPa=s20, SIGMA3=35.0, **dict(KNOBS, V_PLATEN=0.01, WD=20)))
+        rows.append(dict(job=f"biaxial_default_s{seed}", steps=2000, wall_time_s=20, E_GPa=18.0, nu=0.16,
+                         sigma1_peak_MPa=s20, SIGMA3=35.0, **dict(KNOBS, V_PLATEN=0.02, WD=20)))
+        rows.append(dict(job=f"resolution_wd30_s{seed}", steps=3000, wall_time_s=70, E_GPa=18.2, nu=0.16,
+                         sigma1_peak_MPa=s30, SIGMA3=35.0, **dict(KNOBS, V_PLATEN=0.02, WD=30)))
+    runs = pd.DataFrame(rows)
+    table = ca.settings_table(runs)          # the resolution runs are not a loading setting
+    assert set(table["setting"]) == {"reference", "default"}
+    res = ca.resolution_table(runs)
+    assert list(res.index) == [20.0, 30.0] and res.loc[30.0, "seeds"] == 3
+    assert res.loc[30.0, "diff_sigma1_peak_MPa_pct"] == pytest.approx(100 * (316 - 310) / 310)
+    # Welch: sd 10 at w/d 20, sd √156 at w/d 30, three seeds each
+    se = (10 ** 2 / 3 + 156 / 3) ** 0.5
+    assert res.loc[30.0, "se_diff_sigma1_peak_MPa_pct"] == pytest.approx(100 * se / 310)
+    text = "\n".join(ca.resolution_text(res))
+    assert "+1.9 ± 3.0 %" in text and "within two standard errors" in text
+
+
 def test_the_rate_trend_recovers_the_slope_and_inertia_shift_from_all_seeds():
     """UCS deviations made as 60 %/(m/s) x (V √DS - 0.01) - 0.5 % with inertia scaled, plus a
     seed-to-seed scatter of 1 %: the pooled fit recovers both within their intervals."""

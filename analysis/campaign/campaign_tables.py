@@ -313,22 +313,30 @@ def g0_rule() -> list[dict]:
 
 
 # Confined compression, what accuracy costs (issue: confined compression): at the highest confinement of
-# the base's envelope (σ3 = 35 MPa, half the base UCS), where the test runs longest, seeds 1-3, w/d 30:
-# there the peak comes at 3.9 % strain (w/d 20: 272,000 steps), so a default run at w/d 45 would take
-# about 50 min at the paper's 0.02 m/s.  The settings are relative to the confined test's defaults
-# (the UCS test's, analysis.model.parameters.TEST_DEFAULTS): the reference loads at half their
-# speed, two faster settings at 2 and 4 times it; the rotational inertia is not scaled (the UCS
-# study found it moves the strength by itself).  The other boundary (rigid servo walls) is
-# measured against the default pressure at σ3 = 10 MPa.
+# the base's envelope (σ3 = 35 MPa, half the base UCS), where the test runs longest, seeds 1-3.  At
+# the real density (the UCS default) a confined test near UCS/2 takes about nine times a UCS test's
+# steps (calibrated granite at w/d 15: 10.8 times at σ3 = 0.55 UCS, its peak re-hardened to 2.4 %
+# strain), so the loading settings are compared at w/d 20 (about 10 core-min a default run), where
+# the same seed's specimen under every setting makes the comparison paired; the loading's rate
+# error depends on the platen speed against the specimen's wave transit, which w/d leaves alone.
+# The settings are relative to the confined test's defaults (the UCS test's,
+# analysis.model.parameters.TEST_DEFAULTS): the reference loads at half their speed, two faster
+# settings at 2 and 4 times it, and ten times the density; the rotational inertia is not scaled
+# (the UCS study found it moves the strength by itself).  The other boundary (rigid servo walls) is
+# measured against the default pressure at σ3 = 10 MPa.  And whether the envelope campaigns may run
+# at w/d 20 (a third of w/d 30's cost, a ninth of w/d 45's): the default at w/d 30 on the same seeds
+# ('resolution_wd30', other specimens, so an unpaired comparison).
 BIAXIAL_COST_SIGMA3 = 35.0
 BIAXIAL_COST_SEEDS = (1, 2, 3)
+BIAXIAL_COST_WD = 20
+BIAXIAL_RESOLUTION_WD = 30
 
 
 def _biaxial_cost_baseline() -> dict:
     from analysis.model import parameters
     d = parameters.defaults("biaxial")
     return dict({k: d[k] for k in ("DENSITY_SCALING", "V_PLATEN", "INERTIA_SCALING", "DT_SAFETY", "DAMPING",
-                                   "STOP_FRACTION")}, WD=30, MAX_STRAIN=0.08, PICTURE=0)
+                                   "STOP_FRACTION")}, WD=BIAXIAL_COST_WD, MAX_STRAIN=0.08, PICTURE=0)
 
 
 def _biaxial_cost_settings(baseline: dict) -> dict:
@@ -348,6 +356,8 @@ def biaxial_cost() -> list[dict]:
         for rigid in (0, 1):
             jobs.append(_job(BIAXIAL, "sides", f"{'walls' if rigid else 'pressure'}_s{seed}", "biaxial_cost",
                              **dict(baseline, SIGMA3=10.0, RIGID_SIDES=rigid, SEED=seed)))
+        jobs.append(_job(BIAXIAL, "resolution", f"wd{BIAXIAL_RESOLUTION_WD}_s{seed}", "biaxial_cost",
+                         **dict(baseline, WD=BIAXIAL_RESOLUTION_WD, SIGMA3=BIAXIAL_COST_SIGMA3, SEED=seed)))
     return jobs
 
 
@@ -451,8 +461,8 @@ CAMPAIGNS = {
                   "three w/d 45 UCS curves followed to half their peak"),
     "model_change": (model_change, "The corrected model at the Table 4 base, w/d 45, seeds 1-3 (UCS + DTT)"),
     "g0_rule": (g0_rule, "Installation gap: g0 = R/6 against a fixed 1e-4 m at w/d 20 and 30, seeds 1-3"),
-    "biaxial_cost": (biaxial_cost, "Confined compression, accuracy against time at sigma3 = 35 MPa (base, w/d 30, "
-                     "seeds 1-3), and the two side boundaries at sigma3 = 10 MPa"),
+    "biaxial_cost": (biaxial_cost, "Confined compression, accuracy against time at sigma3 = 35 MPa (base, w/d 20, "
+                     "seeds 1-3), the two side boundaries at sigma3 = 10 MPa, and the default at w/d 30"),
     "brazilian_rate": (brazilian_rate, "Brazilian test, accuracy against time at the base (w/d 45, seeds 1-3)"),
     "bts_ratio": (bts_ratio, "BTS against direct tension: a Brazilian test and a DTT per point (base, k*, t, phi_b), "
                   "seeds 1-3, w/d 45"),

@@ -39,9 +39,11 @@ PROPERTIES = {"ucs": ("E_GPa", "nu", "UCS_MPa"), "dtt": ("TS_MPa",), "biaxial": 
               "brazilian": ("BTS_MPa",)}
 KNOBS = ("DENSITY_SCALING", "V_PLATEN", "INERTIA_SCALING", "KEEPER_STEPS", "DT_SAFETY", "DAMPING", "WD")
 REFERENCE = "reference"
-JOB = re.compile(r"^(?P<test>ucs|dtt|biaxial|brazilian|sides)_(?P<setting>.+)_s(?P<seed>\d+)$")
-# the confined campaign's comparison of its two side boundaries (not a loading setting)
+JOB = re.compile(r"^(?P<test>ucs|dtt|biaxial|brazilian|sides|resolution)_(?P<setting>.+)_s(?P<seed>\d+)$")
+# the confined campaign's comparison of its two side boundaries, and its default at another w/d
+# (not loading settings)
 SIDES = "sides"
+RESOLUTION = "resolution"
 KEEPER = re.compile(r"^wd(?P<wd>\d+)keeper(?P<period>\d+)$")
 # a run whose kinetic energy ever exceeded this fraction of the platen work before the peak was
 # not quasi-static (the base's runs stay below 0.01)
@@ -69,7 +71,7 @@ def settings_table(runs: pd.DataFrame, reference: str = REFERENCE) -> pd.DataFra
 
     A setting's deviations use only the seeds the reference has too (a paired comparison)."""
     runs = split_jobs(runs)
-    runs = runs[~runs["setting"].str.match(KEEPER) & (runs["test"] != SIDES)]
+    runs = runs[~runs["setting"].str.match(KEEPER) & ~runs["test"].isin((SIDES, RESOLUTION))]
     rows = []
     for test, of_test in runs.groupby("test", sort=False):
         ref = of_test[of_test["setting"] == reference].set_index("seed")
@@ -153,6 +155,54 @@ def sides_table(runs: pd.DataFrame) -> pd.DataFrame:
             if "confinement_max_dev_pct" in g and g["confinement_max_dev_pct"].notna().any() else np.nan
         rows.append(row)
     return pd.DataFrame(rows).set_index("boundary")
+
+
+def resolution_table(runs: pd.DataFrame, setting: str = "default") -> pd.DataFrame:
+    """The confined campaign's default loading at each w/d it ran (the study's own and the
+    'resolution_wd<N>' runs): per w/d, the seeds' mean and sd of σ1 at the peak, E, ν and the
+    first peak, and each mean's difference from the study's w/d (%) with its standard error
+    (different specimens at different w/d: an unpaired comparison, Welch's)."""
+    runs = split_jobs(runs)
+    base = runs[(runs["test"] == "biaxial") & (runs["setting"] == setting)]
+    other = runs[runs["test"] == RESOLUTION]
+    if base.empty or other.empty:
+        return pd.DataFrame()
+    props = [p for p in PROPERTIES["biaxial"] + ("sigma1_first_peak_MPa",) if p in runs]
+    groups = [(float(base["WD"].iloc[0]), base)] + [(float(g["WD"].iloc[0]), g) for _, g in other.groupby("setting")]
+    ref = groups[0][1]
+    rows = []
+    for wd, g in groups:
+        row = {"WD": wd, "seeds": len(g), "steps": float(g["steps"].mean()), "wall_time_s": float(g["wall_time_s"].mean())}
+        for prop in props:
+            x, r = g[prop].astype(float), ref[prop].astype(float)
+            row[prop] = float(x.mean())
+            row[f"sd_{prop}"] = float(x.std(ddof=1)) if len(x) > 1 else np.nan
+            row[f"diff_{prop}_pct"] = float(100.0 * (x.mean() - r.mean()) / abs(r.mean()))
+            se = np.sqrt(x.var(ddof=1) / len(x) + r.var(ddof=1) / len(r)) if len(x) > 1 and len(r) > 1 else np.nan
+            row[f"se_diff_{prop}_pct"] = float(100.0 * se / abs(r.mean())) if g is not ref else 0.0
+        rows.append(row)
+    return pd.DataFrame(rows).set_index("WD")
+
+
+def resolution_text(res: pd.DataFrame) -> list[str]:
+    """The report's lines on the resolution block: whether σ1 at w/d of the study is the larger w/d's
+    within two standard errors of the difference."""
+    if res.empty:
+        return []
+    study_wd = res.index[0]
+    lines = ["## Resolution under confinement", "",
+             f"The default loading at w/d {study_wd:g} (this study's) and at the larger w/d of the resolution runs, same "
+             "seeds but other specimens; differences from w/d {0:g} with their standard errors (Welch).".format(study_wd), "",
+             markdown_table(res), ""]
+    for wd, row in res.iloc[1:].iterrows():
+        diff, se = row["diff_sigma1_peak_MPa_pct"], row["se_diff_sigma1_peak_MPa_pct"]
+        within = abs(diff) <= 2 * se if np.isfinite(se) else False
+        lines += [f"At w/d {wd:g}, σ1 at the peak is {diff:+.1f} ± {se:.1f} % of w/d {study_wd:g}'s: "
+                  + ("within two standard errors, so at this confinement w/d {0:g} gives the same strength within "
+                     "the seeds' scatter, for {1:.2g} times fewer steps per run and fewer particles.".format(
+                         study_wd, row["steps"] / res.iloc[0]["steps"]) if within else
+                     "more than two standard errors apart: the envelope campaigns need the larger w/d."), ""]
+    return lines
 
 
 def rate_trend(runs: pd.DataFrame, test: str = "ucs", prop: str = "UCS_MPa", reference: str = REFERENCE) -> dict:
@@ -382,7 +432,7 @@ def campaign_state(runs: int, planned: int) -> dict:
 
 def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, state: dict = None,
            campaign: str = "cost_accuracy", sides: pd.DataFrame = None, trend: dict = None, excluded: dict = None,
-           brazilian_excluded: dict = None):
+           brazilian_excluded: dict = None, resolution: pd.DataFrame = None):
     title = {"cost_accuracy": "Accuracy against time (base parameters, w/d 45, model version 2)",
              "brazilian_rate": "Brazilian test: accuracy against time (base parameters, w/d 45)",
              "biaxial_cost": "Confined compression: accuracy against time (base parameters, w/d "
@@ -469,6 +519,7 @@ def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, s
                   "The default pressure on the outermost particles against servo-controlled rigid walls "
                   "(RIGID_SIDES=1), same seeds; deviations of the walls from the pressure are paired.", "",
                   markdown_table(sides), ""]
+    lines += resolution_text(resolution if resolution is not None else pd.DataFrame())
     if not keeper.empty:
         lines += ["## The bond keeper's period (UCS tests at w/d 10 and 20)", "",
                   "The broken-interface rule runs as a Python pass every KEEPER_STEPS steps; between passes an "
@@ -492,6 +543,7 @@ def main(argv=None) -> int:
     table = settings_table(runs)
     keeper = keeper_table(runs)
     sides = sides_table(runs)
+    resolution = resolution_table(runs)
     tests = [t for t in PROPERTIES if t in set(table["test"])]
     trend = rate_trend(runs) if "ucs" in tests else None
     excluded = {"ucs": inertia_excluded(table, trend)} if trend else {}
@@ -507,6 +559,8 @@ def main(argv=None) -> int:
         keeper.to_csv(os.path.join(folder, "keeper.csv"))
     if not sides.empty:
         sides.to_csv(os.path.join(folder, "sides.csv"))
+    if not resolution.empty:
+        resolution.to_csv(os.path.join(folder, "resolution.csv"))
     plot(table, os.path.join(folder, "error_vs_time.png"))
     state = campaign_state(len(runs), len(campaign_runner.read_table(
         os.path.join(records.REPO, "campaigns", campaign + ".table"))))
@@ -525,7 +579,7 @@ def main(argv=None) -> int:
     with open(os.path.join(folder, "chosen.json"), "w") as f:
         json.dump(out, f, indent=1)
     report(text_table, keeper, chosen, os.path.join(folder, "report.md"), state, campaign, sides, trend,
-           excluded.get("ucs", {}), excluded.get("brazilian", {}))
+           excluded.get("ucs", {}), excluded.get("brazilian", {}), resolution)
     print(table[["seeds", "steps", "wall_time_s", "worst_dev_pct"]].round(3).to_string())
     print(f"chosen: {chosen}")
     return 0
