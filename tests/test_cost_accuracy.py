@@ -227,3 +227,24 @@ def test_a_brazilian_setting_that_shows_its_split_by_a_hair_is_ruled_out():
     assert margins["slow"] == pytest.approx(0.16) and margins["fast"] == pytest.approx(0.044)
     excluded = ca.split_margin_excluded(margins)
     assert list(excluded) == ["fast"] and "4.4 %" in excluded["fast"] and "at least 5 %" in excluded["fast"]
+
+
+def test_a_stop_at_the_first_failure_is_replayed_on_confined_curves(tmp_path):
+    """A confined curve that peaks at q 100 MPa (1 % strain), falls 15 % and re-hardens to 120 MPa at
+    3 %: a 10 % drop rule stops at the first peak after about half the steps; a 20 % one never fires."""
+    import numpy as np
+    strain = np.linspace(0, 0.04, 401)
+    q = np.interp(strain, [0, 0.01, 0.012, 0.03, 0.04], [0, 100e6, 85e6, 120e6, 110e6])
+    curve = pd.DataFrame({"step": np.arange(401) * 10, "axial_strain": strain, "deviator_Pa": q,
+                          "stress_Pa": q + 35e6, "cracked_fraction": (strain > 0.005).astype(float)})
+    (tmp_path / "records").mkdir()
+    curve.to_csv(tmp_path / "records" / "c.csv", index=False)
+    runs = pd.DataFrame([dict(job="biaxial_default_s1", curve_csv="c.csv", steps=4000, sigma1_peak_MPa=155.0,
+                              sigma1_first_peak_MPa=135.0, rehardened=True)])
+    stops = ca.first_peak_stops(runs, str(tmp_path))
+    ten, twenty = stops.loc[10.0], stops.loc[20.0]
+    assert ten["mean_dev_from_first_peak_pct"] == pytest.approx(0.0, abs=1e-9)
+    assert ten["mean_dev_from_largest_pct"] == pytest.approx(100 * (135 - 155) / 155)
+    assert 0.25 < ten["mean_share_of_steps"] < 0.35          # stopped near 1.2 % of 4 % strain
+    assert twenty["mean_share_of_steps"] == pytest.approx(1.0) and twenty["mean_dev_from_largest_pct"] == pytest.approx(0)
+    assert "1 of these 1 curves re-hardened" in "\n".join(ca.first_peak_text(stops, 1, 1))

@@ -205,6 +205,68 @@ def resolution_text(res: pd.DataFrame) -> list[str]:
     return lines
 
 
+# candidate stops at a confined test's first failure, replayed on the campaign's curves (which ran on
+# to the largest stress): stop once the deviator has fallen DROP below its running peak with bonds
+# broken and the strain has gone FIRST_PEAK_CONFIRM times the peak's strain past it
+FIRST_PEAK_DROPS = (0.05, 0.10, 0.20)
+FIRST_PEAK_CONFIRM = 0.1
+
+
+def replay_first_peak_stop(curve: pd.DataFrame, drop: float, confirm: float = FIRST_PEAK_CONFIRM):
+    """(σ1 at the peak seen, steps) of a stop at the first failure replayed on one confined curve;
+    the curve's largest σ1 and last step if the rule never fires."""
+    q = curve["deviator_Pa"].to_numpy(float)
+    s1 = curve["stress_Pa"].to_numpy(float)
+    strain = curve["axial_strain"].to_numpy(float)
+    cracked = curve["cracked_fraction"].to_numpy(float) > 0
+    peak, at = -np.inf, 0.0
+    for k in range(len(q)):
+        if q[k] > peak:
+            peak, at = q[k], strain[k]
+        elif peak > 0 and cracked[k] and q[k] < (1.0 - drop) * peak and strain[k] - at >= confirm * at:
+            return float(s1[:k + 1].max()), int(curve["step"].iloc[k])
+    return float(s1.max()), int(curve["step"].iloc[-1])
+
+
+def first_peak_stops(runs: pd.DataFrame, folder: str) -> pd.DataFrame:
+    """Each candidate first-failure stop replayed on every confined curve of the campaign (loading
+    settings at the top confinement and the resolution runs): σ1 it would record against the
+    record's first peak and largest σ1 (%), and the share of the steps it would have run."""
+    runs = split_jobs(runs)
+    runs = runs[runs["test"].isin(("biaxial", RESOLUTION)) & runs["curve_csv"].notna()] if "curve_csv" in runs \
+        else runs.iloc[0:0]
+    rows = []
+    for drop in FIRST_PEAK_DROPS:
+        diffs_first, diffs_largest, shares = [], [], []
+        for _, r in runs.iterrows():
+            curve = pd.read_csv(os.path.join(folder, "records", r["curve_csv"]))
+            seen, steps = replay_first_peak_stop(curve, drop)
+            diffs_first.append(100.0 * (seen - r["sigma1_first_peak_MPa"] * 1e6) / (r["sigma1_first_peak_MPa"] * 1e6))
+            diffs_largest.append(100.0 * (seen - r["sigma1_peak_MPa"] * 1e6) / (r["sigma1_peak_MPa"] * 1e6))
+            shares.append(steps / float(r["steps"]))
+        if not shares:
+            continue
+        rows.append({"drop_pct": 100 * drop, "curves": len(shares),
+                     "mean_dev_from_first_peak_pct": float(np.mean(diffs_first)),
+                     "max_abs_dev_from_first_peak_pct": float(np.max(np.abs(diffs_first))),
+                     "mean_dev_from_largest_pct": float(np.mean(diffs_largest)),
+                     "min_dev_from_largest_pct": float(np.min(diffs_largest)),
+                     "mean_share_of_steps": float(np.mean(shares)), "max_share_of_steps": float(np.max(shares))})
+    return pd.DataFrame(rows).set_index("drop_pct") if rows else pd.DataFrame()
+
+
+def first_peak_text(stops: pd.DataFrame, rehardened: int, curves: int) -> list[str]:
+    if stops.empty:
+        return []
+    return ["## Stopping at the first failure (replayed)", "",
+            f"The runs follow a confined specimen to its largest stress (the plateau rule); {rehardened} of these "
+            f"{curves} curves re-hardened above their first peak (`rehardened`). A stop at the first failure, once the "
+            f"deviator has fallen the given drop below its running peak with bonds broken and the strain has gone "
+            f"{FIRST_PEAK_CONFIRM:g} times the peak's strain past it, replayed on every curve: σ1 it would record "
+            "against the record's first peak and largest σ1, and the share of the steps it would have run.", "",
+            markdown_table(stops), ""]
+
+
 def rate_trend(runs: pd.DataFrame, test: str = "ucs", prop: str = "UCS_MPa", reference: str = REFERENCE) -> dict:
     """How the property moves with the loading rate, from every seed of every setting at once.
 
@@ -432,7 +494,7 @@ def campaign_state(runs: int, planned: int) -> dict:
 
 def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, state: dict = None,
            campaign: str = "cost_accuracy", sides: pd.DataFrame = None, trend: dict = None, excluded: dict = None,
-           brazilian_excluded: dict = None, resolution: pd.DataFrame = None):
+           brazilian_excluded: dict = None, wd_check: pd.DataFrame = None, first_stops: tuple = None):
     title = {"cost_accuracy": "Accuracy against time (base parameters, w/d 45, model version 2)",
              "brazilian_rate": "Brazilian test: accuracy against time (base parameters, w/d 45)",
              "biaxial_cost": "Confined compression: accuracy against time (base parameters, w/d "
@@ -519,7 +581,9 @@ def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, s
                   "The default pressure on the outermost particles against servo-controlled rigid walls "
                   "(RIGID_SIDES=1), same seeds; deviations of the walls from the pressure are paired.", "",
                   markdown_table(sides), ""]
-    lines += resolution_text(resolution if resolution is not None else pd.DataFrame())
+    lines += resolution_text(wd_check if wd_check is not None else pd.DataFrame())
+    if first_stops is not None:
+        lines += first_peak_text(*first_stops)
     if not keeper.empty:
         lines += ["## The bond keeper's period (UCS tests at w/d 10 and 20)", "",
                   "The broken-interface rule runs as a Python pass every KEEPER_STEPS steps; between passes an "
@@ -543,7 +607,12 @@ def main(argv=None) -> int:
     table = settings_table(runs)
     keeper = keeper_table(runs)
     sides = sides_table(runs)
-    resolution = resolution_table(runs)
+    wd_check = resolution_table(runs)
+    first_stops = None
+    if "rehardened" in runs:
+        confined = split_jobs(runs)
+        confined = confined[confined["test"].isin(("biaxial", RESOLUTION))]
+        first_stops = (first_peak_stops(runs, folder), int((confined["rehardened"] == True).sum()), len(confined))
     tests = [t for t in PROPERTIES if t in set(table["test"])]
     trend = rate_trend(runs) if "ucs" in tests else None
     excluded = {"ucs": inertia_excluded(table, trend)} if trend else {}
@@ -559,8 +628,10 @@ def main(argv=None) -> int:
         keeper.to_csv(os.path.join(folder, "keeper.csv"))
     if not sides.empty:
         sides.to_csv(os.path.join(folder, "sides.csv"))
-    if not resolution.empty:
-        resolution.to_csv(os.path.join(folder, "resolution.csv"))
+    if not wd_check.empty:
+        wd_check.to_csv(os.path.join(folder, "resolution.csv"))
+    if first_stops is not None and not first_stops[0].empty:
+        first_stops[0].to_csv(os.path.join(folder, "first_peak_stops.csv"))
     plot(table, os.path.join(folder, "error_vs_time.png"))
     state = campaign_state(len(runs), len(campaign_runner.read_table(
         os.path.join(records.REPO, "campaigns", campaign + ".table"))))
@@ -579,7 +650,7 @@ def main(argv=None) -> int:
     with open(os.path.join(folder, "chosen.json"), "w") as f:
         json.dump(out, f, indent=1)
     report(text_table, keeper, chosen, os.path.join(folder, "report.md"), state, campaign, sides, trend,
-           excluded.get("ucs", {}), excluded.get("brazilian", {}), resolution)
+           excluded.get("ucs", {}), excluded.get("brazilian", {}), wd_check, first_stops)
     print(table[["seeds", "steps", "wall_time_s", "worst_dev_pct"]].round(3).to_string())
     print(f"chosen: {chosen}")
     return 0
