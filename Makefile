@@ -19,7 +19,8 @@ PARAM_ENV = $(foreach p,$(PARAM_NAMES),FJM_$(p)='$($(p))') FJM_OUT='$(OUT)'
 QUIET_YADE := grep -v -E "^(Welcome to Yade|Using python version|TCP python prompt|XMLRPC info provider|Running script)" || true
 
 .PHONY: setup ucs biaxial brazilian dtt envelope biaxial-cost envelope-sweep brazilian-rate bts-ratio bts-rocks findings test clean-cache cost-accuracy benchmark sensitivity wd-sweep regression calibrate validate \
-        model-change stop-rule g0-rule slurm-local benchmark-executors regression-design study carving results-summary
+        model-change stop-rule g0-rule slurm-local benchmark-executors regression-design study carving results-summary \
+        campaign-costs
 JOBS ?= 2
 # where campaign jobs and calibration runs execute: local (yade-batch, JOBS at a time) or slurm
 # (one job array; PARTITION, ACCOUNT, TIME per task, CPUS_PER_TASK, SBATCH_ARGS)
@@ -189,6 +190,10 @@ carving: setup
 ##   old model (from git history) against new; results/model_change/findings.json, findings.md
 findings: setup
 	$(PY) -m analysis.studies.findings OLD='$(OLD)'
+
+## campaign-costs: what every campaign has left and its estimated core-hours and wall time on JOBS cores (runs nothing)
+campaign-costs: setup
+	$(PY) -m analysis.campaign.campaign_runner --estimate -j $(JOBS) campaigns/*.table
 
 ## results-summary: README's results block, from the committed results (a test checks it is up to date)
 results-summary: setup

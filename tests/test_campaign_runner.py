@@ -218,3 +218,22 @@ def test_a_job_s_cost_grows_with_slower_loading_lighter_specimens_and_confinemen
     assert unconfined == pytest.approx(base) and 8 < half / unconfined < 10
     quarter = cr.cost_weight({"!SCRIPT": conf, "WD": "30", "SIGMA3": "17.5"})
     assert 1 < quarter / unconfined < half / unconfined
+
+
+def test_a_campaign_s_cost_is_estimated_before_anything_runs(tmp_path):
+    from analysis.campaign import records
+    jobs = smoke_jobs(tmp_path)            # UCS and DTT at t 4 and 8, w/d 8
+    table = tmp_path / "estimate_smoke.table"
+    cr.write_table(str(table), jobs)
+    (tmp_path / "records").mkdir()
+    # one UCS test finished in 600 s: the three left cost 600 s (UCS) + 2 × 0.15 × 600 s (DTTs)
+    rec = dict(wall_time_s=600.0, model_version=records.MODEL_VERSION)
+    (tmp_path / "records" / "ucs_t4.json").write_text(json.dumps(rec))
+    e = cr.estimate(str(table), jobs=2)
+    assert (e["done"], e["to_run"], e["measured"]) == (1, 3, True)
+    assert e["core_hours"] == pytest.approx(600 * (1 + 2 * cr.SCENE_COST["direct_tension.py"]) / 3600)
+    assert e["wall_hours"] == pytest.approx(max(e["core_hours"] / 2, 600 / 3600))
+    out = subprocess.run([sys.executable, "-m", "analysis.campaign.campaign_runner", "--estimate", str(table)],
+                         cwd=REPO, capture_output=True, text=True)
+    assert out.returncode == 0 and "1 of 4 jobs done, 3 to run" in out.stdout
+    assert not (tmp_path / "runs.csv").exists() and not list((tmp_path / "records").glob("dtt*"))

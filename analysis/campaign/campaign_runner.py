@@ -20,6 +20,7 @@ array it had submitted instead of submitting it twice).
 Command line:  /usr/bin/python3 -m analysis.campaign.campaign_runner campaigns/<name>.table [-j N]
                    [--executor local|slurm] [--partition P] [--account A] [--time HH:MM:SS]
                    [--cpus-per-task N] [--sbatch-args "..."] [--finish-by HH:MM]
+               /usr/bin/python3 -m analysis.campaign.campaign_runner --estimate campaigns/*.table [-j N]
 
 ``--finish-by`` (``make … FINISH_BY=21:15``) says when the machine will stop, e.g. the end of a
 session: jobs in flight then are lost, so the jobs are ordered to fill the last hour with ones that
@@ -339,6 +340,23 @@ def deadline_order(todo: list, jobs: int, seconds_left: float, estimate, margin:
     return order, ending
 
 
+def estimate(table_path: str, jobs: int = 2) -> dict:
+    """What a campaign has left, before anything runs: jobs done and to run, and the core-hours and
+    wall hours (on ``jobs`` cores) of the rest, from its cost weights and the wall time per unit of
+    weight of its own finished records (FALLBACK_SECONDS_PER_COST if it has none)."""
+    rows = read_table(table_path)
+    check(rows, table_path)
+    done = [r for r in rows if finished(r)]
+    todo = [r for r in rows if not finished(r)]
+    per_cost = seconds_per_cost(done)
+    core_s = per_cost * sum(cost_weight(r) for r in todo)
+    longest = max((per_cost * cost_weight(r) for r in todo), default=0.0)
+    return {"campaign": campaign_name(table_path), "jobs": len(rows), "done": len(done), "to_run": len(todo),
+            "measured": any(True for _ in done), "core_hours": core_s / 3600.0,
+            # the pool ends no earlier than its longest job
+            "wall_hours": max(core_s / max(1, jobs), longest) / 3600.0}
+
+
 def parse_finish_by(text: str, now: float | None = None) -> float | None:
     """Epoch seconds of FINISH_BY: "HH:MM" (the next time the clock reads it) or epoch seconds;
     None for ""."""
@@ -469,8 +487,10 @@ def slurm_options(args) -> slurm_executor.SlurmOptions:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("table")
+    ap.add_argument("table", nargs="+", help="campaign table(s); more than one only with --estimate")
     ap.add_argument("-j", "--jobs", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--estimate", action="store_true",
+                    help="run nothing: print what each table has left and its estimated core-hours and wall time")
     ap.add_argument("--runs-csv", default=None)
     ap.add_argument("--executor", default="local")
     ap.add_argument("--finish-by", default="",
@@ -478,6 +498,21 @@ def main(argv=None) -> int:
                          "jobs that end before it")
     add_slurm_arguments(ap)
     args = ap.parse_args(argv)
+    if args.estimate:
+        try:
+            for table in args.table:
+                e = estimate(table, args.jobs)
+                print(f"{e['campaign']}: {e['done']} of {e['jobs']} jobs done, {e['to_run']} to run: about "
+                      f"{e['core_hours']:.1f} core-hours, {e['wall_hours']:.1f} h on {args.jobs} cores"
+                      + ("" if e["measured"] or not e["to_run"] else " (no record yet: a w/d 45 UCS test taken as 20 min)"))
+        except CampaignError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        return 0
+    if len(args.table) != 1:
+        print("error: give one campaign table (several only with --estimate)", file=sys.stderr)
+        return 2
+    args.table = args.table[0]
     try:
         summary = run(args.table, args.jobs, args.runs_csv, echo=lambda s: print(s, flush=True),
                       executor=args.executor or "local", slurm=slurm_options(args),
