@@ -352,7 +352,7 @@ def estimate(table_path: str, jobs: int = 2) -> dict:
     core_s = per_cost * sum(cost_weight(r) for r in todo)
     longest = max((per_cost * cost_weight(r) for r in todo), default=0.0)
     return {"campaign": campaign_name(table_path), "jobs": len(rows), "done": len(done), "to_run": len(todo),
-            "measured": any(True for _ in done), "core_hours": core_s / 3600.0,
+            "measured": bool(done), "core_hours": core_s / 3600.0,
             # the pool ends no earlier than its longest job
             "wall_hours": max(core_s / max(1, jobs), longest) / 3600.0}
 
