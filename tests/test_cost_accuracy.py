@@ -121,12 +121,14 @@ def test_confined_campaign_settings_and_the_two_boundaries():
     for name, v, f in (("reference", 0.005, 1.0), ("default", 0.02, 1.004), ("v0.04", 0.04, 1.05)):
         for seed in (1, 2, 3):
             rows.append(dict(job=f"biaxial_{name}_s{seed}", steps=1000 / v, wall_time_s=10 / v, E_GPa=18.0, nu=0.16,
-                             sigma1_peak_MPa=(300 + seed) * f, SIGMA3=35.0, max_ke_over_work_prepeak=0.001,
+                             sigma1_peak_MPa=(300 + seed) * f, sigma1_first_peak_MPa=(290 + seed) * f, SIGMA3=35.0,
+                             max_ke_over_work_prepeak=0.001,
                              **dict(KNOBS, V_PLATEN=v, WD=30)))
     for name, f in (("pressure", 1.0), ("walls", 1.3)):
         for seed in (1, 2, 3):
             rows.append(dict(job=f"sides_{name}_s{seed}", steps=1000, wall_time_s=10, E_GPa=18.0, nu=0.16,
-                             sigma1_peak_MPa=130 * f, SIGMA3=10.0, confinement_max_dev_pct=0.5 if name == "walls"
+                             sigma1_peak_MPa=130 * f, sigma1_first_peak_MPa=125 * f, SIGMA3=10.0,
+                             confinement_max_dev_pct=0.5 if name == "walls"
                              else float("nan"), max_ke_over_work_prepeak=0.001, **KNOBS))
     runs = pd.DataFrame(rows)
     table = ca.settings_table(runs)
@@ -146,11 +148,14 @@ def test_the_resolution_runs_are_compared_with_the_study_s_default_unpaired():
     rows = []
     for seed, (s20, s30) in enumerate(((300.0, 306.0), (310.0, 312.0), (320.0, 330.0)), start=1):
         rows.append(dict(job=f"biaxial_reference_s{seed}", steps=4000, wall_time_s=40, E_GPa=18.0, nu=0.16,
-                         sigma1_peak_MPa=s20, SIGMA3=35.0, **dict(KNOBS, V_PLATEN=0.01, WD=20)))
+                         sigma1_peak_MPa=s20, sigma1_first_peak_MPa=s20, SIGMA3=35.0,
+                         **dict(KNOBS, V_PLATEN=0.01, WD=20)))
         rows.append(dict(job=f"biaxial_default_s{seed}", steps=2000, wall_time_s=20, E_GPa=18.0, nu=0.16,
-                         sigma1_peak_MPa=s20, SIGMA3=35.0, **dict(KNOBS, V_PLATEN=0.02, WD=20)))
+                         sigma1_peak_MPa=s20, sigma1_first_peak_MPa=s20, SIGMA3=35.0,
+                         **dict(KNOBS, V_PLATEN=0.02, WD=20)))
         rows.append(dict(job=f"resolution_wd30_s{seed}", steps=3000, wall_time_s=70, E_GPa=18.2, nu=0.16,
-                         sigma1_peak_MPa=s30, SIGMA3=35.0, **dict(KNOBS, V_PLATEN=0.02, WD=30)))
+                         sigma1_peak_MPa=s30, sigma1_first_peak_MPa=s30, SIGMA3=35.0,
+                         **dict(KNOBS, V_PLATEN=0.02, WD=30)))
     runs = pd.DataFrame(rows)
     table = ca.settings_table(runs)          # the resolution runs are not a loading setting
     assert set(table["setting"]) == {"reference", "default"}

@@ -35,8 +35,10 @@ from analysis.lab import loading
 from analysis.reporting import markdown_table
 
 TOLERANCE_PCT = 1.0
-PROPERTIES = {"ucs": ("E_GPa", "nu", "UCS_MPa"), "dtt": ("TS_MPa",), "biaxial": ("E_GPa", "nu", "sigma1_peak_MPa"),
-              "brazilian": ("BTS_MPa",)}
+# a confined test's loading must give both its largest σ1 and its first peak (the intact specimen's
+# failure) within the tolerance: which one an envelope uses is decided on this campaign's curves
+PROPERTIES = {"ucs": ("E_GPa", "nu", "UCS_MPa"), "dtt": ("TS_MPa",),
+              "biaxial": ("E_GPa", "nu", "sigma1_peak_MPa", "sigma1_first_peak_MPa"), "brazilian": ("BTS_MPa",)}
 KNOBS = ("DENSITY_SCALING", "V_PLATEN", "INERTIA_SCALING", "KEEPER_STEPS", "DT_SAFETY", "DAMPING", "WD")
 REFERENCE = "reference"
 JOB = re.compile(r"^(?P<test>ucs|dtt|biaxial|brazilian|sides|resolution)_(?P<setting>.+)_s(?P<seed>\d+)$")
@@ -167,7 +169,7 @@ def resolution_table(runs: pd.DataFrame, setting: str = "default") -> pd.DataFra
     other = runs[runs["test"] == RESOLUTION]
     if base.empty or other.empty:
         return pd.DataFrame()
-    props = [p for p in PROPERTIES["biaxial"] + ("sigma1_first_peak_MPa",) if p in runs]
+    props = [p for p in PROPERTIES["biaxial"] if p in runs]
     groups = [(float(base["WD"].iloc[0]), base)] + [(float(g["WD"].iloc[0]), g) for _, g in other.groupby("setting")]
     ref = groups[0][1]
     rows = []
