@@ -237,3 +237,13 @@ def test_a_campaign_s_cost_is_estimated_before_anything_runs(tmp_path):
                          cwd=REPO, capture_output=True, text=True)
     assert out.returncode == 0 and "1 of 4 jobs done, 3 to run" in out.stdout
     assert not (tmp_path / "runs.csv").exists() and not list((tmp_path / "records").glob("dtt*"))
+
+
+def test_a_core_that_frees_near_the_stop_takes_a_job_that_still_ends_before_it():
+    ucs, dtt = "yade_scripts/uniaxial_compression.py", "yade_scripts/direct_tension.py"
+    pending = [dict(description="ucs", WD="45", **{"!SCRIPT": ucs}), dict(description="dtt", WD="45", **{"!SCRIPT": dtt})]
+    minutes = {ucs: 25 * 60, dtt: 4 * 60}
+    est = lambda r: minutes[r["!SCRIPT"]]
+    assert cr.next_job(pending, 3600, est)["description"] == "ucs"       # 1.5 × 25 min fits in an hour
+    assert cr.next_job(pending, 1800, est)["description"] == "dtt"       # 37.5 min does not fit in 30
+    assert cr.next_job(pending, 60, est)["description"] == "ucs"         # nothing fits: the longest

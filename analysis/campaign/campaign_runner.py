@@ -185,13 +185,17 @@ def run(table_path: str, jobs: int = 2, collect_to: str | None = None, echo=prin
     elif todo:
         # runs.csv is refreshed after every finished job: a campaign stopped at any point leaves a
         # table that matches its records
-        order = run_order(todo)
-        if finish_by is not None:
+        if finish_by is None:
+            _run_batch(table_path, run_order(todo), jobs, logs, len(rows), skipped, echo,
+                       on_done=lambda: collect(rows, runs_csv))
+        else:
             per_cost = seconds_per_cost([r for r in rows if finished(r)])
-            order, ending = deadline_order(todo, jobs, finish_by - time.time(), lambda r: per_cost * cost_weight(r))
-            echo(f"finish by {time.strftime('%H:%M', time.localtime(finish_by))}: {ending} of the {len(order)} jobs "
-                 f"planned to end before it (the longest that fit, then the short ones), the rest after it")
-        _run_batch(table_path, order, jobs, logs, len(rows), skipped, echo, on_done=lambda: collect(rows, runs_csv))
+            _, ending = deadline_order(todo, jobs, finish_by - time.time(), lambda r: per_cost * cost_weight(r))
+            echo(f"finish by {time.strftime('%H:%M', time.localtime(finish_by))}: {ending} of the {len(todo)} jobs "
+                 f"planned to end before it (the longest that fit, then the short ones), the rest after it; "
+                 "the next job is chosen again whenever a core frees")
+            _run_to_deadline(table_path, todo, rows, jobs, logs, len(rows), skipped, echo, finish_by,
+                             on_done=lambda: collect(rows, runs_csv))
     failed = [r for r in todo if not finished(r)]
     for r in failed:
         echo(f"FAILED {r['description']}: log {os.path.join(logs, r['description'] + '.log')}")
@@ -217,6 +221,39 @@ def _run_batch(table_path, todo, jobs, logs, total, skipped, echo, on_done=lambd
             echo(f"progress: {skipped + len(done)}/{total} jobs done, about {_duration(left)} left")
             on_done()
     proc.wait()
+
+
+def next_job(pending: list, seconds_left: float, estimate, margin: float | None = None) -> dict:
+    """The job a core that frees now takes: the longest that would end before the stop even at
+    ``margin`` (DEADLINE_MARGIN) times its estimate, else the longest (deadline_order's choice,
+    made with what is known now)."""
+    margin = DEADLINE_MARGIN if margin is None else margin
+    by_cost = run_order(pending)
+    return next((r for r in by_cost if margin * estimate(r) <= seconds_left), by_cost[0])
+
+
+def _run_to_deadline(table_path, todo, rows, jobs, logs, total, skipped, echo, finish_by, on_done=lambda: None):
+    """With a stop in sight: one yade-batch call per job, ``jobs`` at a time, each core's next job
+    chosen when it frees (next_job) from the time then left and the wall times of the records so far.
+    One yade-batch call runs its lines in a fixed order, which cannot follow jobs that run longer
+    than their estimate."""
+    start = time.time()
+    pending, running, done = list(todo), [], []
+    while pending or running:
+        while pending and len(running) < jobs:
+            per_cost = seconds_per_cost([r for r in rows if finished(r)])
+            row = next_job(pending, finish_by - time.time(), lambda r: per_cost * cost_weight(r))
+            pending.remove(row)
+            cmd = ["yade-batch", "-j", "1", "--job-threads", "1", "--log", os.path.join(logs, "@.log"),
+                   "--lines", str(row["_line"]), os.path.abspath(table_path)]
+            running.append((subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL), row))
+        time.sleep(1.0)
+        for entry in [e for e in running if e[0].poll() is not None]:
+            running.remove(entry)
+            done.append(entry[1])
+            left = time_left(time.time() - start, done, pending + [r for _, r in running])
+            echo(f"progress: {skipped + len(done)}/{total} jobs done, about {_duration(left)} left")
+            on_done()
 
 
 def finished_job(line: str, names) -> str | None:
