@@ -20,7 +20,7 @@ QUIET_YADE := grep -v -E "^(Welcome to Yade|Using python version|TCP python prom
 
 .PHONY: setup ucs biaxial brazilian dtt envelope biaxial-cost envelope-sweep brazilian-rate bts-ratio bts-rocks findings test clean-cache cost-accuracy benchmark sensitivity wd-sweep regression calibrate validate \
         model-change stop-rule g0-rule slurm-local benchmark-executors regression-design study carving results-summary \
-        campaign-costs
+        campaign-costs campaigns study-campaigns
 JOBS ?= 2
 # where campaign jobs and calibration runs execute: local (yade-batch, JOBS at a time) or slurm
 # (one job array; PARTITION, ACCOUNT, TIME per task, CPUS_PER_TASK, SBATCH_ARGS)
@@ -108,8 +108,7 @@ g0-rule: setup model-change
 
 ## sensitivity: one-at-a-time campaign at w/d 45 (resumable), Table 5, Fig 8, the rate effect and the report
 sensitivity: setup
-	$(RUNNER) campaigns/sensitivity.table
-	$(RUNNER) campaigns/sensitivity_fixed_speed.table
+	$(RUNNER) campaigns/sensitivity.table campaigns/sensitivity_fixed_speed.table
 	$(PY) -m analysis.studies.sensitivity
 
 ## wd-sweep: 11 ratios x 10 seeds of UCS tests (resumable), Fig 7, COV table and report
@@ -191,6 +190,13 @@ carving: setup
 findings: setup
 	$(PY) -m analysis.studies.findings OLD='$(OLD)'
 
+## campaigns: the jobs of several campaigns as one pool of JOBS cores, in the order given, without their analyses
+##   (TABLES="biaxial_cost regression": names under campaigns/); no core idles on a campaign's last job, and
+##   with FINISH_BY short jobs of a later campaign fill the time before the stop. Then `make <study>` analyses each.
+campaigns: setup
+	@if [ -z '$(TABLES)' ]; then echo 'TABLES="<campaign> ...": the campaigns under campaigns/ to run as one pool' >&2; exit 2; fi
+	$(RUNNER) $(foreach t,$(TABLES),campaigns/$(t).table)
+
 ## campaign-costs: what every campaign has left and its estimated core-hours and wall time on JOBS cores (runs nothing)
 campaign-costs: setup
 	$(PY) -m analysis.campaign.campaign_runner --estimate -j $(JOBS) campaigns/*.table
@@ -201,7 +207,12 @@ results-summary: setup
 
 ## study: the paper's whole study on the current model, in order and resumable (a stopped one goes on where it
 ##   stopped): sensitivity, w/d sweep, regression, the five calibrations and validation, then what changed
-study: sensitivity wd-sweep regression validate findings results-summary
+study: study-campaigns sensitivity wd-sweep regression validate findings results-summary
+
+# the study's campaigns as one pool first, so that no core idles between them (their targets then only analyse)
+study-campaigns: setup
+	$(RUNNER) campaigns/sensitivity.table campaigns/sensitivity_fixed_speed.table campaigns/wd_sweep.table \
+	    campaigns/regression.table
 
 ## validate: calibrate every rock of the table (keeping results already there; locally JOBS rocks at a time, one
 ##   worker each, logs in cache/logs/validate/), then Tables 6-7, R2, AAREP, Fig 12

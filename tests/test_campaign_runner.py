@@ -247,3 +247,51 @@ def test_a_core_that_frees_near_the_stop_takes_a_job_that_still_ends_before_it()
     assert cr.next_job(pending, 3600, est)["description"] == "ucs"       # 1.5 × 25 min fits in an hour
     assert cr.next_job(pending, 1800, est)["description"] == "dtt"       # 37.5 min does not fit in 30
     assert cr.next_job(pending, 60, est)["description"] == "ucs"         # nothing fits: the longest
+
+
+def test_a_core_that_frees_takes_the_next_campaign_s_job_when_none_of_the_first_fits():
+    ucs, dtt = "yade_scripts/uniaxial_compression.py", "yade_scripts/direct_tension.py"
+    first = [dict(description="ucs", WD="45", **{"!SCRIPT": ucs})]
+    second = [dict(description="dtt", WD="45", **{"!SCRIPT": dtt}), dict(description="ucs2", WD="45", **{"!SCRIPT": ucs})]
+    minutes = {ucs: 25 * 60, dtt: 4 * 60}
+    est = [lambda r: minutes[r["!SCRIPT"]]] * 2
+    assert cr.next_pooled([first, second], None, est) == (0, first[0])          # no stop: campaigns in order
+    assert cr.next_pooled([[], second], None, est) == (1, second[1])            # then the next one, longest first
+    assert cr.next_pooled([first, second], 3600, est) == (0, first[0])          # the first campaign's job fits
+    assert cr.next_pooled([first, second], 1800, est) == (1, second[0])         # only the next one's DTT fits
+    assert cr.next_pooled([first, second], 60, est) == (0, first[0])            # nothing fits: the first's longest
+
+
+def test_campaigns_in_one_pool_share_the_cores_and_keep_their_own_records(tmp_path, monkeypatch, capsys):
+    """A campaign of one long job and one of two short ones on two cores: the short ones run beside the
+    long one (run one after the other, a core would idle), each campaign gets its records and runs.csv."""
+    long_jobs = [{"description": "ucs_long", "!SCRIPT": UCS, "OUT": str(tmp_path / "a" / "records" / "ucs_long.json"),
+                  "WD": 10}]
+    short_jobs = [{"description": f"dtt_t{t}", "!SCRIPT": DTT, "OUT": str(tmp_path / "b" / "records" / f"dtt_t{t}.json"),
+                   "WD": 6, "T_BOND": t} for t in (4, 8)]
+    tables = [str(tmp_path / "pool_a.table"), str(tmp_path / "pool_b.table")]
+    cr.write_table(tables[0], long_jobs)
+    cr.write_table(tables[1], short_jobs)
+    bad = str(tmp_path / "pool_bad.table")
+    cr.write_table(bad, [dict(short_jobs[0], description="bad", E_STAR=-1)])
+    monkeypatch.setenv("FJM_CACHE_DIR", str(tmp_path / "cache"))
+    assert cr.main(["-j", "2", tables[0], bad]) == 2
+    assert "E_STAR=-1 is out of range" in capsys.readouterr().err
+    assert not (tmp_path / "a").exists()                  # the good table's job did not start either
+    lines = []
+    csvs = [str(tmp_path / "a.csv"), str(tmp_path / "b.csv")]
+    summaries = cr.run_pool(tables, 2, echo=lines.append, collect_to=csvs)
+    assert [s["ran"] for s in summaries] == [1, 2] and not any(s["failed"] for s in summaries)
+    walls = {p.stem: json.load(open(p))["wall_time_s"] for p in tmp_path.glob("*/records/*.json")}
+    assert sorted(walls) == ["dtt_t4", "dtt_t8", "ucs_long"]
+    progress = [line for line in lines if line.startswith("progress: ")]
+    assert len(progress) == 3 and "(all campaigns)" in progress[0]
+    if walls["ucs_long"] > 2 * (walls["dtt_t4"] + walls["dtt_t8"]):
+        # the short campaign ran on the other core while the long job ran
+        assert progress[0].startswith("progress: pool_b ") and progress[-1].startswith("progress: pool_a ")
+    for path, names in zip(csvs, (["ucs_long"], ["dtt_t4", "dtt_t8"])):
+        assert sorted(r["job"] for r in csv.DictReader(open(path))) == names
+    ts = {r["job"]: float(r["TS_MPa"]) for r in csv.DictReader(open(csvs[1]))}
+    assert ts["dtt_t8"] > 1.5 * ts["dtt_t4"]               # real runs of their own inputs
+    again = cr.run_pool(tables, 2, echo=lines.append, collect_to=csvs)
+    assert [s["ran"] for s in again] == [0, 0] and [s["skipped"] for s in again] == [1, 2]

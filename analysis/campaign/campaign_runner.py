@@ -17,7 +17,7 @@ With ``executor="slurm"`` the jobs run on a SLURM cluster instead, as one job ar
 (``analysis.campaign.executors.slurm``: resumable the same way, and a runner started again follows the
 array it had submitted instead of submitting it twice).
 
-Command line:  /usr/bin/python3 -m analysis.campaign.campaign_runner campaigns/<name>.table [-j N]
+Command line:  /usr/bin/python3 -m analysis.campaign.campaign_runner campaigns/<name>.table... [-j N]
                    [--executor local|slurm] [--partition P] [--account A] [--time HH:MM:SS]
                    [--cpus-per-task N] [--sbatch-args "..."] [--finish-by HH:MM]
                /usr/bin/python3 -m analysis.campaign.campaign_runner --estimate campaigns/*.table [-j N]
@@ -25,6 +25,11 @@ Command line:  /usr/bin/python3 -m analysis.campaign.campaign_runner campaigns/<
 ``--finish-by`` (``make … FINISH_BY=21:15``) says when the machine will stop, e.g. the end of a
 session: jobs in flight then are lost, so the jobs are ordered to fill the last hour with ones that
 end before it (``deadline_order``).
+
+Several tables (``campaign_runner campaigns/a.table campaigns/b.table``, ``make campaigns
+TABLES="a b"``) run as one pool (``run_pool``): b's jobs start as soon as a core is free of a's,
+instead of that core idling while a's last job runs, and near a stop a short job of b fills the time
+no job of a fits in.
 """
 from __future__ import annotations
 
@@ -147,14 +152,65 @@ def run(table_path: str, jobs: int = 2, collect_to: str | None = None, echo=prin
     machine will stop: see ``deadline_order``."""
     if executor not in EXECUTORS:
         raise CampaignError(f"EXECUTOR={executor}: must be one of {', '.join(EXECUTORS)}")
-    rows = read_table(table_path)
-    check(rows, table_path)
     if executor == "slurm":
         slurm = slurm or slurm_executor.SlurmOptions()
-        try:
-            slurm_executor.check(slurm)
-        except slurm_executor.SlurmError as err:
-            raise CampaignError(str(err)) from None
+        campaign = _prepare(table_path, collect_to, echo, check_first=lambda: _check_slurm(slurm))
+    else:
+        campaign = _prepare(table_path, collect_to, echo)
+    rows, todo = campaign["rows"], campaign["todo"]
+    if todo and executor == "slurm":
+        by_name = {r["description"]: r for r in rows}
+        campaign["logs"] = os.path.join(slurm_folder(table_path), "logs")
+        slurm_executor.run([as_task(r) for r in rows], slurm_folder(table_path), campaign_name(table_path), slurm,
+                           finished=lambda t: finished(by_name[t.name]), echo=echo,
+                           on_done=lambda: collect(rows, campaign["runs_csv"]),
+                           weight=lambda t: cost_weight(by_name[t.name]))
+    elif todo and finish_by is None:
+        # runs.csv is refreshed after every finished job: a campaign stopped at any point leaves a
+        # table that matches its records
+        _run_batch(table_path, run_order(todo), jobs, campaign["logs"], len(rows), campaign["skipped"], echo,
+                   on_done=lambda: collect(rows, campaign["runs_csv"]))
+    elif todo:
+        _run_pool([campaign], jobs, echo, finish_by)
+    return _summary(campaign, echo)
+
+
+def run_pool(table_paths: list, jobs: int = 2, echo=print, finish_by: float | None = None,
+             collect_to: list | None = None) -> list:
+    """Several campaigns on one pool of ``jobs`` cores (local executor), so that no core idles while
+    a campaign's last job runs: a core that frees takes the next job of the first campaign in the
+    list that still has one (longest first), and, with a stop in sight (``finish_by``), the longest
+    job of the first campaign that has one ending before it (``next_pooled``). Every table is
+    checked before anything runs; each campaign keeps its own records, logs and runs.csv
+    (``collect_to``: one path per table, default results/<campaign>/runs.csv)."""
+    collect_to = collect_to or [None] * len(table_paths)
+    campaigns = [_prepare(t, csv_path, echo) for t, csv_path in zip(_checked_all(table_paths), collect_to)]
+    if any(c["todo"] for c in campaigns):
+        _run_pool(campaigns, jobs, echo, finish_by)
+    return [_summary(c, echo) for c in campaigns]
+
+
+def _checked_all(table_paths: list) -> list:
+    if len(set(map(os.path.abspath, table_paths))) != len(table_paths):
+        raise CampaignError("a campaign table is given twice")
+    for t in table_paths:             # every table refused before any campaign's job runs
+        check(read_table(t), t)
+    return table_paths
+
+
+def _check_slurm(slurm):
+    try:
+        slurm_executor.check(slurm)
+    except slurm_executor.SlurmError as err:
+        raise CampaignError(str(err)) from None
+
+
+def _prepare(table_path: str, collect_to: str | None, echo, check_first=lambda: None) -> dict:
+    """Check a campaign's table, clear what a killed job left and the records of an older model
+    version among its jobs to run; returns the campaign's rows, jobs to run, log folder and runs.csv."""
+    rows = read_table(table_path)
+    check(rows, table_path)
+    check_first()
     todo = [r for r in rows if not finished(r)]
     stale = sum(1 for r in todo if os.path.exists(record_file(r)))
     for r in todo:   # leftovers of a job killed while writing
@@ -168,39 +224,24 @@ def run(table_path: str, jobs: int = 2, collect_to: str | None = None, echo=prin
             for old in (record_file(r), records.curve_path(record_file(r)), stem + "_failure.png"):
                 if os.path.exists(old):
                     os.remove(old)
+    runs_csv = collect_to or default_runs_csv(table_path)
     if stale:
-        collect(rows, collect_to or default_runs_csv(table_path))
+        collect(rows, runs_csv)
     skipped = len(rows) - len(todo)
     echo(f"campaign {campaign_name(table_path)}: {len(rows)} jobs, {skipped} already done, {len(todo)} to run"
          + (f" ({stale} of them replace records of an older model version)" if stale else ""))
     logs = _log_dir(table_path)
     os.makedirs(logs, exist_ok=True)
-    runs_csv = collect_to or default_runs_csv(table_path)
-    if todo and executor == "slurm":
-        by_name = {r["description"]: r for r in rows}
-        logs = os.path.join(slurm_folder(table_path), "logs")
-        slurm_executor.run([as_task(r) for r in rows], slurm_folder(table_path), campaign_name(table_path), slurm,
-                           finished=lambda t: finished(by_name[t.name]), echo=echo,
-                           on_done=lambda: collect(rows, runs_csv), weight=lambda t: cost_weight(by_name[t.name]))
-    elif todo:
-        # runs.csv is refreshed after every finished job: a campaign stopped at any point leaves a
-        # table that matches its records
-        if finish_by is None:
-            _run_batch(table_path, run_order(todo), jobs, logs, len(rows), skipped, echo,
-                       on_done=lambda: collect(rows, runs_csv))
-        else:
-            per_cost = seconds_per_cost([r for r in rows if finished(r)])
-            _, ending = deadline_order(todo, jobs, finish_by - time.time(), lambda r: per_cost * cost_weight(r))
-            echo(f"finish by {time.strftime('%H:%M', time.localtime(finish_by))}: {ending} of the {len(todo)} jobs "
-                 f"planned to end before it (the longest that fit, then the short ones), the rest after it; "
-                 "the next job is chosen again whenever a core frees")
-            _run_to_deadline(table_path, todo, rows, jobs, logs, len(rows), skipped, echo, finish_by,
-                             on_done=lambda: collect(rows, runs_csv))
+    return {"table": table_path, "rows": rows, "todo": todo, "skipped": skipped, "logs": logs, "runs_csv": runs_csv}
+
+
+def _summary(campaign: dict, echo) -> dict:
+    rows, todo, skipped = campaign["rows"], campaign["todo"], campaign["skipped"]
     failed = [r for r in todo if not finished(r)]
     for r in failed:
-        echo(f"FAILED {r['description']}: log {os.path.join(logs, r['description'] + '.log')}")
+        echo(f"FAILED {r['description']}: log {os.path.join(campaign['logs'], r['description'] + '.log')}")
     ran = len(todo) - len(failed)
-    table_csv = collect(rows, runs_csv)
+    table_csv = collect(rows, campaign["runs_csv"])
     echo(f"summary: {ran} ran, {skipped} skipped, {len(failed)} failed; table {table_csv}")
     return {"ran": ran, "skipped": skipped, "failed": [r["description"] for r in failed], "runs_csv": table_csv}
 
@@ -232,28 +273,60 @@ def next_job(pending: list, seconds_left: float, estimate, margin: float | None 
     return next((r for r in by_cost if margin * estimate(r) <= seconds_left), by_cost[0])
 
 
-def _run_to_deadline(table_path, todo, rows, jobs, logs, total, skipped, echo, finish_by, on_done=lambda: None):
-    """With a stop in sight: one yade-batch call per job, ``jobs`` at a time, each core's next job
-    chosen when it frees (next_job) from the time then left and the wall times of the records so far.
-    One yade-batch call runs its lines in a fixed order, which cannot follow jobs that run longer
-    than their estimate."""
+def next_pooled(pendings: list, seconds_left: float | None, estimates: list, margin: float | None = None):
+    """(campaign index, job) a core that frees takes from several campaigns' pending jobs (in the
+    campaigns' order): the first campaign's longest job; with a stop in sight (``seconds_left``), the
+    longest job of the first campaign that has one ending before it (next_job), else the first
+    campaign's longest (it runs again after the stop if it does not end)."""
+    margin = DEADLINE_MARGIN if margin is None else margin
+    open_ = [i for i, p in enumerate(pendings) if p]
+    if seconds_left is not None:
+        for i in open_:
+            pick = next_job(pendings[i], seconds_left, estimates[i], margin)
+            if margin * estimates[i](pick) <= seconds_left:
+                return i, pick
+    return open_[0], run_order(pendings[open_[0]])[0]
+
+
+def _run_pool(campaigns: list, jobs: int, echo, finish_by: float | None):
+    """One yade-batch call per job, ``jobs`` at a time, each core's next job chosen when it frees
+    (next_pooled) from the time then left and the wall times of each campaign's records so far.
+    (One yade-batch call runs its lines in a fixed order, which can neither follow jobs that run
+    longer than their estimate nor take lines of another table.)"""
+    if finish_by is not None:
+        per_cost = seconds_per_cost([r for c in campaigns for r in c["rows"] if finished(r)])
+        every = [r for c in campaigns for r in c["todo"]]
+        _, ending = deadline_order(every, jobs, finish_by - time.time(), lambda r: per_cost * cost_weight(r))
+        echo(f"finish by {time.strftime('%H:%M', time.localtime(finish_by))}: {ending} of the {len(every)} jobs "
+             f"planned to end before it (the longest that fit, then the short ones), the rest after it; "
+             "the next job is chosen again whenever a core frees")
     start = time.time()
-    pending, running, done = list(todo), [], []
-    while pending or running:
-        while pending and len(running) < jobs:
-            per_cost = seconds_per_cost([r for r in rows if finished(r)])
-            row = next_job(pending, finish_by - time.time(), lambda r: per_cost * cost_weight(r))
-            pending.remove(row)
-            cmd = ["yade-batch", "-j", "1", "--job-threads", "1", "--log", os.path.join(logs, "@.log"),
-                   "--lines", str(row["_line"]), os.path.abspath(table_path)]
-            running.append((subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL), row))
+    pendings = [list(c["todo"]) for c in campaigns]
+    done = [[] for _ in campaigns]
+    running = []
+    while any(pendings) or running:
+        while any(pendings) and len(running) < jobs:
+            estimates = [(lambda k: (lambda r: k * cost_weight(r)))(seconds_per_cost([r for r in c["rows"] if finished(r)]))
+                         for c in campaigns]
+            i, row = next_pooled(pendings, None if finish_by is None else finish_by - time.time(), estimates)
+            pendings[i].remove(row)
+            c = campaigns[i]
+            cmd = ["yade-batch", "-j", "1", "--job-threads", "1", "--log", os.path.join(c["logs"], "@.log"),
+                   "--lines", str(row["_line"]), os.path.abspath(c["table"])]
+            running.append((subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL), i, row))
         time.sleep(1.0)
         for entry in [e for e in running if e[0].poll() is not None]:
             running.remove(entry)
-            done.append(entry[1])
-            left = time_left(time.time() - start, done, pending + [r for _, r in running])
-            echo(f"progress: {skipped + len(done)}/{total} jobs done, about {_duration(left)} left")
-            on_done()
+            _, i, row = entry
+            c = campaigns[i]
+            done[i].append(row)
+            # the time left of the whole pool: its time so far per unit of cost, times the cost still to run
+            left = time_left(time.time() - start, [r for d in done for r in d],
+                             [r for p in pendings for r in p] + [r for _, _, r in running])
+            echo(f"progress: {'' if len(campaigns) == 1 else campaign_name(c['table']) + ' '}"
+                 f"{c['skipped'] + len(done[i])}/{len(c['rows'])} jobs done, about {_duration(left)} left"
+                 + ("" if len(campaigns) == 1 else " (all campaigns)"))
+            collect(c["rows"], c["runs_csv"])
 
 
 def finished_job(line: str, names) -> str | None:
@@ -524,7 +597,7 @@ def slurm_options(args) -> slurm_executor.SlurmOptions:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("table", nargs="+", help="campaign table(s); more than one only with --estimate")
+    ap.add_argument("table", nargs="+", help="campaign table(s); several run as one pool of cores, in the order given")
     ap.add_argument("-j", "--jobs", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--estimate", action="store_true",
                     help="run nothing: print what each table has left and its estimated core-hours and wall time")
@@ -546,18 +619,21 @@ def main(argv=None) -> int:
             print(f"error: {err}", file=sys.stderr)
             return 2
         return 0
-    if len(args.table) != 1:
-        print("error: give one campaign table (several only with --estimate)", file=sys.stderr)
+    echo = lambda s: print(s, flush=True)
+    if len(args.table) > 1 and args.runs_csv:
+        print("error: --runs-csv: several campaign tables each write their own runs.csv", file=sys.stderr)
         return 2
-    args.table = args.table[0]
+    executor = args.executor or "local"
     try:
-        summary = run(args.table, args.jobs, args.runs_csv, echo=lambda s: print(s, flush=True),
-                      executor=args.executor or "local", slurm=slurm_options(args),
-                      finish_by=parse_finish_by(args.finish_by))
+        if len(args.table) > 1 and executor == "local":
+            summaries = run_pool(args.table, args.jobs, echo=echo, finish_by=parse_finish_by(args.finish_by))
+        else:   # on SLURM each campaign is one job array, and the cluster shares the arrays out
+            summaries = [run(t, args.jobs, args.runs_csv, echo=echo, executor=executor, slurm=slurm_options(args),
+                             finish_by=parse_finish_by(args.finish_by)) for t in _checked_all(args.table)]
     except CampaignError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    return 1 if summary["failed"] else 0
+    return 1 if any(s["failed"] for s in summaries) else 0
 
 
 if __name__ == "__main__":
