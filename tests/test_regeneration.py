@@ -65,3 +65,15 @@ def test_a_complete_study_regenerates_its_outputs_byte_identical(copy, target):
     changed = [f for f in files_under(ours)
                if open(os.path.join(ours, f), "rb").read() != open(os.path.join(theirs, f), "rb").read()]
     assert not changed, f"{target} regenerates these differently: {changed}"
+
+
+def test_a_fit_s_output_does_not_depend_on_the_last_bits_of_its_least_squares_solution():
+    """Two CPUs' BLAS kernels give the same fit to within ~1e-14 (relative), more for a coefficient that
+    is nearly zero by cancellation; the committed JSON must be the same text for both."""
+    ours = {"value": 0.992372369944339, "tan_phi_b": 1.0840602166549401e-05, "F": 0.0014564595136268967,
+            "ci95": [0.8258603886993596, 1.1588843511893183], "missing": float("nan"), "n": 42}
+    theirs = {"value": 0.9923723699443393, "tan_phi_b": 1.0840602166819364e-05, "F": 0.0014564595136195135,
+              "ci95": [0.82586038869936, 1.1588843511893185], "missing": float("nan"), "n": 42}
+    assert records.fit_json(ours) == records.fit_json(theirs)
+    back = __import__("json").loads(records.fit_json(ours))
+    assert back["value"] == 0.9923723699 and back["missing"] is None and back["n"] == 42

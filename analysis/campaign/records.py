@@ -107,6 +107,28 @@ def _clean(value):
     return value
 
 
+# significant digits of a fit's numbers in an analysis output: the last bits of a least-squares
+# solution differ between CPUs (BLAS kernels), and a committed output must regenerate byte-identical
+# on any machine; ten digits are far below any quantity's uncertainty
+FIT_DIGITS = 10
+
+
+def fit_json(value, digits: int = FIT_DIGITS) -> str:
+    """JSON text of an analysis output with every float rounded to ``digits`` significant digits
+    (NaN and infinities as null), keys sorted."""
+    return json.dumps(_rounded(_clean(value), digits), indent=1, sort_keys=True) + "\n"
+
+
+def _rounded(value, digits: int):
+    if isinstance(value, float):
+        return float(f"{value:.{digits}g}")
+    if isinstance(value, dict):
+        return {k: _rounded(v, digits) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_rounded(v, digits) for v in value]
+    return value
+
+
 def write(record_path: str, record: dict, curve: list[dict]):
     """Write the curve CSV, then the record JSON, each atomically."""
     os.makedirs(os.path.dirname(os.path.abspath(record_path)), exist_ok=True)

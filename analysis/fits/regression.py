@@ -24,7 +24,6 @@ and the leave-one-out prediction error of the property itself, in percent.
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
@@ -366,10 +365,7 @@ def main(argv=None) -> int:
         return 2
     coefficients = fit_all(table)
     coefficients["campaign"] = campaign_state(len(table), campaign_tables.REGRESSION_SETS)
-    tmp = os.path.join(folder, "coefficients.json.tmp")
-    with open(tmp, "w") as f:
-        json.dump(coefficients, f, indent=1, sort_keys=True)
-    os.replace(tmp, os.path.join(folder, "coefficients.json"))
+    records.write_text(os.path.join(folder, "coefficients.json"), records.fit_json(coefficients))
     _plots(table, coefficients, folder)
     with open(os.path.join(folder, "report.md"), "w") as f:
         f.write(report(coefficients, len(table)))

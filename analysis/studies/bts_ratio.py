@@ -131,7 +131,7 @@ def main(argv=None) -> int:
     table = ratio_table(runs)
     rel = bts_relationship(runs)
     text = report(table) + "\n".join(relationship_markdown(rel)) + "\n"
-    records.write_text(os.path.join(folder, "relationship.json"), json.dumps(rel, indent=1, sort_keys=True) + "\n")
+    records.write_text(os.path.join(folder, "relationship.json"), records.fit_json(rel))
     table.to_csv(os.path.join(folder, "table.csv"), float_format="%.5g")
     records.write_text(os.path.join(folder, "report.md"), text)
     print(text)

@@ -308,7 +308,7 @@ def main(argv=None) -> int:
     row = failure_row(result, os.path.join(folder, study["name"], "records"),
                       os.path.join(folder, study["name"] + "_failures.png"))
     result["failures_png"] = os.path.basename(row) if row else None
-    records.write_text(os.path.join(folder, study["name"] + ".json"), json.dumps(records.clean(result), indent=1) + "\n")
+    records.write_text(os.path.join(folder, study["name"] + ".json"), records.fit_json(result))
     write_summary(folder)
     mc, hb = result["mohr_coulomb"], result["hoek_brown"]
     print(f"{study['name']}: Mohr-Coulomb phi = {mc['phi_deg']:.1f} deg, c = {mc['c_MPa']:.1f} MPa; "

@@ -20,7 +20,6 @@ Runs that reached MAX_STRAIN without a peak are left out of the fits and counted
 """
 from __future__ import annotations
 
-import json
 import os
 import re
 import sys
@@ -225,7 +224,7 @@ def main(argv=None) -> int:
             if os.path.exists(path):
                 os.remove(path)
             continue
-        records.write_text(path, json.dumps(fit, indent=1, sort_keys=True) + "\n")
+        records.write_text(path, records.fit_json(fit))
     table.to_csv(os.path.join(folder, "table.csv"), float_format="%.5g")
     plot(table, os.path.join(folder, "phi_mi.png"))
     records.write_text(os.path.join(folder, "report.md"), text)
