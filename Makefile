@@ -193,9 +193,10 @@ findings: setup
 ## campaigns: the jobs of several campaigns as one pool of JOBS cores, in the order given, without their analyses
 ##   (TABLES="biaxial_cost regression": names under campaigns/); no core idles on a campaign's last job, and
 ##   with FINISH_BY short jobs of a later campaign fill the time before the stop. Then `make <study>` analyses each.
+##   FILL="wd_sweep": campaigns whose jobs only fill (near the stop, or beside the others' last jobs)
 campaigns: setup
 	@if [ -z '$(TABLES)' ]; then echo 'TABLES="<campaign> ...": the campaigns under campaigns/ to run as one pool' >&2; exit 2; fi
-	$(RUNNER) $(foreach t,$(TABLES),campaigns/$(t).table)
+	$(RUNNER) $(foreach t,$(TABLES),campaigns/$(t).table) $(foreach t,$(FILL),--fill campaigns/$(t).table)
 
 ## campaign-costs: what every campaign has left and its estimated core-hours and wall time on JOBS cores (runs nothing)
 campaign-costs: setup

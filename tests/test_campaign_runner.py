@@ -260,6 +260,14 @@ def test_a_core_that_frees_takes_the_next_campaign_s_job_when_none_of_the_first_
     assert cr.next_pooled([first, second], 3600, est) == (0, first[0])          # the first campaign's job fits
     assert cr.next_pooled([first, second], 1800, est) == (1, second[0])         # only the next one's DTT fits
     assert cr.next_pooled([first, second], 60, est) == (0, first[0])            # nothing fits: the first's longest
+    # the second campaign only fills: not while the first has jobs to start and no stop is near ...
+    assert cr.next_pooled([first, second], None, est, fills=1) == (0, first[0])
+    assert cr.next_pooled([first, second], 1800, est, fills=1) == (1, second[0])
+    # ... and once the first has nothing left to start, only what ends before its last running job
+    assert cr.next_pooled([[], second], None, est, fills=1, free_for=1800) == (1, second[0])
+    assert cr.next_pooled([[], second], None, est, fills=1, free_for=300) is None
+    assert cr.next_pooled([[], second], 300, est, fills=1, free_for=3600) is None     # nor past the stop
+    assert cr.next_pooled([[], second], None, est, fills=1) is None                   # the first is done
 
 
 def test_campaigns_in_one_pool_share_the_cores_and_keep_their_own_records(tmp_path, monkeypatch, capsys):
@@ -272,6 +280,12 @@ def test_campaigns_in_one_pool_share_the_cores_and_keep_their_own_records(tmp_pa
     tables = [str(tmp_path / "pool_a.table"), str(tmp_path / "pool_b.table")]
     cr.write_table(tables[0], long_jobs)
     cr.write_table(tables[1], short_jobs)
+    # a campaign that only fills: a DTT that fits beside the long job, a UCS test that does not
+    fill_jobs = [{"description": "fill_dtt", "!SCRIPT": DTT, "OUT": str(tmp_path / "c" / "records" / "fill_dtt.json"),
+                  "WD": 6, "T_BOND": 6},
+                 {"description": "fill_ucs", "!SCRIPT": UCS, "OUT": str(tmp_path / "c" / "records" / "fill_ucs.json"),
+                  "WD": 14}]
+    cr.write_table(str(tmp_path / "pool_c.table"), fill_jobs)
     bad = str(tmp_path / "pool_bad.table")
     cr.write_table(bad, [dict(short_jobs[0], description="bad", E_STAR=-1)])
     monkeypatch.setenv("FJM_CACHE_DIR", str(tmp_path / "cache"))
@@ -279,19 +293,23 @@ def test_campaigns_in_one_pool_share_the_cores_and_keep_their_own_records(tmp_pa
     assert "E_STAR=-1 is out of range" in capsys.readouterr().err
     assert not (tmp_path / "a").exists()                  # the good table's job did not start either
     lines = []
-    csvs = [str(tmp_path / "a.csv"), str(tmp_path / "b.csv")]
-    summaries = cr.run_pool(tables, 2, echo=lines.append, collect_to=csvs)
-    assert [s["ran"] for s in summaries] == [1, 2] and not any(s["failed"] for s in summaries)
+    csvs = [str(tmp_path / "a.csv"), str(tmp_path / "b.csv"), str(tmp_path / "c.csv")]
+    summaries = cr.run_pool(tables, 2, echo=lines.append, collect_to=csvs, fill_paths=[str(tmp_path / "pool_c.table")])
+    assert [s["ran"] for s in summaries[:2]] == [1, 2] and not any(s["failed"] for s in summaries)
     walls = {p.stem: json.load(open(p))["wall_time_s"] for p in tmp_path.glob("*/records/*.json")}
-    assert sorted(walls) == ["dtt_t4", "dtt_t8", "ucs_long"]
-    progress = [line for line in lines if line.startswith("progress: ")]
+    # the filling UCS test (estimated at more than the long job) never started; the pool ended with the long job
+    assert "fill_ucs" not in walls and summaries[2]["left"] >= 1
+    assert sorted(w for w in walls if not w.startswith("fill")) == ["dtt_t4", "dtt_t8", "ucs_long"]
+    progress = [line for line in lines if line.startswith("progress: ") and " pool_c " not in line]
     assert len(progress) == 3 and "(all campaigns)" in progress[0]
     if walls["ucs_long"] > 2 * (walls["dtt_t4"] + walls["dtt_t8"]):
         # the short campaign ran on the other core while the long job ran
         assert progress[0].startswith("progress: pool_b ") and progress[-1].startswith("progress: pool_a ")
-    for path, names in zip(csvs, (["ucs_long"], ["dtt_t4", "dtt_t8"])):
+    # the filling DTT ran only if it was estimated to end before the long job (unit test above)
+    assert summaries[2]["ran"] == ("fill_dtt" in walls) and summaries[2]["left"] == 2 - summaries[2]["ran"]
+    for path, names in zip(csvs[:2], (["ucs_long"], ["dtt_t4", "dtt_t8"])):
         assert sorted(r["job"] for r in csv.DictReader(open(path))) == names
     ts = {r["job"]: float(r["TS_MPa"]) for r in csv.DictReader(open(csvs[1]))}
     assert ts["dtt_t8"] > 1.5 * ts["dtt_t4"]               # real runs of their own inputs
-    again = cr.run_pool(tables, 2, echo=lines.append, collect_to=csvs)
+    again = cr.run_pool(tables, 2, echo=lines.append, collect_to=csvs[:2])
     assert [s["ran"] for s in again] == [0, 0] and [s["skipped"] for s in again] == [1, 2]

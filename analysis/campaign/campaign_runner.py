@@ -29,7 +29,9 @@ end before it (``deadline_order``).
 Several tables (``campaign_runner campaigns/a.table campaigns/b.table``, ``make campaigns
 TABLES="a b"``) run as one pool (``run_pool``): b's jobs start as soon as a core is free of a's,
 instead of that core idling while a's last job runs, and near a stop a short job of b fills the time
-no job of a fits in.
+no job of a fits in. ``--fill campaigns/c.table`` (``FILL="c"``) adds a campaign that only fills:
+its jobs run near the stop when none of the others' fits, or while the others' last jobs run, and
+the pool ends with the others.
 """
 from __future__ import annotations
 
@@ -176,17 +178,21 @@ def run(table_path: str, jobs: int = 2, collect_to: str | None = None, echo=prin
 
 
 def run_pool(table_paths: list, jobs: int = 2, echo=print, finish_by: float | None = None,
-             collect_to: list | None = None) -> list:
+             collect_to: list | None = None, fill_paths: list | None = None) -> list:
     """Several campaigns on one pool of ``jobs`` cores (local executor), so that no core idles while
     a campaign's last job runs: a core that frees takes the next job of the first campaign in the
     list that still has one (longest first), and, with a stop in sight (``finish_by``), the longest
     job of the first campaign that has one ending before it (``next_pooled``). Every table is
     checked before anything runs; each campaign keeps its own records, logs and runs.csv
-    (``collect_to``: one path per table, default results/<campaign>/runs.csv)."""
-    collect_to = collect_to or [None] * len(table_paths)
-    campaigns = [_prepare(t, csv_path, echo) for t, csv_path in zip(_checked_all(table_paths), collect_to)]
-    if any(c["todo"] for c in campaigns):
-        _run_pool(campaigns, jobs, echo, finish_by)
+    (``collect_to``: one path per table, default results/<campaign>/runs.csv). The campaigns of
+    ``fill_paths`` only fill: their jobs run when none of the others' ends before the stop, or while
+    the others' last jobs run (next_pooled); the pool ends with the others."""
+    fill_paths = list(fill_paths or [])
+    everything = list(table_paths) + fill_paths
+    collect_to = collect_to or [None] * len(everything)
+    campaigns = [_prepare(t, csv_path, echo) for t, csv_path in zip(_checked_all(everything), collect_to)]
+    if any(c["todo"] for c in campaigns[:len(table_paths)]):
+        _run_pool(campaigns, jobs, echo, finish_by, fills=len(fill_paths))
     return [_summary(c, echo) for c in campaigns]
 
 
@@ -237,13 +243,17 @@ def _prepare(table_path: str, collect_to: str | None, echo, check_first=lambda: 
 
 def _summary(campaign: dict, echo) -> dict:
     rows, todo, skipped = campaign["rows"], campaign["todo"], campaign["skipped"]
-    failed = [r for r in todo if not finished(r)]
+    started = campaign.get("started", todo)      # a filling campaign starts only some of its jobs
+    failed = [r for r in started if not finished(r)]
     for r in failed:
         echo(f"FAILED {r['description']}: log {os.path.join(campaign['logs'], r['description'] + '.log')}")
-    ran = len(todo) - len(failed)
+    ran = len(started) - len(failed)
     table_csv = collect(rows, campaign["runs_csv"])
-    echo(f"summary: {ran} ran, {skipped} skipped, {len(failed)} failed; table {table_csv}")
-    return {"ran": ran, "skipped": skipped, "failed": [r["description"] for r in failed], "runs_csv": table_csv}
+    left = len(todo) - len(started)
+    echo(f"summary: {ran} ran, {skipped} skipped, {len(failed)} failed" + (f", {left} left to run" if left else "")
+         + f"; table {table_csv}")
+    return {"ran": ran, "skipped": skipped, "failed": [r["description"] for r in failed], "runs_csv": table_csv,
+            "left": left}
 
 
 def _run_batch(table_path, todo, jobs, logs, total, skipped, echo, on_done=lambda: None):
@@ -273,56 +283,85 @@ def next_job(pending: list, seconds_left: float, estimate, margin: float | None 
     return next((r for r in by_cost if margin * estimate(r) <= seconds_left), by_cost[0])
 
 
-def next_pooled(pendings: list, seconds_left: float | None, estimates: list, margin: float | None = None):
+def next_pooled(pendings: list, seconds_left: float | None, estimates: list, margin: float | None = None,
+                fills: int = 0, free_for: float | None = None):
     """(campaign index, job) a core that frees takes from several campaigns' pending jobs (in the
-    campaigns' order): the first campaign's longest job; with a stop in sight (``seconds_left``), the
-    longest job of the first campaign that has one ending before it (next_job), else the first
-    campaign's longest (it runs again after the stop if it does not end)."""
+    campaigns' order), or None to leave it free for now.
+
+    The first campaign's longest job; with a stop in sight (``seconds_left``), the longest job of the
+    first campaign that has one ending before it (next_job), else the first campaign's longest (it
+    runs again after the stop if it does not end). The last ``fills`` campaigns only fill: their jobs
+    run when no job of the others ends before the stop, or, once the others have nothing left to
+    start, when they end within ``free_for`` seconds (before the others' last running job is
+    estimated to end), so that they never hold up what comes after the pool."""
     margin = DEADLINE_MARGIN if margin is None else margin
-    open_ = [i for i, p in enumerate(pendings) if p]
-    if seconds_left is not None:
-        for i in open_:
-            pick = next_job(pendings[i], seconds_left, estimates[i], margin)
-            if margin * estimates[i](pick) <= seconds_left:
+    main = [i for i in range(len(pendings) - fills) if pendings[i]]
+    fill = [i for i in range(len(pendings) - fills, len(pendings)) if pendings[i]]
+
+    def fitting(indices, limit):
+        for i in indices:
+            pick = next_job(pendings[i], limit, estimates[i], margin)
+            if margin * estimates[i](pick) <= limit:
                 return i, pick
-    return open_[0], run_order(pendings[open_[0]])[0]
+        return None
+
+    if main:
+        if seconds_left is None:
+            return main[0], run_order(pendings[main[0]])[0]
+        return fitting(main, seconds_left) or fitting(fill, seconds_left) or (main[0], run_order(pendings[main[0]])[0])
+    limits = [x for x in (free_for, seconds_left) if x is not None]
+    return fitting(fill, min(limits)) if limits and free_for is not None else None
 
 
-def _run_pool(campaigns: list, jobs: int, echo, finish_by: float | None):
+def _run_pool(campaigns: list, jobs: int, echo, finish_by: float | None, fills: int = 0):
     """One yade-batch call per job, ``jobs`` at a time, each core's next job chosen when it frees
-    (next_pooled) from the time then left and the wall times of each campaign's records so far.
+    (next_pooled) from the time then left and the wall times of each campaign's records so far;
+    the last ``fills`` campaigns only fill (next_pooled).
     (One yade-batch call runs its lines in a fixed order, which can neither follow jobs that run
     longer than their estimate nor take lines of another table.)"""
+    n_main = len(campaigns) - fills
     if finish_by is not None:
         per_cost = seconds_per_cost([r for c in campaigns for r in c["rows"] if finished(r)])
-        every = [r for c in campaigns for r in c["todo"]]
+        every = [r for c in campaigns[:n_main] for r in c["todo"]]
         _, ending = deadline_order(every, jobs, finish_by - time.time(), lambda r: per_cost * cost_weight(r))
         echo(f"finish by {time.strftime('%H:%M', time.localtime(finish_by))}: {ending} of the {len(every)} jobs "
              f"planned to end before it (the longest that fit, then the short ones), the rest after it; "
-             "the next job is chosen again whenever a core frees")
+             "the next job is chosen again whenever a core frees"
+             + (f"; {sum(len(c['todo']) for c in campaigns[n_main:])} jobs can fill" if fills else ""))
     start = time.time()
     pendings = [list(c["todo"]) for c in campaigns]
+    for c in campaigns:
+        c["started"] = []
     done = [[] for _ in campaigns]
-    running = []
-    while any(pendings) or running:
-        while any(pendings) and len(running) < jobs:
+    running = []      # (process, campaign index, row, estimated end)
+    while any(pendings[:n_main]) or running:
+        while len(running) < jobs:
             estimates = [(lambda k: (lambda r: k * cost_weight(r)))(seconds_per_cost([r for r in c["rows"] if finished(r)]))
                          for c in campaigns]
-            i, row = next_pooled(pendings, None if finish_by is None else finish_by - time.time(), estimates)
+            now = time.time()
+            main_running = [e[3] - now for e in running if e[1] < n_main]
+            free_for = max(0.0, max(main_running)) if main_running and not any(pendings[:n_main]) else None
+            choice = next_pooled(pendings, None if finish_by is None else finish_by - now, estimates,
+                                 fills=fills, free_for=free_for)
+            if choice is None:
+                break
+            i, row = choice
             pendings[i].remove(row)
             c = campaigns[i]
+            c["started"].append(row)
             cmd = ["yade-batch", "-j", "1", "--job-threads", "1", "--log", os.path.join(c["logs"], "@.log"),
                    "--lines", str(row["_line"]), os.path.abspath(c["table"])]
-            running.append((subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL), i, row))
+            running.append((subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL), i, row,
+                            now + estimates[i](row)))
         time.sleep(1.0)
         for entry in [e for e in running if e[0].poll() is not None]:
             running.remove(entry)
-            _, i, row = entry
+            i, row = entry[1], entry[2]
             c = campaigns[i]
             done[i].append(row)
             # the time left of the whole pool: its time so far per unit of cost, times the cost still to run
             left = time_left(time.time() - start, [r for d in done for r in d],
-                             [r for p in pendings for r in p] + [r for _, _, r in running])
+                             [r for p in pendings[:n_main] for r in p] + [e[2] for e in running])
             echo(f"progress: {'' if len(campaigns) == 1 else campaign_name(c['table']) + ' '}"
                  f"{c['skipped'] + len(done[i])}/{len(c['rows'])} jobs done, about {_duration(left)} left"
                  + ("" if len(campaigns) == 1 else " (all campaigns)"))
@@ -602,6 +641,8 @@ def main(argv=None) -> int:
     ap.add_argument("--estimate", action="store_true",
                     help="run nothing: print what each table has left and its estimated core-hours and wall time")
     ap.add_argument("--runs-csv", default=None)
+    ap.add_argument("--fill", action="append", default=[], metavar="TABLE",
+                    help="a campaign whose jobs only fill the pool: near the stop, or while the others' last jobs run")
     ap.add_argument("--executor", default="local")
     ap.add_argument("--finish-by", default="",
                     help="when this machine stops (HH:MM or epoch seconds): the session's last hour runs "
@@ -620,13 +661,17 @@ def main(argv=None) -> int:
             return 2
         return 0
     echo = lambda s: print(s, flush=True)
-    if len(args.table) > 1 and args.runs_csv:
+    if (len(args.table) > 1 or args.fill) and args.runs_csv:
         print("error: --runs-csv: several campaign tables each write their own runs.csv", file=sys.stderr)
         return 2
     executor = args.executor or "local"
     try:
-        if len(args.table) > 1 and executor == "local":
-            summaries = run_pool(args.table, args.jobs, echo=echo, finish_by=parse_finish_by(args.finish_by))
+        if args.fill and executor != "local":
+            print("error: --fill (FILL=): filling campaigns need the local executor's pool", file=sys.stderr)
+            return 2
+        if (len(args.table) > 1 or args.fill) and executor == "local":
+            summaries = run_pool(args.table, args.jobs, echo=echo, finish_by=parse_finish_by(args.finish_by),
+                                 fill_paths=args.fill)
         else:   # on SLURM each campaign is one job array, and the cluster shares the arrays out
             summaries = [run(t, args.jobs, args.runs_csv, echo=echo, executor=executor, slurm=slurm_options(args),
                              finish_by=parse_finish_by(args.finish_by)) for t in _checked_all(args.table)]
