@@ -134,6 +134,12 @@ def test_confined_campaign_settings_and_the_two_boundaries():
     table = ca.settings_table(runs)
     assert set(table["test"]) == {"biaxial"}
     assert ca.choose(table, "biaxial") == "default"
+    # the rate trend of σ1 over all settings and seeds (the reference at x = 0): +0.4 % at 0.015 m/s faster,
+    # +5 % at 0.035, each times √10 in x = V √DS (density ×10 here)
+    trend = ca.rate_trend(runs, "biaxial", "sigma1_peak_MPa")
+    x = np.array([0.015, 0.035]) * np.sqrt(10)
+    assert trend["runs"] == 6 and trend["slope_pct_per_m_s"] == pytest.approx(
+        (x[0] * 0.4 + x[1] * 5.0) / (x @ x), rel=1e-6)
     sides = ca.sides_table(runs)
     assert sides.loc["walls", "dev_sigma1_peak_MPa_pct"] == pytest.approx(30.0)
     assert sides.loc["pressure", "seeds"] == 3

@@ -496,7 +496,8 @@ def campaign_state(runs: int, planned: int) -> dict:
 
 def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, state: dict = None,
            campaign: str = "cost_accuracy", sides: pd.DataFrame = None, trend: dict = None, excluded: dict = None,
-           brazilian_excluded: dict = None, wd_check: pd.DataFrame = None, first_stops: tuple = None):
+           brazilian_excluded: dict = None, wd_check: pd.DataFrame = None, first_stops: tuple = None,
+           biaxial_trends: list = None):
     title = {"cost_accuracy": "Accuracy against time (base parameters, w/d 45, model version 2)",
              "brazilian_rate": "Brazilian test: accuracy against time (base parameters, w/d 45)",
              "biaxial_cost": "Confined compression: accuracy against time (base parameters, w/d "
@@ -572,6 +573,12 @@ def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, s
             lines += [f"Ruled out of the choice: {', '.join(sorted(brazilian_excluded))}, because "
                       f"{next(iter(brazilian_excluded.values()))} (`min_split_drop_pct`, the smallest over the "
                       "seeds).", ""]
+        if test == "biaxial":
+            # after about 1.5 % strain one specimen's runs at two speeds follow other saw teeth to their
+            # largest stress, so a paired deviation is mostly that path's scatter: the trend over all
+            # settings and seeds says what the rate itself does
+            for t in biaxial_trends or []:
+                lines += trend_text(t)
         if test == "ucs":
             lines += trend_text(trend)
             if excluded:
@@ -618,6 +625,8 @@ def main(argv=None) -> int:
     tests = [t for t in PROPERTIES if t in set(table["test"])]
     trend = rate_trend(runs) if "ucs" in tests else None
     excluded = {"ucs": inertia_excluded(table, trend)} if trend else {}
+    biaxial_trends = [t for t in (rate_trend(runs, "biaxial", p) for p in ("sigma1_peak_MPa", "sigma1_first_peak_MPa"))
+                      if t] if "biaxial" in tests else []
     if "brazilian" in tests:
         margins = split_margins(brazilian_curves(split_jobs(runs), folder))
         table["min_split_drop_pct"] = [100 * margins.get(s, np.nan) if t == "brazilian" else np.nan
@@ -649,10 +658,12 @@ def main(argv=None) -> int:
         out["ucs_excluded"] = excluded["ucs"]
     if excluded.get("brazilian"):
         out["brazilian_excluded"] = excluded["brazilian"]
+    if biaxial_trends:
+        out["biaxial_rate_trend"] = {t["property"]: t for t in biaxial_trends}
     with open(os.path.join(folder, "chosen.json"), "w") as f:
         json.dump(out, f, indent=1)
     report(text_table, keeper, chosen, os.path.join(folder, "report.md"), state, campaign, sides, trend,
-           excluded.get("ucs", {}), excluded.get("brazilian", {}), wd_check, first_stops)
+           excluded.get("ucs", {}), excluded.get("brazilian", {}), wd_check, first_stops, biaxial_trends)
     print(table[["seeds", "steps", "wall_time_s", "worst_dev_pct"]].round(3).to_string())
     print(f"chosen: {chosen}")
     return 0
