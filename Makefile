@@ -147,14 +147,14 @@ envelope: setup
 	    EXECUTOR='$(EXECUTOR)' PARTITION='$(PARTITION)' ACCOUNT='$(ACCOUNT)' TIME='$(TIME)' \
 	    CPUS_PER_TASK='$(CPUS_PER_TASK)' SBATCH_ARGS='$(SBATCH_ARGS)'
 
-## biaxial-cost: confined compression at sigma3 = 35 MPa, loading settings x 3 seeds (w/d 30), and the two side
+## biaxial-cost: confined compression at sigma3 = 35 MPa, loading settings x 3 seeds (w/d 20, the default also at 30), and the two side
 ##   boundaries at 10 MPa (resumable); results/biaxial_cost/ table, plot, chosen loading, report
 biaxial-cost: setup
 	$(RUNNER) campaigns/biaxial_cost.table
 	$(PY) -m analysis.studies.cost_accuracy biaxial_cost
 
 ## envelope-sweep: phi_b, mu, a point each of k* and t/c, and the broken interfaces' rotation limit around the base,
-##   4 confinements x 3 seeds, w/d 30
+##   4 confinements x 3 seeds, w/d 20 (parameters.ENVELOPE_WD)
 ##   (resumable); results/envelope_sweep/ table (phi, c, m_i per point), figure, report
 envelope-sweep: setup
 	$(RUNNER) campaigns/envelope_sweep.table

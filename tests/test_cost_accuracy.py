@@ -150,6 +150,38 @@ def test_confined_campaign_settings_and_the_two_boundaries():
 
 
 
+def test_the_confined_rule_rules_out_what_the_ucs_test_cannot_take_and_judges_sigma1_on_its_trend():
+    """Seeds whose largest σ1 scatters by a few % around the rate effect (-0.5 % per 0.01 m/s of
+    V √DS): no setting's 3-seed mean stays within 1 % of the reference's, yet none can be told
+    apart from it.  The rule widens σ1's tolerance to the campaign's resolution and judges the bias
+    on the pooled trend; a setting the UCS trend puts more than 1 % off at σ3 = 0 is out, however
+    close its confined mean."""
+    rows = []
+    for name, v, ds, shift in (("reference", 0.01, 1, (0, 0, 0)), ("default", 0.02, 1, (1, -3, -2.5)),
+                               ("v0.04", 0.04, 1, (-1, 1, -1.5)), ("ds10", 0.02, 10, (4, -4, 0))):
+        for seed in (1, 2, 3):
+            bias = -0.5 * (v - 0.01) / 0.01 if ds == 1 else 0.0
+            f = 1 + (bias + shift[seed - 1]) / 100
+            rows.append(dict(job=f"biaxial_{name}_s{seed}", steps=1000 / (v * ds ** 0.5), wall_time_s=1 / v,
+                             E_GPa=18.0, nu=0.16, sigma1_peak_MPa=250 * f, sigma1_first_peak_MPa=250 * f, SIGMA3=35.0,
+                             max_ke_over_work_prepeak=0.001, **dict(KNOBS, V_PLATEN=v, DENSITY_SCALING=ds, WD=20)))
+    runs = pd.DataFrame(rows)
+    table = ca.settings_table(runs)
+    assert table.loc["biaxial:default", "dev_sigma1_peak_MPa_pct"] == pytest.approx(-2.0)
+    assert ca.choose(table, "biaxial", excluded={"ds10": "x"}) is None      # the plain 1 % rule finds nothing
+    trends = [ca.rate_trend(runs, "biaxial", p) for p in ("sigma1_peak_MPa", "sigma1_first_peak_MPa")]
+    ucs_trend = {"x_ref": 0.01, "slope_pct_per_m_s": 67.0}          # the UCS study's: +0.67 % at 0.02 m/s
+    tol, excluded = ca.confined_rule(table, trends, ucs_trend)
+    assert tol["E_GPa"] == 1.0 and tol["nu"] == 1.0
+    assert tol["sigma1_peak_MPa"] == pytest.approx(ca.resolution(table, "biaxial")["sigma1_peak_MPa"])
+    assert tol["sigma1_peak_MPa"] > 2.0
+    assert set(excluded) == {"v0.04", "ds10"} and "UCS" in excluded["v0.04"]      # +2.0 % and +3.6 % at σ3 = 0
+    assert ca.choose(table, "biaxial", tol, excluded=excluded) == "default"
+    # without the UCS study, the confined trend alone rules out the heavy specimen (x = 0.053: about -1.1 %)
+    tol, excluded = ca.confined_rule(table, trends, None)
+    assert set(excluded) == {"ds10"} and "confined rate trend" in excluded["ds10"]
+
+
 def test_the_resolution_runs_are_compared_with_the_study_s_default_unpaired():
     rows = []
     for seed, (s20, s30) in enumerate(((300.0, 306.0), (310.0, 312.0), (320.0, 330.0)), start=1):

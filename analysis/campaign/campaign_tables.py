@@ -11,6 +11,7 @@ import sys
 import numpy as np
 
 from analysis.campaign import campaign_runner as cr
+from analysis.model import parameters
 
 UCS, DTT, BIAXIAL, BRAZILIAN, CARVING = cr.SCENES
 
@@ -363,12 +364,11 @@ def biaxial_cost() -> list[dict]:
 
 # What controls the envelope (issue: confined compression): φb and μ swept at the Table 4 base, and
 # broken interfaces without their rotation limit, each at the same four confinements (0 to about
-# half the base UCS), three seeds, w/d 30 (a third of w/d 45's cost; with g0 = R/6 UCS stays within
-# 6 % of w/d 45's, results/g0_rule/).
+# half the base UCS), three seeds, at the envelopes' w/d (parameters.ENVELOPE_WD, from biaxial_cost).
 ENVELOPE_SWEEP_SIGMA3 = (0.0, 12.0, 24.0, 36.0)
 ENVELOPE_SWEEP_SEEDS = (1, 2, 3)
-ENVELOPE_SWEEP_WD = 30
-# nine points (108 runs, some 14 core-hours: the σ3 = 36 MPa runs fail at about 4 % strain).  A
+ENVELOPE_SWEEP_WD = parameters.ENVELOPE_WD
+# nine points (108 runs, some 11 core-hours at w/d 20: the σ3 = 36 MPa runs fail at 2-4 % strain).  A
 # point of k* and one of t/c (0.2, granite's calibrated ratio, against the base's 0.1) let the
 # calibration's m_i relationship (issue 18) test those groups too: Hoek's m_i follows UCS/TS for many
 # rocks, so t/c may set it as much as φb does.
@@ -467,7 +467,7 @@ CAMPAIGNS = {
     "bts_ratio": (bts_ratio, "BTS against direct tension: a Brazilian test and a DTT per point (base, k*, t, phi_b), "
                   "seeds 1-3, w/d 45"),
     "envelope_sweep": (envelope_sweep, "What controls the envelope: phi_b, mu, k*, t/c and the broken interfaces' "
-                       "rotation limit around the base, four confinements x three seeds, w/d 30"),
+                       f"rotation limit around the base, four confinements x three seeds, w/d {ENVELOPE_SWEEP_WD:g}"),
 }
 
 

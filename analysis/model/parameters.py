@@ -168,8 +168,18 @@ REAL_DENSITY = 2650.0  # kg/m3, a quartz-rich rock grain
 # out 10-18 % high.
 TEST_DEFAULTS = {"ucs": {"STOP_FRACTION": 0.8, "DENSITY_SCALING": 1.0},
                  "dtt": {"DENSITY_SCALING": 1.0, "V_PLATEN": 0.0025, "INERTIA_SCALING": 1.7}}
-# confined compression loads like the UCS test (its own accuracy/time sweep: results/biaxial_cost/)
+# Confined compression loads like the UCS test: at σ3 = 0 it is the UCS test, and its own accuracy/time
+# sweep at σ3 = 35 MPa (results/biaxial_cost/, w/d 20, 3 seeds) chose the same loading.  The faster
+# settings it tried are 0.8-2.5 % off on σ1 there but the UCS study's rate trend rules them out at
+# σ3 = 0 (+2.0 to +4.7 %); the campaign resolves σ1 to about 2 % only (each run climbs its own saw teeth
+# after about 1.5 % strain).
 TEST_DEFAULTS["biaxial"] = dict(TEST_DEFAULTS["ucs"])
+# The envelopes' resolution (`make envelope`, `make envelope-sweep`): w/d 20, not the calibration's 45.
+# A 5-level envelope costs at most about 3 core-hours at w/d 20, 39 at w/d 45 (results/biaxial_cost/
+# chosen.json, envelope_cost).  At σ3 = 35 MPa w/d 30 gave σ1 +9.7 ± 7.8 % (Welch, 3 seeds each) and
+# E +2.1 % over w/d 20 (results/biaxial_cost/resolution.csv), inside a single run's scatter there
+# (about 11 %); the UCS at w/d 20 is 70.5 MPa over 4 seeds against 69.8 at w/d 45 (results/wd_sweep/).
+ENVELOPE_WD = 20.0
 # The Brazilian disc splits at the first peak, then carries more load as a cracked structure (w/d 30:
 # split at 3.1 MPa, a 13 % drop, then up to 11.8 MPa): BTS is that peak (loading.SPLIT_DROP; its
 # STOP_FRACTION is recorded but not used).  Loading from its

@@ -418,13 +418,48 @@ def resolution(table: pd.DataFrame, test: str, reference: str = REFERENCE) -> di
     return out
 
 
+def confined_rule(table: pd.DataFrame, biaxial_trends: list, ucs_trend: dict = None, tolerance=TOLERANCE_PCT,
+                  reference: str = REFERENCE):
+    """The confined test's choice rule: (tolerance per property, {setting: why it is ruled out}).
+
+    1. At σ3 = 0 the confined scene is the UCS test, and an envelope starts there: a setting is
+       ruled out when the UCS study's rate trend (``ucs_trend``, every seed of that campaign)
+       puts the unconfined strength at its V √DS more than the tolerance off.
+    2. Where the campaign's resolution on a property is coarser than the tolerance (after about
+       1.5 % strain one specimen's runs at two speeds climb other saw teeth to their largest σ1),
+       a 3-seed mean cannot be held to the tolerance: it must stay within the resolution (not
+       told apart from the reference), and the confined rate trend fitted on every setting and
+       seed (``biaxial_trends``) must put the setting within the tolerance."""
+    sub = table[(table["test"] == "biaxial") & (table["setting"] != reference)]
+    res = resolution(table, "biaxial", reference)
+    tol = {p: max(tolerance, res[p]) for p in PROPERTIES["biaxial"]}
+    excluded = {}
+    if ucs_trend:
+        for _, r in sub.iterrows():
+            x = float(r["V_PLATEN"]) * np.sqrt(float(r["DENSITY_SCALING"])) - ucs_trend["x_ref"]
+            dev = ucs_trend["slope_pct_per_m_s"] * x + (ucs_trend.get("inertia_shift_pct", 0.0)
+                                                          if not np.isclose(float(r["INERTIA_SCALING"]), 1.0) else 0.0)
+            if abs(dev) > tolerance:
+                excluded[str(r["setting"])] = (f"the UCS study's rate trend puts the unconfined strength {dev:+.1f} % "
+                                               "off at its V √DS (σ3 = 0 is the UCS test)")
+    for t in biaxial_trends or []:
+        if tol[t["property"]] <= tolerance:
+            continue
+        for setting, dev in t["fitted_dev_pct"].items():
+            if abs(dev) > tolerance and setting not in excluded:
+                excluded[setting] = (f"the confined rate trend puts {t['property']} {dev:+.2f} % off "
+                                     f"({t['slope_pct_per_m_s']:+.0f} ± {t['slope_se']:.0f} % per m/s of V √DS)")
+    return tol, excluded
+
+
 def choose(table: pd.DataFrame, test: str, tolerance=TOLERANCE_PCT, seeds: int = None, reference: str = REFERENCE,
            excluded=()):
     """The cheapest setting of ``test`` (fewest mean steps) within the tolerance on every property
-    of the test, stable, and run on all the reference's seeds (or ``seeds``); None if there is none.
-    ``excluded``: settings ruled out for another reason (``inertia_excluded``).  The report sets
-    the tolerance beside the campaign's ``resolution``."""
-    tol = {prop: tolerance for prop in PROPERTIES[test]}
+    of the test (one value, or one per property), stable, and run on all the reference's seeds
+    (or ``seeds``); None if there is none.  ``excluded``: settings ruled out for another reason
+    (``inertia_excluded``, ``confined_rule``).  The report sets the tolerance beside the
+    campaign's ``resolution``."""
+    tol = dict(tolerance) if isinstance(tolerance, dict) else {prop: tolerance for prop in PROPERTIES[test]}
     sub = table[(table["test"] == test) & ~table["setting"].isin(list(excluded))]
     need = seeds or int(sub.loc[f"{test}:{reference}", "seeds"])
     stable = ~(sub["max_ke_over_work"] > KE_LIMIT)
@@ -497,7 +532,7 @@ def campaign_state(runs: int, planned: int) -> dict:
 def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, state: dict = None,
            campaign: str = "cost_accuracy", sides: pd.DataFrame = None, trend: dict = None, excluded: dict = None,
            brazilian_excluded: dict = None, wd_check: pd.DataFrame = None, first_stops: tuple = None,
-           biaxial_trends: list = None):
+           biaxial_trends: list = None, biaxial_tolerance: dict = None, biaxial_excluded: dict = None):
     title = {"cost_accuracy": "Accuracy against time (base parameters, w/d 45, model version 2)",
              "brazilian_rate": "Brazilian test: accuracy against time (base parameters, w/d 45)",
              "biaxial_cost": "Confined compression: accuracy against time (base parameters, w/d "
@@ -550,8 +585,10 @@ def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, s
             lines.append(f"No setting stays within the tolerance of the reference on every property.")
         else:
             r = table.loc[f"{test}:{name}"]
+            within = (f"{TOLERANCE_PCT:g} %" if test != "biaxial" or not biaxial_tolerance else
+                      "the tolerances below (" + ", ".join(f"{p} {v:.2f} %" for p, v in biaxial_tolerance.items()) + ")")
             lines.append(f"Chosen: **{name}**, the cheapest setting whose {int(r['seeds'])}-seed means stay within "
-                         f"{TOLERANCE_PCT:g} % of the reference's ({knobs_text(r)}): {r['steps']:.0f} steps, "
+                         f"{within} of the reference's ({knobs_text(r)}): {r['steps']:.0f} steps, "
                          f"{r['wall_time_s']:.0f} s, {ref['steps'] / r['steps']:.1f} times fewer steps than the "
                          f"reference; worst deviation {r['worst_dev_pct']:.2f} %.")
             default = table.loc[f"{test}:default"] if f"{test}:default" in table.index else None
@@ -573,6 +610,16 @@ def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, s
             lines += [f"Ruled out of the choice: {', '.join(sorted(brazilian_excluded))}, because "
                       f"{next(iter(brazilian_excluded.values()))} (`min_split_drop_pct`, the smallest over the "
                       "seeds).", ""]
+        if test == "biaxial" and biaxial_tolerance:
+            coarse = [p for p, v in biaxial_tolerance.items() if v > TOLERANCE_PCT]
+            lines += ["The confined test's rule (`confined_rule`): at σ3 = 0 the scene is the UCS test, so a setting "
+                      "the UCS study's rate trend puts more than "
+                      f"{TOLERANCE_PCT:g} % off the unconfined strength is ruled out"
+                      + (f"; for {', '.join(coarse)}, whose resolution is coarser than {TOLERANCE_PCT:g} %, the 3-seed "
+                         "mean must stay within the resolution (not told apart from the reference) and the confined "
+                         f"rate trend below must put the setting within {TOLERANCE_PCT:g} %" if coarse else "")
+                      + "." + (" Ruled out: " + "; ".join(f"{k}, because {v}" for k, v in sorted(biaxial_excluded.items()))
+                               + "." if biaxial_excluded else ""), ""]
         if test == "biaxial":
             # after about 1.5 % strain one specimen's runs at two speeds follow other saw teeth to their
             # largest stress, so a paired deviation is mostly that path's scatter: the trend over all
@@ -608,6 +655,15 @@ def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, s
         f.write("\n".join(lines))
 
 
+def ucs_rate_trend() -> dict:
+    """The UCS study's rate trend (``make cost-accuracy``'s chosen.json), None before it ran."""
+    path = os.path.join(records.REPO, "results", "cost_accuracy", "chosen.json")
+    if not os.path.exists(path):
+        return None
+    with open(path) as f:
+        return json.load(f).get("ucs_rate_trend")
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     campaign = argv[0] if argv else "cost_accuracy"
@@ -632,7 +688,11 @@ def main(argv=None) -> int:
         table["min_split_drop_pct"] = [100 * margins.get(s, np.nan) if t == "brazilian" else np.nan
                                        for t, s in zip(table["test"], table["setting"])]
         excluded["brazilian"] = split_margin_excluded(margins)
-    chosen = {test: choose(table, test, excluded=excluded.get(test, {})) for test in tests}
+    tolerances = {}
+    if "biaxial" in tests:
+        tolerances["biaxial"], excluded["biaxial"] = confined_rule(table, biaxial_trends, ucs_rate_trend())
+    chosen = {test: choose(table, test, tolerances.get(test, TOLERANCE_PCT), excluded=excluded.get(test, {}))
+              for test in tests}
     text_table = table.copy()
     table.to_csv(os.path.join(folder, "table.csv"))
     if not keeper.empty:
@@ -658,12 +718,16 @@ def main(argv=None) -> int:
         out["ucs_excluded"] = excluded["ucs"]
     if excluded.get("brazilian"):
         out["brazilian_excluded"] = excluded["brazilian"]
+    if "biaxial" in tests:
+        out["biaxial_tolerance_pct"] = tolerances["biaxial"]
+        out["biaxial_excluded"] = excluded["biaxial"]
     if biaxial_trends:
         out["biaxial_rate_trend"] = {t["property"]: t for t in biaxial_trends}
     with open(os.path.join(folder, "chosen.json"), "w") as f:
         json.dump(out, f, indent=1)
     report(text_table, keeper, chosen, os.path.join(folder, "report.md"), state, campaign, sides, trend,
-           excluded.get("ucs", {}), excluded.get("brazilian", {}), wd_check, first_stops, biaxial_trends)
+           excluded.get("ucs", {}), excluded.get("brazilian", {}), wd_check, first_stops, biaxial_trends,
+           tolerances.get("biaxial"), excluded.get("biaxial", {}))
     print(table[["seeds", "steps", "wall_time_s", "worst_dev_pct"]].round(3).to_string())
     print(f"chosen: {chosen}")
     return 0

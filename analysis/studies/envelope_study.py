@@ -5,6 +5,8 @@
     OUT_DIR=<folder>: write the table, records and results under <folder> instead of the repository
     CALIBRATION_DIR=<folder>: read <rock>.json there (default results/calibration/); ANY_MODEL=1 accepts
     a calibration made with an older model version (refused by default)
+    WD=: the specimens' w/d, by default parameters.ENVELOPE_WD (20: one envelope costs about a tenth of
+    w/d 45's, and the w/d 30 check of results/biaxial_cost/ stays inside a confined run's scatter)
 
 1. The rock's micro-parameters come from results/calibration/<rock>.json (ROCK=), or from the
    command line with the Table 4 base for those left out (NAME=).
@@ -81,7 +83,7 @@ def resolve(opts: dict) -> dict:
                                      "runs it anyway)")
         micro = dict(cal["micro_parameters"])
         ucs = float(cal["achieved"]["UCS_MPa"]["mean"])
-        wd = float(cal.get("wd") or parameters.SPECS["WD"].default)
+        wd = parameters.ENVELOPE_WD
         row = rocks.get(name, {})
         m_i = float(row["m_i"]) if row.get("m_i") else None
         source = f"results/calibration/{name}.json"
@@ -92,7 +94,7 @@ def resolve(opts: dict) -> dict:
         name = opts["NAME"]
         micro = {k: opts[k] for k in MICRO_KEYS if k in opts}
         ucs = float(opts["UCS"]) if "UCS" in opts else None
-        wd = float(opts.get("WD", parameters.SPECS["WD"].default))
+        wd = parameters.ENVELOPE_WD
         m_i = float(opts["MI"]) if "MI" in opts else None
         source = "command line (Table 4 base for the rest)"
     if "WD" in opts:

@@ -52,6 +52,7 @@ def fit_points(runs: pd.DataFrame) -> pd.DataFrame:
         row = {"point": point, "PHI_B": float(group["PHI_B"].iloc[0]), "MU": float(group["MU"].iloc[0]),
                **{k: float(group[k].iloc[0]) for k in OTHER_MICRO if k in group},
                "BROKEN_ROLLING": int(group["BROKEN_ROLLING"].iloc[0]) if "BROKEN_ROLLING" in group else 1,
+               "WD": float(group["WD"].iloc[0]) if "WD" in group else float("nan"),
                "runs": int(len(group)), "no_peak": int((~found).sum()),
                "UCS_MPa": float(group.loc[group["SIGMA3"] == 0, "sigma1_peak_MPa"].mean())}
         try:
@@ -181,7 +182,7 @@ def report(table: pd.DataFrame) -> str:
     lines = ["# What controls the failure envelope (φb, μ, k*, t/c, the rotation limit)", "",
              "Made by `make envelope-sweep` from `results/envelope_sweep/runs.csv`: confined compression at the "
              "Table 4 base with one micro-parameter changed at a time (φb, μ, k*, t, the rotation limit), four confinements × three seeds each, "
-             "w/d 30; Mohr–Coulomb (φ, c) and Hoek–Brown (m_i, σci) fitted to each point's peaks, 95 % intervals.",
+             f"w/d {', '.join(f'{w:g}' for w in sorted(table['WD'].dropna().unique())) if 'WD' in table else '?'}; Mohr–Coulomb (φ, c) and Hoek–Brown (m_i, σci) fitted to each point's peaks, 95 % intervals.",
              "", markdown_table(table[cols]), "", "![φ and m_i](phi_mi.png)", ""]
     for knob, unit in (("PHI_B", "degree of φb"), ("MU", "unit of μ")):
         pts = sw[knob]
