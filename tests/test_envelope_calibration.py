@@ -165,10 +165,19 @@ def test_an_envelope_calibration_lands_all_five_properties_and_resumes_after_a_k
     assert result["converged"], result["errors_pct"]
     assert abs(result["envelope"]["error"]) <= 10.0
     assert result["target"]["m_i"] == 32.0 and result["achieved"]["m_i"]["mean"] == pytest.approx(32.0, rel=0.1)
-    # two confinements x two seeds beside each UCS/DTT pair; nothing run twice after the kill
-    per_iteration = 2 * (2 + len(et.CONFINEMENT_FRACTIONS))
-    assert result["simulations_by_kind"]["confined"] == 2 * len(et.CONFINEMENT_FRACTIONS) * result["full_iterations"]
+    # σ3 = 0 and two confinements x two seeds beside each UCS/DTT pair; nothing run twice after the kill
+    levels = 1 + len(et.CONFINEMENT_FRACTIONS)
+    per_iteration = 2 * (2 + levels)
+    assert result["simulations_by_kind"]["confined"] == 2 * levels * result["full_iterations"]
     assert killed.calls + lab.calls == per_iteration * result["full_iterations"]
+    # the envelope is measured at the envelopes' w/d, the four properties at the calibration's
+    from analysis.campaign import records
+    from analysis.model import parameters
+    final = tmp_path / "envelope" / f"iter{result['full_iterations'] - 1}"
+    assert {records.read(str(p))["WD"] for p in final.glob("confined_*.json")} == {parameters.ENVELOPE_WD}
+    assert records.read(str(final / "ucs_seed1.json"))["WD"] == 10.0
+    assert result["envelope"]["wd"] == parameters.ENVELOPE_WD
+    assert result["envelope"]["ucs_MPa"] == result["envelope"]["confined_sigma1_MPa"]["confined_s3-0"]["values"]
     # φb moved off the paper's 35° to reach the envelope
     assert result["micro_parameters"]["PHI_B"] != pytest.approx(35.0, abs=0.5)
 

@@ -14,8 +14,11 @@ Envelope (issue 18): ``MI=<Hoek–Brown m_i>`` or ``PHI=<friction angle, degrees
 table's ``m_i`` column) makes φb a calibrated micro-parameter too: its first guess inverts the
 relationship fitted on real confined runs (ENVELOPE_FIT, default results/envelope_sweep/
 relationship_m_i.json or relationship_phi_deg.json, made by ``make envelope-sweep``), every full
-iteration adds confined tests at σ3 = 0.1 and 0.25 × the target UCS on every seed, and the loop
-stops when m_i is also within 10 % (φ within 2°).  ``ENVELOPE=0`` ignores the envelope target.  A
+iteration adds confined tests at σ3 = 0, 0.1 and 0.25 × the target UCS on every seed, and the loop
+stops when m_i is also within 10 % (φ within 2°).  The confined tests run at the envelopes' w/d
+(parameters.ENVELOPE_WD, 20), where ``make envelope`` measures m_i and the relationship was
+fitted, each seed's m_i from its own three peaks: at the calibration's w/d 45 they would cost
+about eight times the UCS test and DTT of an iteration.  ``ENVELOPE=0`` ignores the envelope target.  A
 rock-table m_i without a fitted relationship yet is reported and left out (the four properties
 are calibrated with φb fixed, as the paper); an m_i or φ given on the command line is then refused.
 
@@ -261,8 +264,8 @@ def keep_four_property(path: str, folder: str, stem: str):
 
 def scene_inputs(kind, micro, wd, seed) -> tuple[str, dict]:
     sigma3 = sigma3_of(kind)
-    if sigma3 is not None:
-        return CONFINED_SCENE, dict(micro, WD=wd, SEED=seed, SIGMA3=sigma3)
+    if sigma3 is not None:     # the envelope is measured where `make envelope` measures it
+        return CONFINED_SCENE, dict(micro, WD=parameters.ENVELOPE_WD, SEED=seed, SIGMA3=sigma3)
     scene, extra = SCENES[kind]
     return scene, dict(micro, WD=wd, SEED=seed, **extra)
 
@@ -345,10 +348,13 @@ def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initi
     achieved = {k: {"mean": float(np.mean(v)), "sd": float(np.std(v, ddof=1)) if len(v) > 1 else 0.0,
                     "values": [float(x) for x in v]} for k, v in values.items()}
     confined = [k for k in kinds if sigma3_of(k) is not None]
-    if confined:   # each seed's own envelope from its UCS peak and confined peaks
+    if confined:   # each seed's own envelope from its confined peaks (σ3 = 0 among them, at their w/d)
         peaks = {kind: {seed: rec for (kd, seed), rec in zip(tasks, results) if kd == kind} for kind in kinds}
-        ucs = {seed: rec["UCS_MPa"] for seed, rec in peaks["ucs"].items()}
-        points = {seed: [(sigma3_of(k), peaks[k][seed]["sigma1_peak_MPa"]) for k in confined] for seed in ucs}
+        unconfined = confined_kind(0.0)
+        ucs = ({seed: rec["sigma1_peak_MPa"] for seed, rec in peaks[unconfined].items()} if unconfined in peaks
+               else {seed: rec["UCS_MPa"] for seed, rec in peaks["ucs"].items()})
+        points = {seed: [(sigma3_of(k), peaks[k][seed]["sigma1_peak_MPa"]) for k in confined if k != unconfined]
+                  for seed in ucs}
         achieved["envelope"] = et.achieved(ucs, points)
     return achieved, results
 
@@ -373,7 +379,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         work = os.path.join(work, ts_test)
     if envelope is not None:
         micro = first = envelope_first_guess(target, coefficients, envelope, envelope_fit, micro)
-        kinds = kinds + tuple(confined_kind(s) for s in et.confinements(target.UCS_MPa))
+        kinds = kinds + tuple(confined_kind(s) for s in [0.0] + et.confinements(target.UCS_MPa))
         work = os.path.join(work, "envelope")
     extrapolated = cal.outside_domain(micro, coefficients)
     if extrapolated:
@@ -478,7 +484,8 @@ def add_envelope(result: dict, final: dict, envelope, fit):
                           "confined_sigma1_MPa": {k: final["achieved"][k] for k in final["achieved"]
                                                   if sigma3_of(k) is not None},
                           "measured": achieved,
-                          "ucs_MPa": final["achieved"]["UCS_MPa"]["values"],
+                          "wd": parameters.ENVELOPE_WD,
+                          "ucs_MPa": final["achieved"][confined_kind(0.0)]["values"],
                           "relationship_terms": fit["terms"]}
     result["converged"] = result["converged"] and ok
     if not ok:
@@ -552,8 +559,7 @@ def plot_envelope(ax, result: dict):
     the seeds' fits) and the lab's (target m_i, or φ as Mohr–Coulomb, through the target UCS)."""
     from analysis.fits import envelope as env
     e, t = result["envelope"], result["target"]
-    s3 = [0.0] * len(e["ucs_MPa"])
-    s1 = list(e["ucs_MPa"])
+    s3, s1 = [], []
     for kind, peaks in e["confined_sigma1_MPa"].items():
         s3 += [sigma3_of(kind)] * len(peaks["values"])
         s1 += peaks["values"]

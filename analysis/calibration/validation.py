@@ -18,6 +18,7 @@ import pandas as pd
 
 from analysis.calibration import inversion as cal
 from analysis.campaign import records
+from analysis.model import parameters
 from analysis.calibration.calibrate_rock import PROPS, rock_table
 
 PAPER_NAMES = {"granite": "avro_granite", "sandstone": "sandstone", "transjurane": "transjurane_sandstone", "coal": "coal"}
@@ -309,7 +310,8 @@ def envelope_markdown(t6: pd.DataFrame, folder: str) -> str:
                      f"{_num(result['micro_parameters']['PHI_B'], 3)} | {r['simulations']} | "
                      f"{_num(r['simulation_time_min'], 3)} | {other} |")
     lines += ["", "m_i within 10 % (φ within 2°) is the envelope's tolerance; each seed's m_i is a Hoek–Brown fit "
-              "to its own UCS and confined peaks at 0.1 and 0.25 × the target UCS."]
+              "to its own confined peaks at 0, 0.1 and 0.25 × the target UCS, at the envelopes' w/d "
+              f"({parameters.ENVELOPE_WD:g})."]
     return "\n".join(lines)
 
 
