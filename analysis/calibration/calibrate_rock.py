@@ -18,7 +18,7 @@ iteration adds confined tests at σ3 = 0, 0.1 and 0.25 × the target UCS on ever
 stops when m_i is also within 10 % (φ within 2°).  The confined tests run at the envelopes' w/d
 (parameters.ENVELOPE_WD, 20), where ``make envelope`` measures m_i and the relationship was
 fitted, each seed's m_i from its own three peaks: at the calibration's w/d 45 they would cost
-about eight times the UCS test and DTT of an iteration.  ``ENVELOPE=0`` ignores the envelope target.  A
+about seven times the UCS test and DTT of an iteration.  ``ENVELOPE=0`` ignores the envelope target.  A
 rock-table m_i without a fitted relationship yet is reported and left out (the four properties
 are calibrated with φb fixed, as the paper); an m_i or φ given on the command line is then refused.
 
