@@ -130,7 +130,8 @@ def test_envelope_sweep_fits_each_point_and_finds_the_trends():
         for s3 in (0.0, 12.0, 24.0, 36.0):
             for seed in (1, 2, 3):
                 rows.append(dict(job=f"biaxial_{point}_s3-{s3:g}_seed{seed}", SIGMA3=s3, PHI_B=phib, MU=mu,
-                                 BROKEN_ROLLING=rolling, sigma1_peak_MPa=70 + q * s3, stopped_by="post_peak_drop"))
+                                 BROKEN_ROLLING=rolling, sigma1_peak_MPa=70 + q * s3, stopped_by="post_peak_drop",
+                                 WD=20))
     table = es.fit_points(pd.DataFrame(rows))
     assert table.loc["phib60", "phi_deg"] == pytest.approx(45.0, abs=1e-6)
     sw = es.sweeps(table)
@@ -139,6 +140,10 @@ def test_envelope_sweep_fits_each_point_and_finds_the_trends():
     assert abs(es.trend(sw["MU"], "MU", "phi_deg")) < 1e-6
     text = es.report(table)
     assert "Without the broken interfaces' rotation limit" in text and "φ 33.8°" in text
+    assert "w/d 20;" in text
+    # the base's φ (38.75°, no scatter) is below hard rocks' 45–60°; φb 0 gives 30°, φb 60° 45°
+    assert "φ = 38.8° [38.8, 38.8], below that range even at its upper 95 % bound" in text
+    assert "from 30.0° (phib0) to 45.0° (phib60)" in text
 
 
 def test_envelope_sweep_fits_the_calibrations_first_guess_relationship_per_seed():

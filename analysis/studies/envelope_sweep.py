@@ -182,7 +182,7 @@ def report(table: pd.DataFrame) -> str:
     lines = ["# What controls the failure envelope (φb, μ, k*, t/c, the rotation limit)", "",
              "Made by `make envelope-sweep` from `results/envelope_sweep/runs.csv`: confined compression at the "
              "Table 4 base with one micro-parameter changed at a time (φb, μ, k*, t, the rotation limit), four confinements × three seeds each, "
-             f"w/d {', '.join(f'{w:g}' for w in sorted(table['WD'].dropna().unique())) if 'WD' in table else '?'}; Mohr–Coulomb (φ, c) and Hoek–Brown (m_i, σci) fitted to each point's peaks, 95 % intervals.",
+             f"w/d {', '.join(f'{w:g}' for w in sorted(table['WD'].dropna().unique())) or '?'}; Mohr–Coulomb (φ, c) and Hoek–Brown (m_i, σci) fitted to each point's peaks, 95 % intervals.",
              "", markdown_table(table[cols]), "", "![φ and m_i](phi_mi.png)", ""]
     for knob, unit in (("PHI_B", "degree of φb"), ("MU", "unit of μ")):
         pts = sw[knob]
@@ -207,10 +207,32 @@ def report(table: pd.DataFrame) -> str:
                      f"bond): φ {n.get('phi_deg', float('nan')):.1f}° against {b.get('phi_deg', float('nan')):.1f}°, "
                      f"m_i {n.get('m_i', float('nan')):.1f} against {b.get('m_i', float('nan')):.1f}, UCS "
                      f"{n['UCS_MPa']:.1f} against {b['UCS_MPa']:.1f} MPa: what the flat joint's interlock adds.")
-    lines.append("- Bonded-particle models with round particles and no interlock are known for friction angles "
-                 "well below hard rocks' 45–60° (Wu & Xu 2016 call it 'excessively low'); the table says where this "
-                 "flat joint stands.")
+    lines.append(low_friction_verdict(table))
     return "\n".join(lines) + "\n"
+
+
+HARD_ROCK_PHI = (45.0, 60.0)     # degrees: hard rocks' intact friction angles (the issue; Hoek's tables)
+
+
+def low_friction_verdict(table: pd.DataFrame) -> str:
+    """Whether this flat joint escapes the "excessively low" friction angle of round bonded
+    particles (Wu & Xu 2016): the base point's φ with its interval against hard rocks' 45–60°,
+    and the range of φ the sweep reaches."""
+    head = ("- Bonded-particle models with round particles and no interlock are known for friction angles "
+            f"well below hard rocks' {HARD_ROCK_PHI[0]:g}–{HARD_ROCK_PHI[1]:g}° (Wu & Xu 2016 call it 'excessively low'). ")
+    if BASE not in table.index or "phi_deg" not in table or not np.isfinite(table.loc[BASE, "phi_deg"]):
+        return head + "No fit at the base point yet."
+    b = table.loc[BASE]
+    lo, hi = float(b["phi_lo"]), float(b["phi_hi"])
+    if hi < HARD_ROCK_PHI[0]:
+        where = "below that range even at its upper 95 % bound: this flat joint does not escape it at the base"
+    elif lo >= HARD_ROCK_PHI[0]:
+        where = "inside or above that range with its whole 95 % interval: it escapes it at the base"
+    else:
+        where = "with an interval that reaches into that range: not told apart from it at the base"
+    phis = table["phi_deg"].dropna()
+    return (head + f"Here the base gives φ = {b['phi_deg']:.1f}° [{lo:.1f}, {hi:.1f}], {where}; across the sweep's "
+            f"points φ runs from {phis.min():.1f}° ({phis.idxmin()}) to {phis.max():.1f}° ({phis.idxmax()}).")
 
 
 def main(argv=None) -> int:
