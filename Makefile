@@ -133,6 +133,7 @@ calibrate: setup
 	$(PY) -m analysis.calibration.calibrate_rock ROCK='$(ROCK)' NAME='$(NAME)' UCS='$(UCS)' TS='$(TS)' E='$(E)' NU='$(NU)' \
 	    PHI_B='$(PHI_B)' SEEDS='$(SEEDS)' MAX_ITER='$(MAX_ITER)' ELASTIC_ITER='$(ELASTIC_ITER)' WD='$(WD)' JOBS='$(JOBS)' MODULUS='$(MODULUS)' \
 	    MI='$(MI)' PHI='$(PHI)' ENVELOPE='$(ENVELOPE)' ENVELOPE_FIT='$(ENVELOPE_FIT)' TS_TEST='$(TS_TEST)' BTS_FIT='$(BTS_FIT)' \
+	    FINISH_BY='$(FINISH_BY)' \
 	    EXECUTOR='$(EXECUTOR)' PARTITION='$(PARTITION)' ACCOUNT='$(ACCOUNT)' TIME='$(TIME)' \
 	    CPUS_PER_TASK='$(CPUS_PER_TASK)' SBATCH_ARGS='$(SBATCH_ARGS)'
 
@@ -218,7 +219,7 @@ study-campaigns: setup
 ## validate: calibrate every rock of the table (keeping results already there; locally JOBS rocks at a time, one
 ##   worker each, logs in cache/logs/validate/), then Tables 6-7, R2, AAREP, Fig 12
 validate: setup
-	$(PY) -m analysis.calibration.calibrate_all JOBS='$(JOBS)' EXECUTOR='$(EXECUTOR)' \
+	$(PY) -m analysis.calibration.calibrate_all JOBS='$(JOBS)' FINISH_BY='$(FINISH_BY)' EXECUTOR='$(EXECUTOR)' \
 	    PARTITION='$(PARTITION)' ACCOUNT='$(ACCOUNT)' TIME='$(TIME)' CPUS_PER_TASK='$(CPUS_PER_TASK)' \
 	    SBATCH_ARGS='$(SBATCH_ARGS)'
 	$(PY) -m analysis.calibration.validation

@@ -21,9 +21,9 @@ def test_rocks_run_side_by_side_and_a_failure_is_named(tmp_path):
                 f"sys.exit(1 if '{rock}' == 'coal' else 0)")
         return [sys.executable, "-c", code]
     said = []
-    failed = ca.run_all(["granite", "sandstone", "coal"], 2, stand_in, str(tmp_path / "logs"), echo=said.append,
-                        poll_s=0.05)
-    assert failed == ["coal"]
+    failed, stopped = ca.run_all(["granite", "sandstone", "coal"], 2, stand_in, str(tmp_path / "logs"),
+                                 echo=said.append, poll_s=0.05)
+    assert failed == ["coal"] and stopped == []
     assert workers == {"granite": 1, "sandstone": 1, "coal": 2}     # the last one alone takes both cores
     when = {r: (float((stamps / f"{r}.start").read_text()), float((stamps / f"{r}.end").read_text()))
             for r in ("granite", "sandstone", "coal")}
@@ -33,6 +33,26 @@ def test_rocks_run_side_by_side_and_a_failure_is_named(tmp_path):
     assert "granite: granite: converged after 1 full iteration(s)" in said
     assert any(s.startswith("coal: FAILED (exit 1)") for s in said)
     assert (tmp_path / "logs" / "granite.log").read_text().count("\n") == 3
+
+
+def test_a_deadline_stops_rocks_without_failing_them_and_starts_none_after_it(tmp_path):
+    """FINISH_BY: a calibration that stops for it (exit 3) is named as stopped, not failed, and no
+    rock starts once the deadline has passed; the deadline reaches every rock as one instant."""
+    from analysis.calibration.calibrate_rock import DEADLINE_EXIT
+    started = []
+
+    def stand_in(rock, n):
+        started.append(rock)
+        code = (f"import time,sys; time.sleep(0.4); print('{rock}: stopped for the deadline'); "
+                f"sys.exit({DEADLINE_EXIT} if '{rock}' == 'granite' else 0)")
+        return [sys.executable, "-c", code]
+    said = []
+    failed, stopped = ca.run_all(["granite", "sandstone", "coal"], 2, stand_in, str(tmp_path / "logs"),
+                                 echo=said.append, poll_s=0.05, finish_by=time.time() + 0.2)
+    assert failed == [] and started == ["granite", "sandstone"]
+    assert sorted(stopped) == ["coal", "granite"]
+    cmd = ca.command("granite", 1, {"FINISH_BY": "1893456000"})
+    assert cmd[-1] == "FINISH_BY=1893456000"
 
 
 def test_each_local_calibration_gets_one_worker_and_the_slurm_options_pass_on():

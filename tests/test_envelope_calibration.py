@@ -1,5 +1,6 @@
 """Calibrating m_i (or φ) through φb: the maths on synthetic relationships (no YADE)."""
 import math
+import time
 
 import numpy as np
 import pandas as pd
@@ -265,3 +266,59 @@ def test_ts_test_is_checked_and_a_brazilian_fit_replaces_eq19(tmp_path, monkeypa
     assert swapped["eq19_TS"] == fit["eq19_BTS"] and swapped["eq17_E"] == paper_coefficients()["eq17_E"]
     assert cr.brazilian_coefficients(paper_coefficients(), str(tmp_path / "none.json")) == paper_coefficients()
     assert "reads the Brazilian strength as a direct tensile strength" in capsys.readouterr().out
+
+
+def test_a_deadline_starts_no_run_that_would_not_end_before_it_and_the_next_call_resumes(tmp_path, monkeypatch):
+    """FINISH_BY: with time for the DTTs but not the UCS tests, the iteration runs the DTTs, starts no
+    UCS test and stops; the next call runs only what is missing and lands where an uninterrupted
+    calibration lands."""
+    from analysis.calibration import calibrate_rock as cr
+    from analysis.calibration import inversion as cal
+    from analysis.campaign import campaign_runner
+    target = cal.Target("granite", 192.0, 13.0, 72.0, 0.200)
+    kwargs = dict(wd=10.0, seeds=(1, 2), max_iter=5, jobs=1, echo=lambda s: None, elastic_iter=0)
+    per_cost = campaign_runner.FALLBACK_SECONDS_PER_COST       # nothing finished yet
+    micro = cal.first_guess(target, paper_coefficients(), 35.0)
+
+    def estimate(kind):
+        scene, inputs = cr.scene_inputs(kind, micro, 10.0, 1)
+        return per_cost * campaign_runner.cost_weight(dict(inputs, **{"!SCRIPT": scene}))
+    assert estimate("dtt") < 0.5 * estimate("ucs")
+    lab = SyntheticLab(None)
+    monkeypatch.setattr(cr.subprocess, "run", lab)
+    with pytest.raises(cr.DeadlineReached, match="ucs seed 1"):
+        cr.calibrate(target, paper_coefficients(), work=str(tmp_path / "a"),
+                     finish_by=time.time() + 1.5 * 0.75 * estimate("ucs"), **kwargs)
+    assert lab.calls == 2 and sorted(p.name for p in (tmp_path / "a").rglob("*.json")) == ["dtt_seed1.json",
+                                                                                            "dtt_seed2.json"]
+    resumed = cr.calibrate(target, paper_coefficients(), work=str(tmp_path / "a"), **kwargs)
+    fresh_lab = SyntheticLab(None)
+    monkeypatch.setattr(cr.subprocess, "run", fresh_lab)
+    fresh = cr.calibrate(target, paper_coefficients(), work=str(tmp_path / "b"), **kwargs)
+    assert lab.calls == fresh_lab.calls                     # nothing run twice
+    assert resumed["micro_parameters"] == fresh["micro_parameters"] and resumed["converged"]
+
+
+def test_finish_by_is_checked_before_any_simulation():
+    from analysis.calibration import calibrate_rock as cr
+    from analysis.calibration import inversion as cal
+    with pytest.raises(cal.CalibrationError, match="FINISH_BY=25:00"):
+        cr.options({"FINISH_BY": "25:00"}, 45.0)
+    with pytest.raises(cal.CalibrationError, match="FINISH_BY: for the local executor only"):
+        cr.options({"FINISH_BY": "21:00", "EXECUTOR": "slurm", "PARTITION": "p"}, 45.0)
+    assert cr.options({"FINISH_BY": "1000"}, 45.0)["FINISH_BY"] == 1000.0    # past: nothing starts
+
+
+def test_a_calibration_stopped_for_the_deadline_exits_3_and_writes_no_result(tmp_path, monkeypatch, capsys):
+    from analysis.calibration import calibrate_rock as cr
+    import json
+    monkeypatch.setattr(cr, "REPO", str(tmp_path))
+    coefficients = tmp_path / "coefficients.json"
+    coefficients.write_text(json.dumps(paper_coefficients()))
+    lab = SyntheticLab(None)
+    monkeypatch.setattr(cr.subprocess, "run", lab)
+    argv = ["NAME=r", "UCS=192", "TS=13", "E=72", "NU=0.2", "WD=10", "SEEDS=2", "ELASTIC_ITER=0",
+            f"COEFFICIENTS={coefficients}", "FINISH_BY=1000"]            # long past: nothing may start
+    assert cr.main(argv) == cr.DEADLINE_EXIT
+    assert "r: stopped for the deadline" in capsys.readouterr().out
+    assert lab.calls == 0 and not (tmp_path / "results" / "calibration").exists()

@@ -10,6 +10,10 @@ probes) while one of them idles for part of it: about 13 % (25 %) of the machine
 side keep both cores busy. Each calibration's output goes to ``cache/logs/validate/<rock>.log``,
 and its summary line is echoed when it ends. With EXECUTOR=slurm the rocks go one after
 the other, each submitting its iterations as job arrays (the cluster does the packing).
+
+FINISH_BY=HH:MM (or epoch seconds; local only): no calibration starts a run that would not end
+before it (calibrate_rock's FINISH_BY), no rock starts after it, and the command ends with status 3
+once the runs in flight have ended, naming the rocks left; the same command resumes them.
 """
 from __future__ import annotations
 
@@ -20,7 +24,8 @@ import sys
 import time
 
 from analysis import command_line
-from analysis.campaign import records
+from analysis.calibration.calibrate_rock import DEADLINE_EXIT
+from analysis.campaign import campaign_runner, records
 
 REPO = records.REPO
 ROCKS_CSV = os.path.join(REPO, "campaigns", "rocks.csv")
@@ -37,19 +42,23 @@ def rock_names(path: str = ROCKS_CSV) -> list[str]:
 
 
 def command(rock: str, workers: int, opts: dict) -> list[str]:
-    passed = [f"{k}={opts[k]}" for k in PASSED if opts.get(k)]
+    passed = [f"{k}={opts[k]}" for k in PASSED + ("FINISH_BY",) if opts.get(k)]
     return [sys.executable, "-m", "analysis.calibration.calibrate_rock", f"ROCK={rock}", f"JOBS={workers}",
             "REUSE=1"] + passed
 
 
-def run_all(rocks: list[str], jobs: int, make_command, log_dir: str, echo=print, poll_s: float = 2.0) -> list[str]:
+def run_all(rocks: list[str], jobs: int, make_command, log_dir: str, echo=print, poll_s: float = 2.0,
+            finish_by: float | None = None) -> tuple[list[str], list[str]]:
     """Run ``make_command(rock, workers)`` for every rock, ``jobs`` at a time (in table order) with
     one worker each, except the last rock, which takes all ``jobs`` workers (with five rocks it would
     otherwise run alone on one core); each rock's output in ``log_dir/<rock>.log``. The rocks whose
-    calibration failed."""
+    calibration failed, and those stopped for ``finish_by`` (epoch seconds; none starts after it)."""
     os.makedirs(log_dir, exist_ok=True)
-    pending, running, failed = list(rocks), {}, []
+    pending, running, failed, stopped = list(rocks), {}, [], []
     while pending or running:
+        if pending and finish_by is not None and time.time() >= finish_by:
+            stopped += pending
+            pending = []
         while pending and len(running) < jobs:
             rock = pending.pop(0)
             workers = 1 if pending else jobs
@@ -69,32 +78,48 @@ def run_all(rocks: list[str], jobs: int, make_command, log_dir: str, echo=print,
             # the calibration's own summary ("granite: converged after ...", "already calibrated", an error)
             said = [line for line in lines if line.startswith((f"{rock}:", "error:"))]
             last = said[-1] if said else (lines[-1] if lines else "(no output)")
-            if proc.returncode != 0:
+            if proc.returncode == DEADLINE_EXIT:
+                stopped.append(rock)
+                echo(f"{rock}: {last}")
+            elif proc.returncode != 0:
                 failed.append(rock)
                 echo(f"{rock}: FAILED (exit {proc.returncode}): {last}; log {log}")
             else:
                 echo(f"{rock}: {last}")
-    return failed
+    return failed, stopped
 
 
 def main(argv=None) -> int:
     try:
         opts = command_line.key_values(sys.argv[1:] if argv is None else argv, CalibrateAllError)
         jobs = command_line.integer(opts, "JOBS", 2, 1, CalibrateAllError)
-        unknown = sorted(set(opts) - set(PASSED) - {"JOBS"})
+        unknown = sorted(set(opts) - set(PASSED) - {"JOBS", "FINISH_BY"})
         if unknown:
-            raise CalibrateAllError(f"unknown option {unknown[0]}: allowed JOBS, {', '.join(PASSED)}")
+            raise CalibrateAllError(f"unknown option {unknown[0]}: allowed JOBS, FINISH_BY, {', '.join(PASSED)}")
+        try:
+            finish_by = campaign_runner.parse_finish_by(opts.get("FINISH_BY", ""))
+        except campaign_runner.CampaignError as err:
+            raise CalibrateAllError(str(err)) from None
+        if finish_by is not None and opts.get("EXECUTOR", "local") == "slurm":
+            raise CalibrateAllError("FINISH_BY: for the local executor only (a cluster's jobs outlive this machine)")
+        if finish_by is not None:    # one instant for every rock (a clock time read later would be tomorrow's)
+            opts["FINISH_BY"] = f"{finish_by:.0f}"
     except CalibrateAllError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     rocks = rock_names()
     # on SLURM one rock at a time: its iterations are job arrays, and the cluster packs them
     side_by_side = 1 if opts.get("EXECUTOR", "local") == "slurm" else jobs
-    failed = run_all(rocks, side_by_side, lambda rock, workers: command(rock, jobs if side_by_side == 1 else workers, opts),
-                     os.path.join(REPO, "cache", "logs", "validate"), echo=lambda s: print(s, flush=True))
+    failed, stopped = run_all(rocks, side_by_side,
+                              lambda rock, workers: command(rock, jobs if side_by_side == 1 else workers, opts),
+                              os.path.join(REPO, "cache", "logs", "validate"), echo=lambda s: print(s, flush=True),
+                              finish_by=finish_by)
     if failed:
         print(f"error: calibration failed for {', '.join(failed)}", file=sys.stderr)
         return 1
+    if stopped:
+        print(f"stopped for FINISH_BY: {', '.join(stopped)} not finished; the same command resumes them", file=sys.stderr)
+        return DEADLINE_EXIT
     return 0
 
 

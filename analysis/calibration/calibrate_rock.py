@@ -8,7 +8,10 @@ Options (same KEY=VALUE form): PHI_B (35), SEEDS (3), ELASTIC_ITER (3), MAX_ITER
 rock table's, else 45), JOBS (2), COEFFICIENTS (results/regression/coefficients.json), REUSE (0;
 1 keeps an existing result for the same target and options instead of calibrating again, as
 ``make validate`` does), MODULUS (initial | tangent50: which E and ν of the UCS test are matched
-to the lab's; default initial).
+to the lab's; default initial), FINISH_BY (HH:MM or epoch seconds, local executor: when the machine
+stops; a run that would not end before it, at 1.5 times its estimate from this calibration's
+finished runs, is not started, and the command ends with status 3 once the runs in flight have
+ended; the same command resumes).
 
 Envelope (issue 18): ``MI=<Hoek–Brown m_i>`` or ``PHI=<friction angle, degrees>`` (or the rock
 table's ``m_i`` column) makes φb a calibrated micro-parameter too: its first guess inverts the
@@ -76,6 +79,8 @@ SCENES = {"ucs": ("yade_scripts/uniaxial_compression.py", {}),
           "elastic": ("yade_scripts/uniaxial_compression.py", {"ELASTIC_ONLY": 1})}
 # what each kind of run measures
 MEASURES = {"ucs": ("UCS_MPa", "E_GPa", "nu"), "dtt": ("TS_MPa",), "brazilian": ("TS_MPa",), "elastic": cal.ELASTIC}
+# exit status of a calibration stopped by FINISH_BY (not a failure: the same command resumes it)
+DEADLINE_EXIT = 3
 TS_TESTS = {"direct": "dtt", "brazilian": "brazilian"}     # TS_TEST -> the kind of run that measures TS
 BTS_FIT = os.path.join(REPO, "results", "bts_ratio", "relationship.json")
 CONFINED_SCENE = "yade_scripts/confined_compression.py"
@@ -167,6 +172,13 @@ def options(opts: dict, wd_default: float) -> dict:
     if executor not in ("local", "slurm"):
         raise cal.CalibrationError(f"EXECUTOR={executor}: must be one of local, slurm")
     out["SLURM"] = None
+    raw = str(opts.get("FINISH_BY", "")).strip()
+    try:   # epoch seconds as given (one already past starts nothing), or the next HH:MM
+        out["FINISH_BY"] = float(raw) if raw.replace(".", "", 1).isdigit() else campaign_runner.parse_finish_by(raw)
+    except campaign_runner.CampaignError as err:
+        raise cal.CalibrationError(str(err)) from None
+    if out["FINISH_BY"] is not None and executor == "slurm":
+        raise cal.CalibrationError("FINISH_BY: for the local executor only (a cluster's jobs outlive this machine)")
     if executor == "slurm":
         try:
             out["SLURM"] = campaign_runner.slurm_options_from(opts)
@@ -309,7 +321,66 @@ def run_on_slurm(tasks, micro, wd, folder, slurm, echo=None) -> list[dict]:
     return [records.read(j.out) for j in jobs]
 
 
-def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initial", slurm=None) -> tuple[dict, list]:
+class DeadlineReached(RuntimeError):
+    """A run that would not end before FINISH_BY was not started (it would be lost at the stop);
+    the calibration resumes from its finished runs when called again."""
+
+
+def seconds_per_cost(work: str) -> float:
+    """Median wall time per unit of cost weight of the finished runs under ``work`` (a calibration's
+    folder, every iteration), or the campaign runner's fallback when there is none yet."""
+    import glob
+    rates = []
+    for path in glob.glob(os.path.join(work, "**", "*_seed*.json"), recursive=True):
+        rec = records.read(path)
+        kind = os.path.basename(path).rsplit("_seed", 1)[0]
+        wall = rec.get("wall_time_s")
+        if not isinstance(wall, (int, float)) or wall <= 0 or (kind not in SCENES and sigma3_of(kind) is None):
+            continue
+        scene, extra = (CONFINED_SCENE, {}) if sigma3_of(kind) is not None else SCENES[kind]
+        row = dict(extra, **{k: v for k, v in rec.items() if isinstance(v, (int, float))}, **{"!SCRIPT": scene})
+        rates.append(wall / campaign_runner.cost_weight(row))
+    return float(np.median(rates)) if rates else campaign_runner.FALLBACK_SECONDS_PER_COST
+
+
+def check_deadline(task_cost: float, per_cost: float, finish_by, what: str):
+    """Refuse to start a run that would not end before ``finish_by`` even at the campaign runner's
+    margin (1.5 times its estimate)."""
+    if finish_by is None:
+        return
+    need = campaign_runner.DEADLINE_MARGIN * per_cost * task_cost
+    if time.time() + need > finish_by:
+        raise DeadlineReached(f"{what}: about {per_cost * task_cost / 60:.0f} min, not started before FINISH_BY "
+                              f"{time.strftime('%H:%M', time.localtime(finish_by))}")
+
+
+def run_local(one, tasks, jobs) -> list:
+    """``one(task)`` for every task, ``jobs`` at a time, in order.  A run that fails stops the rest
+    (those not started are cancelled); a run refused for the deadline does not: the shorter runs
+    after it may still end before the stop, and DeadlineReached is raised once they have."""
+    pool = ThreadPoolExecutor(max_workers=jobs)
+    futures = [pool.submit(one, task) for task in tasks]
+    results, stop = [], None
+    try:
+        for future in futures:
+            try:
+                results.append(future.result())
+            except DeadlineReached as err:
+                stop = stop or err
+                results.append(None)
+    except BaseException:
+        for future in futures:
+            future.cancel()
+        raise
+    finally:
+        pool.shutdown(wait=True)
+    if stop is not None:
+        raise stop
+    return results
+
+
+def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initial", slurm=None,
+           finish_by=None, per_cost=None) -> tuple[dict, list]:
     """Run ``kinds`` on every seed (on SLURM as one job array when ``slurm`` options are given);
     mean, sd and values of each property they measure.  Each run is announced to ``echo`` as it
     finishes (what it measured, how long it took)."""
@@ -325,6 +396,9 @@ def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initi
     def one(task):
         kind, seed = task
         start = time.time()
+        out = os.path.join(folder, f"{kind}_seed{seed}.json")
+        if finish_by is not None and not reusable(out, scene_inputs(kind, micro, wd, seed)[1]):
+            check_deadline(cost(task), per_cost, finish_by, f"{kind} seed {seed}")
         rec = run_scene(kind, micro, wd, seed, folder)
         if echo:
             shown = ", ".join(f"{k} {measured(rec, k, modulus):.4g}" for k in measures(kind))
@@ -335,8 +409,7 @@ def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initi
     if slurm is not None:
         results = run_on_slurm(tasks, micro, wd, folder, slurm, echo)
     else:
-        with ThreadPoolExecutor(max_workers=jobs) as pool:
-            results = list(pool.map(one, tasks))
+        results = run_local(one, tasks, jobs)
     values = {}
     for (kind, seed), rec in zip(tasks, results):
         for key in measures(kind):
@@ -365,9 +438,11 @@ def _log(echo, micro, label, seeds):
 
 def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds=(1, 2, 3), max_iter=6,
               jobs=2, work=None, echo=print, elastic_iter=3, modulus="initial", slurm=None,
-              envelope=None, envelope_fit=None, ts_test="direct") -> dict:
+              envelope=None, envelope_fit=None, ts_test="direct", finish_by=None) -> dict:
     """The verification loop.  ``envelope`` (an ``et.EnvelopeTarget``) with its fitted relationship
-    ``envelope_fit`` calibrates φb too; without them φb stays at ``phi_b`` (the paper's way)."""
+    ``envelope_fit`` calibrates φb too; without them φb stays at ``phi_b`` (the paper's way).
+    ``finish_by`` (epoch seconds): a run that would not end before it is not started, and the loop
+    raises DeadlineReached once the runs already started have ended (a second call resumes)."""
     start = time.time()
     if modulus != "initial":
         elastic_iter = 0   # the probes measure initial moduli only
@@ -391,7 +466,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
     for it in range(elastic_iter):             # stage 1: k* and E* from cheap elastic probes
         _log(echo, micro, f"elastic probe {it}", seeds)
         achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"elastic{it}"), jobs, kinds=("elastic",),
-                               echo=echo, slurm=slurm)
+                               echo=echo, slurm=slurm, finish_by=finish_by, per_cost=seconds_per_cost(work))
         runs["elastic"] += len(recs)
         sim_seconds += sum(r.get("wall_time_s", 0.0) for r in recs)
         mean = {k: achieved[k]["mean"] for k in cal.ELASTIC}
@@ -406,7 +481,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         _log(echo, micro, f"iteration {it}", seeds)
         achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"iter{it}" if modulus == "initial"
                                                           else f"{modulus}_iter{it}"), jobs, kinds=kinds, echo=echo,
-                                modulus=modulus, slurm=slurm)
+                                modulus=modulus, slurm=slurm, finish_by=finish_by, per_cost=seconds_per_cost(work))
         for kind in kinds:
             runs["confined" if sigma3_of(kind) is not None else kind] += len(seeds)
         sim_seconds += sum(r.get("wall_time_s", 0.0) for r in recs)
@@ -615,10 +690,14 @@ def main(argv=None) -> int:
         result = calibrate(target, coefficients, phi_b=o["PHI_B"], wd=o["WD"], seeds=tuple(range(1, o["SEEDS"] + 1)),
                            max_iter=o["MAX_ITER"], elastic_iter=o["ELASTIC_ITER"], jobs=o["JOBS"], modulus=o["MODULUS"],
                            slurm=o["SLURM"], envelope=envelope, envelope_fit=envelope_fit, ts_test=o["TS_TEST"],
-                           echo=lambda s: print(s, flush=True))
+                           finish_by=o["FINISH_BY"], echo=lambda s: print(s, flush=True))
     except cal.CalibrationError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except DeadlineReached as stop:
+        print(f"{target.name}: stopped for the deadline ({stop}); its finished runs are kept, and the same "
+              "command resumes from them", flush=True)
+        return DEADLINE_EXIT
     result["source"] = source
     result["model_version"] = records.MODEL_VERSION
     result["coefficients"] = os.path.relpath(path, REPO)
