@@ -322,3 +322,20 @@ def test_a_calibration_stopped_for_the_deadline_exits_3_and_writes_no_result(tmp
     assert cr.main(argv) == cr.DEADLINE_EXIT
     assert "r: stopped for the deadline" in capsys.readouterr().out
     assert lab.calls == 0 and not (tmp_path / "results" / "calibration").exists()
+
+
+def test_the_deadline_estimate_uses_the_calibration_s_own_runs_then_any_calibration_s(tmp_path):
+    from analysis.calibration import calibrate_rock as cr
+    from analysis.campaign import campaign_runner
+    import json
+    own, others = tmp_path / "own", tmp_path / "others" / "granite" / "iter0"
+    own.mkdir()
+    others.mkdir(parents=True)
+    for seed, wall in ((1, 100.0), (2, 300.0), (3, 200.0)):
+        (others / f"ucs_seed{seed}.json").write_text(json.dumps({"WD": 10.0, "wall_time_s": wall}))
+    (others / "dtt_seed1.json").write_text(json.dumps({"WD": 10.0}))           # no wall time: left out
+    weight = campaign_runner.cost_weight({"WD": 10.0, "!SCRIPT": cr.SCENES["ucs"][0]})
+    assert cr.seconds_per_cost(str(own), str(tmp_path / "others")) == pytest.approx(200.0 / weight)
+    (own / "ucs_seed1.json").write_text(json.dumps({"WD": 10.0, "wall_time_s": 50.0}))
+    assert cr.seconds_per_cost(str(own), str(tmp_path / "others")) == pytest.approx(50.0 / weight)
+    assert cr.seconds_per_cost(str(tmp_path / "none")) == campaign_runner.FALLBACK_SECONDS_PER_COST

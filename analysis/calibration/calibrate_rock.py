@@ -326,12 +326,22 @@ class DeadlineReached(RuntimeError):
     the calibration resumes from its finished runs when called again."""
 
 
-def seconds_per_cost(work: str) -> float:
-    """Median wall time per unit of cost weight of the finished runs under ``work`` (a calibration's
-    folder, every iteration), or the campaign runner's fallback when there is none yet."""
+def seconds_per_cost(*folders: str) -> float:
+    """Median wall time per unit of cost weight of the finished runs under the first of ``folders``
+    that has any (a calibration's own folder, every iteration; then every calibration's, since a
+    rock's micro-parameters move its UCS test between 12 and 54 min at w/d 45), or the campaign
+    runner's fallback when there is none yet."""
     import glob
+    for folder in folders:
+        rates = _rates(glob.glob(os.path.join(folder, "**", "*_seed*.json"), recursive=True))
+        if rates:
+            return float(np.median(rates))
+    return campaign_runner.FALLBACK_SECONDS_PER_COST
+
+
+def _rates(paths) -> list:
     rates = []
-    for path in glob.glob(os.path.join(work, "**", "*_seed*.json"), recursive=True):
+    for path in paths:
         rec = records.read(path)
         kind = os.path.basename(path).rsplit("_seed", 1)[0]
         wall = rec.get("wall_time_s")
@@ -340,7 +350,7 @@ def seconds_per_cost(work: str) -> float:
         scene, extra = (CONFINED_SCENE, {}) if sigma3_of(kind) is not None else SCENES[kind]
         row = dict(extra, **{k: v for k, v in rec.items() if isinstance(v, (int, float))}, **{"!SCRIPT": scene})
         rates.append(wall / campaign_runner.cost_weight(row))
-    return float(np.median(rates)) if rates else campaign_runner.FALLBACK_SECONDS_PER_COST
+    return rates
 
 
 def check_deadline(task_cost: float, per_cost: float, finish_by, what: str):
@@ -447,7 +457,11 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
     if modulus != "initial":
         elastic_iter = 0   # the probes measure initial moduli only
     cal.check_reachable(target, coefficients, phi_b)   # before any simulation
-    work = work or os.path.join(REPO, "cache", "calibration", target.name)
+    cache = os.path.join(REPO, "cache", "calibration")     # every calibration's verification runs
+    work = work or os.path.join(cache, target.name)
+
+    def deadline_rate():       # seconds per unit of cost, for FINISH_BY only
+        return None if finish_by is None else seconds_per_cost(work, cache)
     micro = first = cal.first_guess(target, coefficients, phi_b)
     kinds = ("ucs", TS_TESTS[ts_test])
     if ts_test != "direct":
@@ -466,7 +480,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
     for it in range(elastic_iter):             # stage 1: k* and E* from cheap elastic probes
         _log(echo, micro, f"elastic probe {it}", seeds)
         achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"elastic{it}"), jobs, kinds=("elastic",),
-                               echo=echo, slurm=slurm, finish_by=finish_by, per_cost=seconds_per_cost(work))
+                               echo=echo, slurm=slurm, finish_by=finish_by, per_cost=deadline_rate())
         runs["elastic"] += len(recs)
         sim_seconds += sum(r.get("wall_time_s", 0.0) for r in recs)
         mean = {k: achieved[k]["mean"] for k in cal.ELASTIC}
@@ -481,7 +495,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         _log(echo, micro, f"iteration {it}", seeds)
         achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"iter{it}" if modulus == "initial"
                                                           else f"{modulus}_iter{it}"), jobs, kinds=kinds, echo=echo,
-                                modulus=modulus, slurm=slurm, finish_by=finish_by, per_cost=seconds_per_cost(work))
+                                modulus=modulus, slurm=slurm, finish_by=finish_by, per_cost=deadline_rate())
         for kind in kinds:
             runs["confined" if sigma3_of(kind) is not None else kind] += len(seeds)
         sim_seconds += sum(r.get("wall_time_s", 0.0) for r in recs)
