@@ -154,7 +154,7 @@ biaxial-cost: setup
 	$(RUNNER) campaigns/biaxial_cost.table
 	$(PY) -m analysis.studies.cost_accuracy biaxial_cost
 
-## envelope-sweep: phi_b, mu, a point each of k* and t/c, and the broken interfaces' rotation limit around the base,
+## envelope-sweep: phi_b, mu, a point of k* and two of t/c, and the broken interfaces' rotation limit around the base,
 ##   4 confinements x 3 seeds, w/d 20 (parameters.ENVELOPE_WD)
 ##   (resumable); results/envelope_sweep/ table (phi, c, m_i per point), figure, report
 envelope-sweep: setup

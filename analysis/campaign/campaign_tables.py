@@ -368,15 +368,16 @@ def biaxial_cost() -> list[dict]:
 ENVELOPE_SWEEP_SIGMA3 = (0.0, 12.0, 24.0, 36.0)
 ENVELOPE_SWEEP_SEEDS = (1, 2, 3)
 ENVELOPE_SWEEP_WD = parameters.ENVELOPE_WD
-# nine points (108 runs, some 11 core-hours at w/d 20: the σ3 = 36 MPa runs fail at 2-4 % strain).  A
-# point of k* and one of t/c (0.2, granite's calibrated ratio, against the base's 0.1) let the
-# calibration's m_i relationship (issue 18) test those groups too: Hoek's m_i follows UCS/TS for many
-# rocks, so t/c may set it as much as φb does.
+# ten points (120 runs, some 12 core-hours at w/d 20: the σ3 = 36 MPa runs fail at 2-4 % strain).  A
+# point of k* and two of t/c (0.2 and 0.4 against the base's 0.1: the version-1 calibrations put
+# granite at 0.22 and the sandstone at 0.38) let the calibration's m_i relationship (issue 18) test
+# those groups too, over the two envelope targets' range: Hoek's m_i follows UCS/TS for many rocks,
+# so t/c may set it as much as φb does.
 ENVELOPE_SWEEP_POINTS = {
     "base": dict(),
     "phib0": dict(PHI_B=0), "phib15": dict(PHI_B=15), "phib60": dict(PHI_B=60),
     "mu0.1": dict(MU=0.1), "mu1": dict(MU=1.0),
-    "k3.5": dict(K_STAR=3.5), "t8": dict(T_BOND=8),
+    "k3.5": dict(K_STAR=3.5), "t8": dict(T_BOND=8), "t16": dict(T_BOND=16),
     "norolling": dict(BROKEN_ROLLING=0),
 }
 
