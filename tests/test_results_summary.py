@@ -70,3 +70,20 @@ def test_the_brazilian_line_gives_the_loading_choice_and_bts_over_ts_from_their_
     assert "BTS/TS 1.14 ± 0.02 at the base, 1.29 at k* 1.5, 1.13–1.13 at the points of t and φb" in line
     assert "R² 0.64, leave-one-out error 4.2 %" in line
     assert rs.brazilian_section(None, None, None, None) == []
+
+
+def test_the_envelope_table_gives_each_current_rock_with_its_resolution_and_cost():
+    """Issue 17's README table: rock, w/d, lab m_i (— if unknown), our m_i with its interval, φ, c and
+    the cost in simulations and core-hours; envelopes of an older model version are left out."""
+    from analysis.studies import envelope_study
+    def result(rock, m_i_lab, version):
+        return {"rock": rock, "wd": 20.0, "m_i_lab": m_i_lab, "simulations": 15, "wall_time_s": 9000.0,
+                "model_version": version,
+                "mohr_coulomb": {"phi_deg": 48.2, "c_MPa": 30.5},
+                "hoek_brown": {"m_i": 21.4, "m_i_ci95": [15.0, 27.8], "sigma_ci_MPa": 190.0, "R2": 0.97}}
+    summary = envelope_study.summary_table([result("granite", 32.0, V), result("coal", None, V),
+                                            result("old", 17.0, V - 1)])
+    lines = rs.envelope_section(summary)
+    assert "  | granite | 20 | 32 | 21.4 [15.0, 27.8] | 48.2 | 30.5 | 15 | 2.5 |" in lines
+    assert "  | coal | 20 | — | 21.4 [15.0, 27.8] | 48.2 | 30.5 | 15 | 2.5 |" in lines
+    assert not any("| old |" in line for line in lines)

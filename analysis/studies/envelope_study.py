@@ -258,7 +258,8 @@ def summary_table(results: list) -> "pd.DataFrame":
     rows = []
     for r in results:
         mc, hb = r["mohr_coulomb"], r["hoek_brown"]
-        rows.append({"rock": r["rock"], "m_i_lab": r.get("m_i_lab"), "m_i": hb["m_i"], "m_i_lo": hb["m_i_ci95"][0],
+        rows.append({"rock": r["rock"], "wd": r.get("wd"), "m_i_lab": r.get("m_i_lab"), "m_i": hb["m_i"],
+                     "m_i_lo": hb["m_i_ci95"][0],
                      "m_i_hi": hb["m_i_ci95"][1], "sigma_ci_MPa": hb["sigma_ci_MPa"], "phi_deg": mc["phi_deg"],
                      "c_MPa": mc["c_MPa"], "R2_hb": hb["R2"],
                      "rehardened_runs": r.get("first_peak", {}).get("rehardened_runs"),

@@ -223,13 +223,15 @@ def envelope_section(summary: pd.DataFrame) -> list[str]:
     if summary is None or not len(summary):
         return []
     lines = ["- **Failure envelopes** ([summary](results/envelope/summary.md)):", "",
-             "  | rock | lab m_i | our m_i [95 %] | φ (°) | c (MPa) | simulations |", "  | --- | --- | --- | --- | --- | --- |"]
+             "  | rock | w/d | lab m_i | our m_i [95 %] | φ (°) | c (MPa) | simulations | core-hours |",
+             "  | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for rock, r in summary.iterrows():
         if r.get("model_version") != records.MODEL_VERSION:
             continue
         lab = "—" if pd.isna(r["m_i_lab"]) else f"{r['m_i_lab']:g}"
-        lines.append(f"  | {rock} | {lab} | {r['m_i']:.1f} [{r['m_i_lo']:.1f}, {r['m_i_hi']:.1f}] | {r['phi_deg']:.1f} | "
-                     f"{r['c_MPa']:.1f} | {int(r['simulations'])} |")
+        wd = f"{r['wd']:g}" if "wd" in r and pd.notna(r["wd"]) else "—"
+        lines.append(f"  | {rock} | {wd} | {lab} | {r['m_i']:.1f} [{r['m_i_lo']:.1f}, {r['m_i_hi']:.1f}] | "
+                     f"{r['phi_deg']:.1f} | {r['c_MPa']:.1f} | {int(r['simulations'])} | {r['wall_time_h']:.1f} |")
     return lines + [""] if len(lines) > 4 else []
 
 
