@@ -239,6 +239,25 @@ def test_a_campaign_s_cost_is_estimated_before_anything_runs(tmp_path):
     assert not (tmp_path / "runs.csv").exists() and not list((tmp_path / "records").glob("dtt*"))
 
 
+def test_a_record_of_other_inputs_is_stale_and_its_job_runs_again(tmp_path):
+    """A table remade with other micro-parameters (a recalibrated rock's envelope) must not take the
+    old records as its own: only a record of the current model with the row's inputs is finished."""
+    from analysis.campaign import records
+    out = tmp_path / "ucs.json"
+    row = {"description": "ucs", "!SCRIPT": "yade_scripts/uniaxial_compression.py", "OUT": f"'{out}'",
+           "WD": "20", "T_BOND": "4", "PHI_B": "35", "_line": 3}
+    rec = dict(WD=20.0, T_BOND=4.0, PHI_B=35.0, SEED=1, model_version=records.MODEL_VERSION)
+    out.write_text(json.dumps(rec))
+    assert cr.finished(row) and cr.stale_inputs(row, rec) == []
+    out.write_text(json.dumps(dict(rec, T_BOND=4.000001)))
+    assert not cr.finished(row) and cr.stale_inputs(row, records.read(str(out))) == ["T_BOND"]
+    out.write_text(json.dumps(dict(rec, model_version=records.MODEL_VERSION - 1)))
+    assert not cr.finished(row)
+    # inputs a record does not keep are not compared
+    out.write_text(json.dumps({k: v for k, v in rec.items() if k != "PHI_B"}))
+    assert cr.finished(row)
+
+
 def test_a_core_that_frees_near_the_stop_takes_a_job_that_still_ends_before_it():
     ucs, dtt = "yade_scripts/uniaxial_compression.py", "yade_scripts/direct_tension.py"
     pending = [dict(description="ucs", WD="45", **{"!SCRIPT": ucs}), dict(description="dtt", WD="45", **{"!SCRIPT": dtt})]

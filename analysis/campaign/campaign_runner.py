@@ -126,10 +126,30 @@ def record_file(row: dict) -> str:
 
 
 def finished(row: dict) -> bool:
-    """A job is done when its record exists and comes from the current model version; a record
-    of an older model version is stale and its job runs again (the new record replaces it)."""
+    """A job is done when its record exists, comes from the current model version and ran the
+    row's inputs; a record of an older model version, or of other inputs (a table remade for a
+    recalibrated rock, say), is stale and its job runs again (the new record replaces it)."""
     path = record_file(row)
-    return os.path.exists(path) and records.model_version(records.read(path)) == records.MODEL_VERSION
+    if not os.path.exists(path):
+        return False
+    rec = records.read(path)
+    return records.model_version(rec) == records.MODEL_VERSION and not stale_inputs(row, rec)
+
+
+def stale_inputs(row: dict, rec: dict) -> list:
+    """The row's inputs that its record ran with other values (the inputs a record keeps)."""
+    out = []
+    for key, text in row.items():
+        if key in ("!SCRIPT", "OUT", "description", "_line") or key not in rec:
+            continue
+        value = rec[key]
+        try:
+            same = math.isclose(float(text), float(value), rel_tol=1e-9, abs_tol=1e-12)
+        except (TypeError, ValueError):
+            same = str(text).strip("'\"") == str(value)
+        if not same:
+            out.append(key)
+    return out
 
 
 def _log_dir(table_path: str) -> str:
