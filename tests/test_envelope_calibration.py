@@ -321,7 +321,7 @@ def test_a_calibration_stopped_for_the_deadline_exits_3_and_writes_no_result(tmp
             f"COEFFICIENTS={coefficients}", "FINISH_BY=1000"]            # long past: nothing may start
     assert cr.main(argv) == cr.DEADLINE_EXIT
     assert "r: stopped for the deadline" in capsys.readouterr().out
-    assert lab.calls == 0 and not (tmp_path / "results" / "calibration").exists()
+    assert lab.calls == 0 and not list((tmp_path / "results").rglob("*.json"))    # no result, no record
 
 
 def test_the_deadline_estimate_uses_the_calibration_s_own_runs_then_any_calibration_s(tmp_path):

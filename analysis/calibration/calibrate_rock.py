@@ -48,7 +48,9 @@ stages, both on every seed:
             E, ν, TS are within 2 % and UCS within 3 % of the targets (mean over the seeds) or
             MAX_ITER is reached.
 Every iteration is logged.  Writes results/calibration/<name>.json and <name>_curves.png; the
-verification records stay under cache/calibration/<name>/.
+verification records go to results/calibration/verification/<name>/ as they finish (their JSON
+is committed with the results, their curves and pictures are not: .gitignore), so a calibration
+interrupted on one machine resumes from them on another.
 """
 from __future__ import annotations
 
@@ -457,7 +459,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
     if modulus != "initial":
         elastic_iter = 0   # the probes measure initial moduli only
     cal.check_reachable(target, coefficients, phi_b)   # before any simulation
-    cache = os.path.join(REPO, "cache", "calibration")     # every calibration's verification runs
+    cache = os.path.join(REPO, "results", "calibration", "verification")     # every calibration's runs
     work = work or os.path.join(cache, target.name)
 
     def deadline_rate():       # seconds per unit of cost, for FINISH_BY only
