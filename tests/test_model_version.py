@@ -61,3 +61,14 @@ def test_a_stale_record_leaves_the_campaign_before_its_job_runs_again(tmp_path, 
     assert ran == ["ucs_b"]
     assert not stale.exists() and not (folder / "ucs_b_curve.csv").exists() and not (folder / "ucs_b_failure.png").exists()
     assert list(pd.read_csv(tmp_path / "runs.csv")["job"]) == ["ucs_a"]
+
+
+def test_a_record_is_reused_only_for_the_inputs_it_ran_with():
+    """One comparison serves the campaign runner (a table may carry inputs an older scene did not
+    write back) and the calibration (every input must be in the record)."""
+    rec = {"T_BOND": 4.0, "PHI_B": 35.0, "OUT": "results/x.json"}
+    assert records.differing_inputs(rec, {"T_BOND": "4", "PHI_B": 35.0 * (1 + 1e-12)}) == []
+    assert records.differing_inputs(rec, {"T_BOND": 4.1, "PHI_B": 35}) == ["T_BOND"]
+    assert records.differing_inputs(rec, {"MU": 0.5}) == []
+    assert records.differing_inputs(rec, {"MU": 0.5}, missing_differs=True) == ["MU"]
+    assert records.differing_inputs(rec, {"OUT": "'results/x.json'"}) == []

@@ -290,7 +290,7 @@ def reusable(out, inputs) -> bool:
         return False
     old = records.read(out)
     return records.model_version(old) == records.MODEL_VERSION and \
-        all(math.isclose(float(old.get(k, math.nan)), float(v), rel_tol=1e-9) for k, v in inputs.items())
+        not records.differing_inputs(old, inputs, missing_differs=True)
 
 
 def run_scene(kind, micro, wd, seed, folder) -> dict:

@@ -138,18 +138,8 @@ def finished(row: dict) -> bool:
 
 def stale_inputs(row: dict, rec: dict) -> list:
     """The row's inputs that its record ran with other values (the inputs a record keeps)."""
-    out = []
-    for key, text in row.items():
-        if key in ("!SCRIPT", "OUT", "description", "_line") or key not in rec:
-            continue
-        value = rec[key]
-        try:
-            same = math.isclose(float(text), float(value), rel_tol=1e-9, abs_tol=1e-12)
-        except (TypeError, ValueError):
-            same = str(text).strip("'\"") == str(value)
-        if not same:
-            out.append(key)
-    return out
+    return records.differing_inputs(rec, {k: v for k, v in row.items()
+                                          if k not in ("!SCRIPT", "OUT", "description", "_line")})
 
 
 def _log_dir(table_path: str) -> str:

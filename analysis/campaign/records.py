@@ -69,6 +69,27 @@ def require_one_version(rows, names=None) -> int:
         f"and re-run them with the current scenes (the campaign target resumes with exactly those)")
 
 
+def differing_inputs(record: dict, inputs: dict, missing_differs: bool = False) -> list:
+    """The keys of ``inputs`` whose values ``record`` ran with differently (numbers to 1e-9 relative,
+    anything else as text without quotes).  An input the record does not keep counts as differing
+    only with ``missing_differs`` (a calibration asks for inputs every verification record keeps; a
+    campaign table may carry inputs an older scene did not write back)."""
+    out = []
+    for key, wanted in inputs.items():
+        if key not in record:
+            if missing_differs:
+                out.append(key)
+            continue
+        value = record[key]
+        try:
+            same = math.isclose(float(wanted), float(value), rel_tol=1e-9, abs_tol=1e-12)
+        except (TypeError, ValueError):
+            same = str(wanted).strip("'\"") == str(value)
+        if not same:
+            out.append(key)
+    return out
+
+
 def read_runs(path: str):
     """A campaign's runs.csv as a DataFrame, refused (MixedModelVersions) if it mixes model versions."""
     import pandas as pd
