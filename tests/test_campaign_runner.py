@@ -11,6 +11,7 @@ import time
 import pytest
 
 from analysis.campaign import campaign_runner as cr
+from analysis.campaign import records
 from conftest import REPO
 
 UCS, DTT, BIAXIAL, BRAZILIAN, CARVING = cr.SCENES
@@ -332,3 +333,21 @@ def test_campaigns_in_one_pool_share_the_cores_and_keep_their_own_records(tmp_pa
     assert ts["dtt_t8"] > 1.5 * ts["dtt_t4"]               # real runs of their own inputs
     again = cr.run_pool(tables, 2, echo=lines.append, collect_to=csvs[:2])
     assert [s["ran"] for s in again] == [0, 0] and [s["skipped"] for s in again] == [1, 2]
+
+
+def test_a_job_finished_meanwhile_by_another_process_is_not_run_again(tmp_path):
+    """A pool reads its jobs once; a record that a hand-started yade-batch of a few of its lines
+    writes meanwhile takes the job out of the pool (counted as skipped)."""
+    rows = [{"description": f"dtt_t{t}", "!SCRIPT": DTT, "OUT": str(tmp_path / "records" / f"dtt_t{t}.json"),
+             "WD": "6", "T_BOND": str(t)} for t in (4, 8)]
+    campaign = {"todo": list(rows), "skipped": 0}
+    pendings = [list(rows)]
+    os.makedirs(tmp_path / "records")
+    json.dump({"model_version": records.MODEL_VERSION, "WD": 6.0, "T_BOND": 8.0}, open(rows[1]["OUT"], "w"))
+    said = []
+    cr._drop_finished_elsewhere([campaign], pendings, said.append)
+    assert pendings == [[rows[0]]] and campaign["todo"] == [rows[0]] and campaign["skipped"] == 1
+    assert said == ["dtt_t8: finished meanwhile by another process, not run again"]
+    json.dump({"model_version": records.MODEL_VERSION, "T_BOND": 5.0}, open(rows[0]["OUT"], "w"))
+    cr._drop_finished_elsewhere([campaign], pendings, said.append)      # other inputs: still to run
+    assert pendings == [[rows[0]]] and campaign["skipped"] == 1

@@ -323,6 +323,18 @@ def next_pooled(pendings: list, seconds_left: float | None, estimates: list, mar
     return fitting(fill, min(limits)) if limits and free_for is not None else None
 
 
+def _drop_finished_elsewhere(campaigns: list, pendings: list, echo):
+    """Take out of the pending jobs those whose record another process (a second runner, a
+    hand-started yade-batch of a few lines) has finished since the pool started: they count as
+    skipped, not run again."""
+    for c, pending in zip(campaigns, pendings):
+        for row in [r for r in pending if os.path.exists(record_file(r)) and finished(r)]:
+            pending.remove(row)
+            c["todo"].remove(row)
+            c["skipped"] += 1
+            echo(f"{row['description']}: finished meanwhile by another process, not run again")
+
+
 def _run_pool(campaigns: list, jobs: int, echo, finish_by: float | None, fills: int = 0):
     """One yade-batch call per job, ``jobs`` at a time, each core's next job chosen when it frees
     (next_pooled) from the time then left and the wall times of each campaign's records so far;
@@ -346,6 +358,7 @@ def _run_pool(campaigns: list, jobs: int, echo, finish_by: float | None, fills: 
     running = []      # (process, campaign index, row, estimated end)
     while any(pendings[:n_main]) or running:
         while len(running) < jobs:
+            _drop_finished_elsewhere(campaigns, pendings, echo)
             estimates = [(lambda k: (lambda r: k * cost_weight(r)))(seconds_per_cost([r for r in c["rows"] if finished(r)]))
                          for c in campaigns]
             now = time.time()
