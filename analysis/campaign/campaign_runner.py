@@ -76,19 +76,23 @@ def campaign_name(table_path: str) -> str:
 
 def read_table(path: str) -> list[dict]:
     """Rows as dicts of strings, each with its line number in the file (yade-batch's --lines)."""
-    rows, header = [], None
     with open(path) as f:
-        for number, line in enumerate(f, start=1):
-            text = line.split("#", 1)[0].strip()
-            if not text:
-                continue
-            cells = text.split()
-            if header is None:
-                header = cells
-                continue
-            if len(cells) != len(header):
-                raise CampaignError(f"{path}:{number}: {len(cells)} values for {len(header)} columns")
-            rows.append(dict(zip(header, cells), _line=number))
+        return parse_table(f.read(), path)
+
+
+def parse_table(text: str, path: str = "table") -> list[dict]:
+    """The rows of a table's text (as ``read_table``; for a table read from git history)."""
+    rows, header = [], None
+    for number, line in enumerate(text.splitlines(), start=1):
+        cells = line.split("#", 1)[0].split()
+        if not cells:
+            continue
+        if header is None:
+            header = cells
+            continue
+        if len(cells) != len(header):
+            raise CampaignError(f"{path}:{number}: {len(cells)} values for {len(header)} columns")
+        rows.append(dict(zip(header, cells), _line=number))
     if header is None:
         raise CampaignError(f"{path}: empty table")
     return rows
