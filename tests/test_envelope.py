@@ -176,6 +176,24 @@ def test_envelope_sweep_fits_the_calibrations_first_guess_relationship_per_seed(
     assert "first-guess relationships" in "\n".join(es.relationship_markdown(rels))
 
 
+def test_envelope_sweep_under_way_reports_points_without_a_fit_yet():
+    """A sweep with two confinements per point so far (too few for either fit): the table keeps the
+    fit columns empty, the report says no fit yet and the relationships are refused by their count."""
+    import pandas as pd
+    from analysis.studies import envelope_sweep as es
+    rows = [dict(job=f"biaxial_{point}_s3-{s3:g}_seed1", SIGMA3=s3, PHI_B=phib, MU=0.5, K_STAR=2.0, T_BOND=4.0,
+                 C_BOND=40.0, BROKEN_ROLLING=1, sigma1_peak_MPa=65 + 5 * s3, stopped_by="post_peak_drop", WD=20)
+            for point, phib in (("base", 35), ("phib60", 60)) for s3 in (0.0, 36.0)]
+    runs = pd.DataFrame(rows)
+    table = es.fit_points(runs)
+    assert table["phi_deg"].isna().all() and table["m_i"].isna().all()
+    assert list(table["UCS_MPa"]) == [65.0, 65.0]
+    text = es.report(table)
+    assert "No fit at the base point yet." in text
+    rels = es.relationships(es.per_seed(runs))
+    assert "0 points are too few" in rels["m_i"]["error"]
+
+
 def test_runs_that_carried_more_after_failing_are_also_fitted_on_their_first_peaks():
     """A confined run whose deviator fell > 10 % and then rose past its first peak (rehardened):
     the envelope is fitted on the largest stresses, as the lab reports them, and again on the first

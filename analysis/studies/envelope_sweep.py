@@ -36,6 +36,8 @@ JOB = re.compile(r"^biaxial_(?P<point>.+)_s3-(?P<sigma3>[0-9.]+)_seed(?P<seed>\d
 BASE = "base"
 # the micro-parameters a point may change beyond φb and μ (held at the base's along each sweep)
 OTHER_MICRO = ("K_STAR", "T_BOND", "C_BOND")
+FIT_COLUMNS = ("phi_deg", "phi_lo", "phi_hi", "c_MPa", "c_lo", "c_hi", "R2_mc",
+               "m_i", "m_i_lo", "m_i_hi", "sigma_ci_MPa", "R2_hb")
 
 
 def fit_points(runs: pd.DataFrame) -> pd.DataFrame:
@@ -71,7 +73,11 @@ def fit_points(runs: pd.DataFrame) -> pd.DataFrame:
                        m_i_first_peak=first.get("hoek_brown", {}).get("m_i"),
                        phi_first_peak_deg=first.get("mohr_coulomb", {}).get("phi_deg"))
         rows.append(row)
-    return pd.DataFrame(rows).set_index("point")
+    table = pd.DataFrame(rows).set_index("point")
+    for col in FIT_COLUMNS:      # present even where no point has a fit yet (a campaign under way)
+        if col not in table:
+            table[col] = np.nan
+    return table
 
 
 def per_seed(runs: pd.DataFrame) -> pd.DataFrame:
@@ -93,7 +99,8 @@ def per_seed(runs: pd.DataFrame) -> pd.DataFrame:
         rows.append({"point": point, "seed": seed, **{k: float(first[k]) for k in ("PHI_B", "MU", "K_STAR", "T_BOND",
                                                                                     "C_BOND")},
                      "m_i": hb["m_i"], "phi_deg": mc["phi_deg"]})
-    return pd.DataFrame(rows)
+    # the columns even with no row (a campaign under way), so that the fit refuses by its count
+    return pd.DataFrame(rows, columns=["point", "seed", "PHI_B", "MU", "K_STAR", "T_BOND", "C_BOND", "m_i", "phi_deg"])
 
 
 def relationships(seeds: pd.DataFrame) -> dict:
