@@ -221,19 +221,38 @@ def test_a_job_s_cost_grows_with_slower_loading_lighter_specimens_and_confinemen
     assert 1 < quarter / unconfined < half / unconfined
 
 
+def test_a_compression_test_s_cost_follows_its_micro_parameters_and_a_dtt_s_does_not():
+    ucs, dtt = "yade_scripts/uniaxial_compression.py", "yade_scripts/direct_tension.py"
+    weight = lambda scene, **micro: cr.cost_weight(dict({"!SCRIPT": scene, "WD": "45"}, **micro))
+    base = weight(ucs)
+    # the Table 4 base's own micro-parameters weigh as a row without them
+    assert weight(ucs, K_STAR="2", C_BOND="40", T_BOND="4", PHI_B="35") == pytest.approx(base)
+    # frictional broken joints: φb 55° about twice φb 15° (exp(0.84 · 40/50) = 1.96)
+    assert weight(ucs, PHI_B="55") / weight(ucs, PHI_B="15") == pytest.approx(1.96, rel=0.01)
+    assert weight(ucs, K_STAR="8") > base > weight(ucs, K_STAR="1.2")
+    assert weight(ucs, C_BOND="100", T_BOND="5") > base > weight(ucs, C_BOND="20", T_BOND="10")
+    # direct tension: the micro-parameters change little, its weight stays the scene's
+    assert weight(dtt, PHI_B="55", K_STAR="8") == pytest.approx(weight(dtt))
+    # a confined test adds its confinement's cost on top
+    conf = "yade_scripts/confined_compression.py"
+    assert weight(conf, PHI_B="55", SIGMA3="0") == pytest.approx(weight(ucs, PHI_B="55"))
+
+
 def test_a_campaign_s_cost_is_estimated_before_anything_runs(tmp_path):
     from analysis.campaign import records
     jobs = smoke_jobs(tmp_path)            # UCS and DTT at t 4 and 8, w/d 8
     table = tmp_path / "estimate_smoke.table"
     cr.write_table(str(table), jobs)
     (tmp_path / "records").mkdir()
-    # one UCS test finished in 600 s: the three left cost 600 s (UCS) + 2 × 0.15 × 600 s (DTTs)
+    # one UCS test (t 4) finished in 600 s: the three left cost the UCS test at t 8 (c/t 5: a
+    # little cheaper) + 2 × 0.15 × 600 s (DTTs)
     rec = dict(wall_time_s=600.0, model_version=records.MODEL_VERSION)
     (tmp_path / "records" / "ucs_t4.json").write_text(json.dumps(rec))
     e = cr.estimate(str(table), jobs=2)
     assert (e["done"], e["to_run"], e["measured"]) == (1, 3, True)
-    assert e["core_hours"] == pytest.approx(600 * (1 + 2 * cr.SCENE_COST["direct_tension.py"]) / 3600)
-    assert e["wall_hours"] == pytest.approx(max(e["core_hours"] / 2, 600 / 3600))
+    ucs_t8 = 600 * 0.5 ** cr.COST_EXPONENT_C_OVER_T
+    assert e["core_hours"] == pytest.approx((ucs_t8 + 2 * 600 * cr.SCENE_COST["direct_tension.py"]) / 3600)
+    assert e["wall_hours"] == pytest.approx(max(e["core_hours"] / 2, ucs_t8 / 3600))
     out = subprocess.run([sys.executable, "-m", "analysis.campaign.campaign_runner", "--estimate", str(table)],
                          cwd=REPO, capture_output=True, text=True)
     assert out.returncode == 0 and "1 of 4 jobs done, 3 to run" in out.stdout

@@ -423,6 +423,16 @@ ELASTIC_ONLY_COST = 1 / 6
 # t 4; that granite: 176 at c 98, t 22).
 CONFINED_COST_PER_SIGMA3 = 17.0
 UCS_OVER_BOND_STRENGTH = 1.75
+# a compression test's wall time against its micro-parameters, relative to the Table 4 base
+# (k* 2, c/t 10, φb 35°): a least-squares fit of ln(wall time) on ln k*, ln(c/t) and φb over the
+# 46 UCS tests of the regression on model version 2 (w/d 45).  Frictional broken joints keep the
+# specimen carrying load longer before it softens (φb 15° → 55°: 0.7 → 1.4 times the base's time);
+# the fit leaves a scatter of exp(±0.32) (set 045: 84 min for about 40 predicted), so the deadline
+# margin stays.  Direct-tension tests vary much less (±0.2 in ln, no clear trend) and keep weight 1.
+COMPRESSION_SCENES = ("uniaxial_compression.py", "confined_compression.py")
+COST_EXPONENT_K_STAR = 0.30
+COST_EXPONENT_C_OVER_T = 0.25
+COST_PER_PHI_B_DEG = 0.84 / 50.0
 
 
 def _number(row: dict, key: str):
@@ -436,8 +446,10 @@ def _number(row: dict, key: str):
 def cost_weight(row: dict) -> float:
     """Relative cost of a job: a specimen of w/d has ~(w/d)² particles and needs ~w/d times more
     steps to load, so (w/d)³, times its scene's SCENE_COST; a slower platen or a lighter specimen
-    than its test's default takes more steps (V_default/V √(DS_default/DS)), a confined test more
-    the higher its σ3 (CONFINED_COST_PER_SIGMA3).  Jobs without a WD column weigh the same."""
+    than its test's default takes more steps (V_default/V √(DS_default/DS)); a compression test
+    takes longer the stiffer its shear, the weaker its tension against its cohesion and the more
+    frictional its broken joints (_micro_cost), a confined test the higher its σ3
+    (CONFINED_COST_PER_SIGMA3).  Jobs without a WD column weigh the same."""
     wd = _number(row, "WD")
     weight = wd ** 3 if wd is not None else 1.0
     scene = os.path.basename(str(row.get("!SCRIPT", "")))
@@ -452,12 +464,26 @@ def cost_weight(row: dict) -> float:
             weight *= float(own["V_PLATEN"]) / v
         if ds:
             weight *= math.sqrt(float(own["DENSITY_SCALING"]) / ds)
+        if scene in COMPRESSION_SCENES:
+            weight *= _micro_cost(row, own)
         sigma3 = _number(row, "SIGMA3")
         if test == "biaxial" and sigma3:
             c = _number(row, "C_BOND") or float(own["C_BOND"])
             t = _number(row, "T_BOND") or float(own["T_BOND"])
             weight *= 1.0 + CONFINED_COST_PER_SIGMA3 * sigma3 / (UCS_OVER_BOND_STRENGTH * min(c, 10.0 * t))
     return weight
+
+
+def _micro_cost(row: dict, own: dict) -> float:
+    """A compression test's time over the base's, by its k*, c/t and φb (the row's, else its test's
+    defaults): COST_EXPONENT_K_STAR, COST_EXPONENT_C_OVER_T and COST_PER_PHI_B_DEG."""
+    def value(key):
+        v = _number(row, key)
+        return v if v is not None and v > 0 else float(own[key])
+    k_ratio = value("K_STAR") / float(own["K_STAR"])
+    ct_ratio = (value("C_BOND") / value("T_BOND")) / (float(own["C_BOND"]) / float(own["T_BOND"]))
+    return (k_ratio ** COST_EXPONENT_K_STAR * ct_ratio ** COST_EXPONENT_C_OVER_T
+            * math.exp(COST_PER_PHI_B_DEG * (value("PHI_B") - float(own["PHI_B"]))))
 
 
 def run_order(todo: list) -> list:
