@@ -259,6 +259,70 @@ def test_a_campaign_s_cost_is_estimated_before_anything_runs(tmp_path):
     assert not (tmp_path / "runs.csv").exists() and not list((tmp_path / "records").glob("dtt*"))
 
 
+def test_a_job_still_running_from_an_earlier_pool_is_not_started_again_nor_cleared(tmp_path):
+    # a run longer than a session, left going at its stop: the next pool must neither start it a
+    # second time (two processes writing one record) nor remove the files it is writing
+    jobs = smoke_jobs(tmp_path, levels=(4,))
+    table = tmp_path / "carried.table"
+    cr.write_table(str(table), jobs)
+    (tmp_path / "records").mkdir()
+    rows = cr.read_table(str(table))
+    ucs_row = next(r for r in rows if r["description"] == "ucs_t4")
+    writing = tmp_path / "records" / "ucs_t4.json.tmp"
+    writing.write_text("{")
+    env = dict(os.environ, YADE_BATCH=f"{table}:{ucs_row['_line']}")
+    job = subprocess.Popen(["sleep", "30"], env=env)
+    try:
+        assert cr.running_jobs(str(table)) == {ucs_row["_line"]: job.pid}
+        assert cr.running_jobs(str(tmp_path / "other.table")) == {}
+        said = []
+        campaign = cr._prepare(str(table), None, said.append)
+        assert [r["description"] for r in campaign["todo"]] == ["dtt_t4"]
+        assert campaign["carried"] == [job.pid] and writing.exists()
+        assert "1 still running from before (ucs_t4, pid" in said[0]
+    finally:
+        job.kill()
+        job.wait()
+    # once it has ended without its record, it is a job to run like any other
+    assert [r["description"] for r in cr._prepare(str(table), None, lambda _: None)["todo"]] == ["ucs_t4", "dtt_t4"]
+    assert not writing.exists()
+
+
+def test_a_job_carried_over_from_an_earlier_pool_holds_its_core(tmp_path, monkeypatch):
+    jobs = smoke_jobs(tmp_path, levels=(4, 8))
+    table = tmp_path / "held.table"
+    cr.write_table(str(table), jobs)
+    (tmp_path / "records").mkdir()
+    line = next(r["_line"] for r in cr.read_table(str(table)) if r["description"] == "ucs_t8")
+    carried = subprocess.Popen(["sleep", "3"], env=dict(os.environ, YADE_BATCH=f"{table}:{line}"))
+    started, live = [], []
+
+    class Job:                       # a yade-batch call that takes 1.5 s
+        def __init__(self, cmd, **_):
+            started.append((time.time(), carried.poll() is None, len(live)))
+            self.end = time.time() + 1.5
+            live.append(self)
+
+        def poll(self):
+            if time.time() < self.end:
+                return None
+            if self in live:
+                live.remove(self)
+            return 0
+
+    monkeypatch.setattr(cr.subprocess, "Popen", Job)
+    try:
+        campaign = cr._prepare(str(table), None, lambda _: None)
+        cr._run_pool([campaign], 2, lambda _: None, finish_by=None)
+    finally:
+        carried.kill()
+        carried.wait()
+    assert len(started) == 3                                  # ucs_t4 and the two DTTs, not ucs_t8
+    # while the carried job lived, the pool ran one job at a time on the other core
+    assert all(others == 0 for _, alive, others in started if alive)
+    assert any(not alive and others == 1 for _, alive, others in started)
+
+
 def test_a_record_of_other_inputs_is_stale_and_its_job_runs_again(tmp_path):
     """A table remade with other micro-parameters (a recalibrated rock's envelope) must not take the
     old records as its own: only a record of the current model with the row's inputs is finished."""

@@ -32,6 +32,11 @@ instead of that core idling while a's last job runs, and near a stop a short job
 no job of a fits in. ``--fill campaigns/c.table`` (``FILL="c"``) adds a campaign that only fills:
 its jobs run near the stop when none of the others' fits, or while the others' last jobs run, and
 the pool ends with the others.
+
+A job whose yade process is still alive on this machine (left running by an earlier runner, e.g. a
+run longer than a session carried over its stop) is neither started again nor has its files
+cleared, and it holds one of the ``-j`` cores until it ends (``running_jobs``); its record is
+collected into runs.csv by the next runner or ``make`` target that collects.
 """
 from __future__ import annotations
 
@@ -184,7 +189,7 @@ def run(table_path: str, jobs: int = 2, collect_to: str | None = None, echo=prin
     elif todo and finish_by is None:
         # runs.csv is refreshed after every finished job: a campaign stopped at any point leaves a
         # table that matches its records
-        _run_batch(table_path, run_order(todo), jobs, campaign["logs"], len(rows), campaign["skipped"], echo,
+        _run_batch(table_path, run_order(todo), max(1, jobs - len(campaign["carried"])), campaign["logs"], len(rows), campaign["skipped"], echo,
                    on_done=lambda: collect(rows, campaign["runs_csv"]))
     elif todo:
         _run_pool([campaign], jobs, echo, finish_by)
@@ -225,13 +230,43 @@ def _check_slurm(slurm):
         raise CampaignError(str(err)) from None
 
 
+def running_jobs(table_path: str, proc: str = "/proc") -> dict:
+    """The table's jobs whose yade process is alive on this machine, {table line: pid}: a job left
+    running by an earlier pool (a run longer than a session, carried over its stop) or by another
+    runner on the same table.  yade-batch gives each job's process YADE_BATCH=<table>:<line>."""
+    wanted = f"YADE_BATCH={os.path.abspath(table_path)}:".encode()
+    alive = {}
+    for pid in (p for p in os.listdir(proc) if p.isdigit()):
+        try:
+            with open(os.path.join(proc, pid, "environ"), "rb") as f:
+                env = f.read().split(b"\0")
+        except OSError:              # ended meanwhile, or not ours to read
+            continue
+        for var in env:
+            if var.startswith(wanted) and var[len(wanted):].isdigit():
+                alive[int(var[len(wanted):])] = int(pid)
+    return alive
+
+
+def _alive(pid: int, proc: str = "/proc") -> bool:
+    """Whether the process runs (a zombie, ended but not yet reaped, does not)."""
+    try:
+        with open(os.path.join(proc, str(pid), "stat")) as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
 def _prepare(table_path: str, collect_to: str | None, echo, check_first=lambda: None) -> dict:
     """Check a campaign's table, clear what a killed job left and the records of an older model
     version among its jobs to run; returns the campaign's rows, jobs to run, log folder and runs.csv."""
     rows = read_table(table_path)
     check(rows, table_path)
     check_first()
-    todo = [r for r in rows if not finished(r)]
+    # a job still running is neither started again nor has its files cleared; it holds a core
+    running = running_jobs(table_path)
+    carried = {r["_line"]: running[r["_line"]] for r in rows if r["_line"] in running and not finished(r)}
+    todo = [r for r in rows if not finished(r) and r["_line"] not in carried]
     stale = sum(1 for r in todo if os.path.exists(record_file(r)))
     for r in todo:   # leftovers of a job killed while writing
         for leftover in (record_file(r) + ".tmp", records.curve_path(record_file(r)) + ".tmp"):
@@ -247,12 +282,16 @@ def _prepare(table_path: str, collect_to: str | None, echo, check_first=lambda: 
     runs_csv = collect_to or default_runs_csv(table_path)
     if stale:
         collect(rows, runs_csv)
-    skipped = len(rows) - len(todo)
+    skipped = len(rows) - len(todo) - len(carried)
     echo(f"campaign {campaign_name(table_path)}: {len(rows)} jobs, {skipped} already done, {len(todo)} to run"
-         + (f" ({stale} of them replace records of an older model version)" if stale else ""))
+         + (f" ({stale} of them replace records of an older model version)" if stale else "")
+         + (f"; {len(carried)} still running from before (" + ", ".join(
+             f"{r['description']}, pid {carried[r['_line']]}" for r in rows if r["_line"] in carried)
+            + "), not started again" if carried else ""))
     logs = _log_dir(table_path)
     os.makedirs(logs, exist_ok=True)
-    return {"table": table_path, "rows": rows, "todo": todo, "skipped": skipped, "logs": logs, "runs_csv": runs_csv}
+    return {"table": table_path, "rows": rows, "todo": todo, "skipped": skipped, "logs": logs, "runs_csv": runs_csv,
+            "carried": sorted(carried.values())}
 
 
 def _summary(campaign: dict, echo) -> dict:
@@ -360,8 +399,10 @@ def _run_pool(campaigns: list, jobs: int, echo, finish_by: float | None, fills: 
         c["started"] = []
     done = [[] for _ in campaigns]
     running = []      # (process, campaign index, row, estimated end)
+    carried = [pid for c in campaigns for pid in c.get("carried", [])]
     while any(pendings[:n_main]) or running:
-        while len(running) < jobs:
+        carried = [pid for pid in carried if _alive(pid)]     # jobs of an earlier pool hold their cores
+        while len(running) + len(carried) < jobs:
             _drop_finished_elsewhere(campaigns, pendings, echo)
             estimates = [(lambda k: (lambda r: k * cost_weight(r)))(seconds_per_cost([r for r in c["rows"] if finished(r)]))
                          for c in campaigns]
