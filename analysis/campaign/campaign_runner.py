@@ -189,7 +189,8 @@ def run(table_path: str, jobs: int = 2, collect_to: str | None = None, echo=prin
     elif todo and finish_by is None:
         # runs.csv is refreshed after every finished job: a campaign stopped at any point leaves a
         # table that matches its records
-        _run_batch(table_path, run_order(todo), max(1, jobs - len(campaign["carried"])), campaign["logs"], len(rows), campaign["skipped"], echo,
+        free = max(1, jobs - len(campaign["carried"]))       # jobs still running from before hold cores
+        _run_batch(table_path, run_order(todo), free, campaign["logs"], len(rows), campaign["skipped"], echo,
                    on_done=lambda: collect(rows, campaign["runs_csv"]))
     elif todo:
         _run_pool([campaign], jobs, echo, finish_by)
@@ -468,7 +469,7 @@ UCS_OVER_BOND_STRENGTH = 1.75
 # (k* 2, c/t 10, φb 35°): a least-squares fit of ln(wall time) on ln k*, ln(c/t) and φb over the
 # 46 UCS tests of the regression on model version 2 (w/d 45).  Frictional broken joints keep the
 # specimen carrying load longer before it softens (φb 15° → 55°: 0.7 → 1.4 times the base's time);
-# the fit leaves a scatter of exp(±0.32) (set 045: 84 min for about 40 predicted), so the deadline
+# the fit leaves a scatter of exp(±0.32) (set 045: 84 min for 35 predicted), so the deadline
 # margin stays.  Direct-tension tests vary much less (±0.2 in ln, no clear trend) and keep weight 1.
 COMPRESSION_SCENES = ("uniaxial_compression.py", "confined_compression.py")
 COST_EXPONENT_K_STAR = 0.30
