@@ -62,3 +62,47 @@ def test_the_chosen_rule_keeps_one_grid_step_of_margin():
     chosen = stop_rule.choose(table, "ucs")
     assert (chosen["fraction"], chosen["confirm"]) == (0.8, 0.1)
     assert stop_rule.less_strict(0.8, 0.1) == [(0.9, 0.1), (0.8, 0.0)]
+
+
+def _plateau_stop(curve: pd.DataFrame):
+    """The sample at which loading.plateau_confirmed would have stopped this curve (on q for a
+    confined test), else None."""
+    track = {}
+    q = curve["deviator_Pa"] if "deviator_Pa" in curve else curve["stress_Pa"]
+    for i, (stress, strain, cracked) in enumerate(zip(q, curve["axial_strain"],
+                                                      curve["cracked_fraction"])):
+        if loading.plateau_confirmed(track, stress, strain, cracked > 0):
+            return i
+    return None
+
+
+def test_the_plateau_stop_of_the_ucs_scene_changes_no_committed_ucs_test():
+    """The UCS scene (and the confined one at σ3 = 0) gained the plateau stop after their
+    model-version-2 campaigns had started: on every committed curve of that version (not followed
+    down with POST_PEAK) it would not have stopped the test before the recorded stop, so those
+    records are what the scenes make now."""
+    from analysis.campaign import records
+    seen = 0
+    for folder in ("regression", "sensitivity", "cost_accuracy", "wd_sweep", "stop_rule", "envelope_sweep",
+                   "biaxial_cost"):
+        path = os.path.join(REPO, "results", folder, "records")
+        for name in sorted(os.listdir(path)) if os.path.isdir(path) else []:
+            if not name.endswith("_curve.csv"):
+                continue
+            record = records.read(os.path.join(path, name.replace("_curve.csv", ".json")))
+            unconfined = record.get("test") == "uniaxial_compression" or (
+                record.get("test") == "confined_compression" and float(record.get("SIGMA3") or 0) == 0)
+            if (not unconfined or records.model_version(record) != records.MODEL_VERSION
+                    or float(record.get("POST_PEAK") or 0) > 0 or int(record.get("ELASTIC_ONLY") or 0)):
+                continue
+            curve = pd.read_csv(os.path.join(path, name))
+            stop = _plateau_stop(curve)
+            assert stop is None or stop == len(curve) - 1, name
+            seen += 1
+    if not seen:
+        pytest.skip("no model-version-2 UCS curve committed")
+    # a ductile curve: 92 % of the peak held while the strain doubles stops there, not at MAX_STRAIN
+    strain = np.linspace(0, 0.004, 401)
+    stress = np.where(strain < 0.0009, 38e6 * strain / 0.0009, 35e6)
+    curve = pd.DataFrame({"stress_Pa": stress, "axial_strain": strain, "cracked_fraction": strain > 0.0005})
+    assert strain[_plateau_stop(curve)] == pytest.approx(0.0018, abs=2e-5)

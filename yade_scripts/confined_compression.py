@@ -21,8 +21,8 @@ stress, or the pressure over the strips that had a particle), ``sigma1_peak_MPa`
 failure; ``rehardened`` when the largest came later, lab_measurements.first_peak_index), E and
 ν (deviator against axial and local strains over the initial window, as the UCS scene), E50 and ν50, the volumetric strain (ε_a + ε_lateral from the sides' separation,
 compression positive) at the peak and the stress at which dilatancy starts (largest ε_v), the
-curve and the failure picture.  Stops as the UCS scene, judged on q (analysis.lab.loading), or, with
-σ3 > 0, on a plateau of q (``stopped_by`` "peak_plateau"; loading.plateau_confirmed): a confined
+curve and the failure picture.  Stops as the UCS scene, judged on q (analysis.lab.loading), also
+on a plateau of q (``stopped_by`` "peak_plateau"; loading.plateau_confirmed): a confined
 specimen may keep more than STOP_FRACTION of its peak.
 SIGMA3=0 skips stage 1 and leaves the sides free: the UCS scene on the same specimen, step for
 step (walls servoed to zero still pushed up to 0.4 MPa near the peak, raising σ1 by 4 % at w/d 10).
@@ -157,7 +157,7 @@ def main():
                       **cracks, "kinetic_energy_J": utils.kineticEnergy(), "platen_work_J": state["work"],
                       "extent_x_m": extent[0], "extent_y_m": extent[1], "platen_speed_m_s": platens.speed})
         stop = scene_io.past_failure(state, q, strain, any_broken, inputs)
-        if sigma3 > 0 and not stop and not inputs["POST_PEAK"] and loading.plateau_confirmed(plateau, q, strain, any_broken):
+        if not stop and not inputs["POST_PEAK"] and loading.plateau_confirmed(plateau, q, strain, any_broken):
             stop, state["stopped_by"] = True, "peak_plateau"
         if inputs["ELASTIC_ONLY"]:
             return (curve[-1]["cracked_fraction"] > crack_limit * (1 + 1e-9)

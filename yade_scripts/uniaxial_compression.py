@@ -7,8 +7,10 @@ Records E and E_gauge (platens and central gauge over the initial window), ν, E
 platens are rigid and frictionless (bonded_specimen.Platens).  No gravity, no lateral walls;
 samples every STRAIN_STEP of axial strain (finer for bonds so weak that they fail sooner); stops
 once the stress has fallen below STOP_FRACTION of the peak, PEAK_CONFIRM_STRAIN of the peak strain
-past it (analysis.lab.loading; POST_PEAK follows the softening further), or at MAX_STRAIN; with
-ELASTIC_ONLY=1 it measures E and ν only and stops once the initial window has ended.
+past it (analysis.lab.loading; POST_PEAK follows the softening further), on a plateau (no new high
+by 1 % while the strain doubles: ``stopped_by`` "peak_plateau", as the confined scene; not with
+POST_PEAK), or at MAX_STRAIN; with ELASTIC_ONLY=1 it measures E and ν only and stops once the initial
+window has ended.
 
 CARVED=1: the 54 x 108 mm rectangle is carved from a larger packed block (specimen_genesis.carved_packing,
 as the Brazilian disc), the particles within one median diameter of each end ride with their platen
@@ -94,6 +96,7 @@ def main():
     adaptive = inputs["KE_TARGET"] > 0
     state = {"peak": 0.0, "peak_strain": 0.0, "next": 0.0, "work": 0.0, "approach": 0.0,
              "speed": 0.1 if adaptive else 1.0}
+    plateau = {}                  # loading.plateau_confirmed's track of the stress
     fraction = loading.stop_fraction(inputs)
     crack_limit = lab_measurements.window_crack_limit(n_bonds)
 
@@ -142,9 +145,16 @@ def main():
         if inputs["ELASTIC_ONLY"]:   # E and ν are known once the initial window has ended
             return (curve[-1]["cracked_fraction"] > crack_limit * (1 + 1e-9)
                     and len(curve) > lab_measurements.MIN_SAMPLES) or strain > inputs["MAX_STRAIN"]
-        return loading.failure_confirmed(stress, strain, state["peak"], state["peak_strain"],
-                                         counts["intact_bonds"] < n_bonds, fraction) \
-            or strain > inputs["MAX_STRAIN"]
+        any_broken = counts["intact_bonds"] < n_bonds
+        if loading.failure_confirmed(stress, strain, state["peak"], state["peak_strain"], any_broken, fraction) \
+                or strain > inputs["MAX_STRAIN"]:
+            return True
+        # a ductile set that holds most of its peak for long (k* 5.5, φb 52°, c/t 3.4: 92 % of it
+        # past twice the peak strain) would otherwise run to MAX_STRAIN, for many hours
+        if not inputs["POST_PEAK"] and loading.plateau_confirmed(plateau, stress, strain, any_broken):
+            state["stopped_by"] = "peak_plateau"
+            return True
+        return False
 
     scene_io.run_sampled(control, CONTROL_STEPS)
     s = scene_io.columns(curve)
@@ -168,6 +178,7 @@ def main():
         if full else None,
         measures=["E", "nu"] if inputs["ELASTIC_ONLY"] else ["E", "nu", "UCS"],
         **({"stopped_by": "initial_window_end"} if inputs["ELASTIC_ONLY"] and s["cracked_fraction"][-1] > crack_limit else {}),
+        **({"stopped_by": state["stopped_by"]} if "stopped_by" in state else {}),
         UCS_MPa=None if inputs["ELASTIC_ONLY"] else float(s["stress_Pa"][ipeak]) / 1e6,
         platen_speed_m_s=v,
         **({"capped_particles": [len(platens.driven[bottom]), len(platens.driven[top])]} if carved else {}),

@@ -132,7 +132,12 @@ def split_confirmed(track: dict, stress: float, strain: float, any_broken: bool,
 # further.  A curve that keeps hardening by more than the tolerance is not stopped by it.  The span
 # is long because confined curves harden in saw teeth: at w/d 10 and σ3 = 10 MPa (rigid walls) q
 # stayed within 1 % of 103 MPa from 0.65 to 1.0 % strain, then rose to 129 MPa at 2.6 %; half
-# the strain at the peak would have stopped that test 20 % short of its strength.
+# the strain at the peak would have stopped that test 20 % short of its strength.  The UCS scene
+# stops on it too (and the confined one at σ3 = 0): a ductile set of the regression (k* 5.5,
+# φb 52°, c/t 3.4) held 92 % of its 38 MPa peak past twice its peak strain and would have run to
+# MAX_STRAIN for days.  Over the 219 UCS curves of model version 2 in results/ it fired before
+# the recorded stop only in one followed to half its peak (POST_PEAK, where it does not apply) and
+# changed no UCS (tests/test_stop_rule.py replays it on the committed curves).
 PLATEAU_TOLERANCE = 0.01
 PLATEAU_STRAIN = 1.0
 
