@@ -143,7 +143,11 @@ def report(table: pd.DataFrame, chosen: dict, pair: pd.DataFrame) -> str:
              "(it fails in one step from its peak; every candidate is right, the default keeps the "
              "accuracy/time study's 0.8).",
              f"- The scenes' defaults: STOP_FRACTION {defaults['ucs']:g} (UCS), {defaults['dtt']:g} (DTT), "
-             f"PEAK_CONFIRM_STRAIN {loading.PEAK_CONFIRM_STRAIN:g}.", "",
+             f"PEAK_CONFIRM_STRAIN {loading.PEAK_CONFIRM_STRAIN:g}.",
+             f"- A compression test that holds more than the stop fraction of its peak (a ductile set, or "
+             f"confined) stops on a plateau instead: no new high by {100 * loading.PLATEAU_TOLERANCE:g} % "
+             f"while the strain goes {loading.PLATEAU_STRAIN:g} times the strain of the last one further "
+             "(analysis.lab.loading.plateau_confirmed; not with POST_PEAK).", "",
              "## Check: the default rule against the same run followed to half its peak (w/d 10)", "",
              markdown_table(pair, digits=5), "",
              f"Largest difference: {pair['diff_pct'].abs().max():.3f} % (required: within {TOLERANCE_PCT} %)."]
