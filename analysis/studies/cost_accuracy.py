@@ -723,8 +723,8 @@ def main(argv=None) -> int:
         out["biaxial_excluded"] = excluded["biaxial"]
     if biaxial_trends:
         out["biaxial_rate_trend"] = {t["property"]: t for t in biaxial_trends}
-    with open(os.path.join(folder, "chosen.json"), "w") as f:
-        json.dump(out, f, indent=1)
+    # rounded: its rate trends are least-squares fits, whose last bits differ between CPUs
+    records.write_text(os.path.join(folder, "chosen.json"), records.fit_json(out))
     report(text_table, keeper, chosen, os.path.join(folder, "report.md"), state, campaign, sides, trend,
            excluded.get("ucs", {}), excluded.get("brazilian", {}), wd_check, first_stops, biaxial_trends,
            tolerances.get("biaxial"), excluded.get("biaxial", {}))
