@@ -149,8 +149,8 @@ def main():
         if loading.failure_confirmed(stress, strain, state["peak"], state["peak_strain"], any_broken, fraction) \
                 or strain > inputs["MAX_STRAIN"]:
             return True
-        # a ductile set that holds most of its peak for long (k* 5.5, φb 52°, c/t 3.4: 92 % of it
-        # past twice the peak strain) would otherwise run to MAX_STRAIN, for many hours
+        # a ductile set that holds most of its peak for long (k* 5.5, φb 52°, c/t 3.4: 85-96 % of it
+        # up to twice the peak strain) would otherwise run to MAX_STRAIN, for many hours
         if not inputs["POST_PEAK"] and loading.plateau_confirmed(plateau, stress, strain, any_broken):
             state["stopped_by"] = "peak_plateau"
             return True

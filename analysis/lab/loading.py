@@ -134,7 +134,7 @@ def split_confirmed(track: dict, stress: float, strain: float, any_broken: bool,
 # stayed within 1 % of 103 MPa from 0.65 to 1.0 % strain, then rose to 129 MPa at 2.6 %; half
 # the strain at the peak would have stopped that test 20 % short of its strength.  The UCS scene
 # stops on it too (and the confined one at σ3 = 0): a ductile set of the regression (k* 5.5,
-# φb 52°, c/t 3.4) held 92 % of its 38 MPa peak past twice its peak strain and would have run to
+# φb 52°, c/t 3.4) held 85-96 % of its 38.9 MPa peak up to twice its peak strain and would have run to
 # MAX_STRAIN for days.  Over the 219 UCS curves of model version 2 in results/ it fired before
 # the recorded stop only in one followed to half its peak (POST_PEAK, where it does not apply) and
 # changed no UCS (tests/test_stop_rule.py replays it on the committed curves).
