@@ -434,3 +434,69 @@ def test_a_job_finished_meanwhile_by_another_process_is_not_run_again(tmp_path):
     json.dump({"model_version": records.MODEL_VERSION, "T_BOND": 5.0}, open(rows[0]["OUT"], "w"))
     cr._drop_finished_elsewhere([campaign], pendings, said.append)      # other inputs: still to run
     assert pendings == [[rows[0]]] and campaign["skipped"] == 1
+
+
+def test_an_interrupted_attempt_makes_its_job_no_shorter_than_it_ran(tmp_path):
+    """Set 046 was estimated at 32 min and was lost twice at a stop before it ran its 108 min: the
+    time a job had when it was interrupted is a lower bound on its next estimate, of this model only."""
+    ucs, dtt = "yade_scripts/uniaxial_compression.py", "yade_scripts/direct_tension.py"
+    path = str(tmp_path / "interrupted.csv")
+    cr.note_interrupted(path, [("ucs_long", 1500.0)])
+    cr.note_interrupted(path, [("ucs_long", 2400.0), ("dtt", 30.0)])
+    with open(path, "a") as f:                            # an attempt on an older model says nothing
+        f.write(f"ucs_other,{records.MODEL_VERSION - 1},9000,2026-12-01T10:00:00\n")
+    assert cr.interrupted_seconds(path) == {"ucs_long": 2400.0, "dtt": 30.0}
+    assert cr.interrupted_seconds(str(tmp_path / "none.csv")) == {}
+    pending = [dict(description=n, WD="45", **{"!SCRIPT": ucs}) for n in ("ucs_long", "ucs_other")]
+    pending.append(dict(description="dtt", WD="45", **{"!SCRIPT": dtt}))
+    per_cost = 1500.0 / cr.cost_weight(pending[0])      # a UCS test's weight says 25 min
+    est = cr.job_estimate(per_cost, cr.interrupted_seconds(path))
+    assert est(pending[0]) == pytest.approx(cr.INTERRUPTED_MARGIN * 2400.0)
+    assert est(pending[1]) == pytest.approx(1500.0)       # no attempt of this model: its weight's share
+    assert est(pending[2]) == pytest.approx(1500.0 * cr.SCENE_COST["direct_tension.py"])   # above 1.25 × 30 s
+    # an hour before the stop, the weight alone would start ucs_long (1.5 × 25 min fits); it ran 40 min
+    # last time, so the other UCS test goes instead; far from a stop it is the longest, so it goes first
+    plain = cr.job_estimate(per_cost, {})
+    assert cr.next_job(pending, 3600, plain)["description"] == "ucs_long"
+    assert cr.next_job(pending, 3600, est)["description"] == "ucs_other"
+    assert cr.next_pooled([pending], None, [est]) == (0, pending[0])
+    order, _ = cr.deadline_order(pending, 1, 1e9, est)
+    assert [r["description"] for r in order] == ["ucs_long", "ucs_other", "dtt"]
+
+
+def test_a_pool_stopped_by_sigterm_ends_its_jobs_and_notes_how_long_they_ran(tmp_path):
+    """The end of a session: SIGTERM to the runner ends the yade-batch calls in flight, leaves no
+    record or half-written file, and notes each job's time in interrupted.csv beside runs.csv."""
+    jobs = smoke_jobs(tmp_path, levels=(4,))
+    table = tmp_path / "stopped.table"
+    cr.write_table(str(table), jobs)
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    fake = bin_dir / "yade-batch"               # a job that would take a minute; it says it started
+    fake.write_text(f"#!/bin/sh\necho $$ >> {tmp_path}/started\nexec sleep 60\n")
+    fake.chmod(0o755)
+    env = dict(os.environ, PATH=f"{bin_dir}:{os.environ['PATH']}")
+    runs_csv = tmp_path / "out" / "runs.csv"
+    proc = subprocess.Popen([sys.executable, "-m", "analysis.campaign.campaign_runner", "-j", "2", str(table),
+                             "--runs-csv", str(runs_csv), "--finish-by", str(time.time() + 86000)],
+                            cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 30
+    while time.time() < deadline and len(open(tmp_path / "started").read().split()
+                                         if (tmp_path / "started").exists() else []) < 2:
+        time.sleep(0.2)
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "run again to resume" in err
+    noted = list(csv.DictReader(open(tmp_path / "out" / "interrupted.csv")))
+    assert sorted(r["job"] for r in noted) == ["dtt_t4", "ucs_t4"]
+    assert all(int(r["model_version"]) == records.MODEL_VERSION and 1 <= float(r["seconds"]) < 30 for r in noted)
+    assert out.count("stopped (SIGTERM): ") == 2
+    pids = [int(p) for p in open(tmp_path / "started").read().split()]
+    time.sleep(0.5)
+    assert not any(cr._alive(p) for p in pids)          # the jobs in flight were ended
+    assert not list(tmp_path.glob("records/*")) and not list((tmp_path / "out").glob("*.tmp"))
+    # the next pool reads them as lower bounds
+    campaign = cr._prepare(str(table), str(runs_csv), lambda _: None)
+    assert set(campaign["interrupted"]) == {"dtt_t4", "ucs_t4"}

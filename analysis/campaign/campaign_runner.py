@@ -37,6 +37,12 @@ A job whose yade process is still alive on this machine (left running by an earl
 run longer than a session carried over its stop) is neither started again nor has its files
 cleared, and it holds one of the ``-j`` cores until it ends (``running_jobs``); its record is
 collected into runs.csv by the next runner or ``make`` target that collects.
+
+A pool stopped with jobs in flight (SIGTERM, Ctrl-C: the end of a session) notes each job's time so
+far in ``results/<campaign>/interrupted.csv`` beside runs.csv, committed with the records. The next
+pool, on any machine, estimates that job at no less than INTERRUPTED_MARGIN times its longest
+interrupted attempt, so a job found longer than its cost weight says is no longer started near a stop
+only to be lost again (``interrupted_seconds``).
 """
 from __future__ import annotations
 
@@ -46,8 +52,10 @@ import json
 import math
 import os
 import re
+import signal
 import subprocess
 import sys
+import threading
 import time
 
 from analysis.model import parameters
@@ -292,7 +300,8 @@ def _prepare(table_path: str, collect_to: str | None, echo, check_first=lambda: 
     logs = _log_dir(table_path)
     os.makedirs(logs, exist_ok=True)
     return {"table": table_path, "rows": rows, "todo": todo, "skipped": skipped, "logs": logs, "runs_csv": runs_csv,
-            "carried": sorted(carried.values())}
+            "carried": sorted(carried.values()), "carried_rows": {pid: line for line, pid in carried.items()},
+            "interrupted": interrupted_seconds(interrupted_csv(runs_csv))}
 
 
 def _summary(campaign: dict, echo) -> dict:
@@ -333,7 +342,7 @@ def next_job(pending: list, seconds_left: float, estimate, margin: float | None 
     ``margin`` (DEADLINE_MARGIN) times its estimate, else the longest (deadline_order's choice,
     made with what is known now)."""
     margin = DEADLINE_MARGIN if margin is None else margin
-    by_cost = run_order(pending)
+    by_cost = longest_first(pending, estimate)
     return next((r for r in by_cost if margin * estimate(r) <= seconds_left), by_cost[0])
 
 
@@ -360,9 +369,10 @@ def next_pooled(pendings: list, seconds_left: float | None, estimates: list, mar
         return None
 
     if main:
+        longest = longest_first(pendings[main[0]], estimates[main[0]])[0]
         if seconds_left is None:
-            return main[0], run_order(pendings[main[0]])[0]
-        return fitting(main, seconds_left) or fitting(fill, seconds_left) or (main[0], run_order(pendings[main[0]])[0])
+            return main[0], longest
+        return fitting(main, seconds_left) or fitting(fill, seconds_left) or (main[0], longest)
     limits = [x for x in (free_for, seconds_left) if x is not None]
     return fitting(fill, min(limits)) if limits and free_for is not None else None
 
@@ -389,7 +399,8 @@ def _run_pool(campaigns: list, jobs: int, echo, finish_by: float | None, fills: 
     if finish_by is not None:
         per_cost = seconds_per_cost([r for c in campaigns for r in c["rows"] if finished(r)])
         every = [r for c in campaigns[:n_main] for r in c["todo"]]
-        _, ending = deadline_order(every, jobs, finish_by - time.time(), lambda r: per_cost * cost_weight(r))
+        lower = {job: s for c in campaigns[:n_main] for job, s in c.get("interrupted", {}).items()}
+        _, ending = deadline_order(every, jobs, finish_by - time.time(), job_estimate(per_cost, lower))
         echo(f"finish by {time.strftime('%H:%M', time.localtime(finish_by))}: {ending} of the {len(every)} jobs "
              f"planned to end before it (the longest that fit, then the short ones), the rest after it; "
              "the next job is chosen again whenever a core frees"
@@ -399,13 +410,100 @@ def _run_pool(campaigns: list, jobs: int, echo, finish_by: float | None, fills: 
     for c in campaigns:
         c["started"] = []
     done = [[] for _ in campaigns]
-    running = []      # (process, campaign index, row, estimated end)
+    running = []      # (process, campaign index, row, estimated end, start)
     carried = [pid for c in campaigns for pid in c.get("carried", [])]
+    previous = _on_stop_signals(_stop_requested)
+    try:
+        _pool_loop(campaigns, jobs, echo, finish_by, n_main, start, pendings, done, running, carried)
+    except PoolStopped as stop:
+        _on_stop_signals(signal.SIG_IGN)          # a second signal must not cut the noting short
+        _stop_running(campaigns, running, echo, stop)
+        raise
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _on_stop_signals(handler) -> dict:
+    """Set SIGTERM's and SIGINT's handler; returns the ones before (none outside the main thread,
+    where signals cannot be caught)."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {sig: signal.signal(sig, handler) for sig in (signal.SIGTERM, signal.SIGINT)}
+
+
+class PoolStopped(Exception):
+    """The pool was asked to stop (SIGTERM, Ctrl-C) with jobs in flight."""
+
+    def __init__(self, signum):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _stop_requested(signum, _frame):
+    raise PoolStopped(signum)
+
+
+def _stop_running(campaigns: list, running: list, echo, stop: PoolStopped):
+    """End the pool's jobs in flight (their yade-batch call and its yade process) and note each one's
+    time so far in its campaign's interrupted.csv; a job carried over from an earlier pool is noted
+    with its process's age and left running (it is not this pool's)."""
+    now = time.time()
+    for c_index, c in enumerate(campaigns):
+        attempts = []
+        alive = running_jobs(c["table"])
+        for proc, i, row, _, started in running:
+            if i != c_index:
+                continue
+            proc.terminate()
+            if row["_line"] in alive:
+                try:
+                    os.kill(alive[row["_line"]], signal.SIGTERM)
+                except OSError:
+                    pass
+            attempts.append((row["description"], now - started))
+        for pid, line in c.get("carried_rows", {}).items():
+            age = process_age(pid, now)
+            if age is not None:
+                attempts.append((next(r["description"] for r in c["rows"] if r["_line"] == line), age))
+        # a job whose record came out meanwhile was not interrupted
+        attempts = [(job, s) for job, s in attempts
+                    if not finished(next(r for r in c["rows"] if r["description"] == job))]
+        if os.path.exists(c["runs_csv"] + ".tmp"):        # a collect the signal cut short
+            os.remove(c["runs_csv"] + ".tmp")
+        note_interrupted(interrupted_csv(c["runs_csv"]), attempts, now)
+        for job, seconds in attempts:
+            echo(f"stopped ({stop}): {job} after {_duration(seconds)}, noted in {interrupted_csv(c['runs_csv'])}")
+    for proc, *_ in running:
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+def process_age(pid: int, now: float | None = None, proc: str = "/proc") -> float | None:
+    """Seconds since the process started (/proc/<pid>/stat's start time after boot), None if it
+    does not run."""
+    try:
+        with open(os.path.join(proc, str(pid), "stat")) as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        with open(os.path.join(proc, "stat")) as f:
+            boot = next(float(line.split()[1]) for line in f if line.startswith("btime "))
+    except (OSError, IndexError, StopIteration, ValueError):
+        return None
+    started = boot + float(fields[19]) / os.sysconf("SC_CLK_TCK")     # field 22 of stat
+    return (time.time() if now is None else now) - started
+
+
+def _pool_loop(campaigns, jobs, echo, finish_by, n_main, start, pendings, done, running, carried):
+    """_run_pool's loop: start jobs while cores are free, collect each one's record as it ends.
+    ``running`` is the pool's own list, so that a stop can end and note what is in flight."""
+    fills = len(campaigns) - n_main
     while any(pendings[:n_main]) or running:
         carried = [pid for pid in carried if _alive(pid)]     # jobs of an earlier pool hold their cores
         while len(running) + len(carried) < jobs:
             _drop_finished_elsewhere(campaigns, pendings, echo)
-            estimates = [(lambda k: (lambda r: k * cost_weight(r)))(seconds_per_cost([r for r in c["rows"] if finished(r)]))
+            estimates = [job_estimate(seconds_per_cost([r for r in c["rows"] if finished(r)]), c.get("interrupted", {}))
                          for c in campaigns]
             now = time.time()
             main_running = [e[3] - now for e in running if e[1] < n_main]
@@ -421,7 +519,7 @@ def _run_pool(campaigns: list, jobs: int, echo, finish_by: float | None, fills: 
             cmd = ["yade-batch", "-j", "1", "--job-threads", "1", "--log", os.path.join(c["logs"], "@.log"),
                    "--lines", str(row["_line"]), os.path.abspath(c["table"])]
             running.append((subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL), i, row,
-                            now + estimates[i](row)))
+                            now + estimates[i](row), now))
         time.sleep(1.0)
         for entry in [e for e in running if e[0].poll() is not None]:
             running.remove(entry)
@@ -534,6 +632,64 @@ def run_order(todo: list) -> list:
     return sorted(todo, key=lambda r: -cost_weight(r))
 
 
+def longest_first(todo: list, estimate) -> list:
+    """run_order by estimated seconds (``estimate(row)``), which a job's interrupted attempts can
+    raise above its cost weight's share; ties keep run_order's order."""
+    return sorted(run_order(todo), key=lambda r: -estimate(r))
+
+
+# a job stopped before its end needs more than the time it had: it is estimated at no less than this
+# times its longest interrupted attempt (a lower bound; nothing says how far it was from its end)
+INTERRUPTED_MARGIN = 1.25
+INTERRUPTED_COLUMNS = ("job", "model_version", "seconds", "stopped")
+
+
+def interrupted_csv(runs_csv: str) -> str:
+    """Where a campaign notes its interrupted jobs: interrupted.csv beside its runs.csv."""
+    return os.path.join(os.path.dirname(runs_csv), "interrupted.csv")
+
+
+def note_interrupted(path: str, attempts: list, stopped: float | None = None):
+    """Add (job, seconds run) pairs to the campaign's interrupted.csv, atomically, with the current
+    model version and the time of the stop."""
+    if not attempts:
+        return
+    rows = list(csv.DictReader(open(path))) if os.path.exists(path) else []
+    when = time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(time.time() if stopped is None else stopped))
+    rows += [{"job": job, "model_version": records.MODEL_VERSION, "seconds": f"{seconds:.0f}", "stopped": when}
+             for job, seconds in attempts]
+    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+    tmp = path + ".tmp"
+    with open(tmp, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=INTERRUPTED_COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+    os.replace(tmp, path)
+
+
+def interrupted_seconds(path: str) -> dict:
+    """{job: longest interrupted attempt, seconds} of the current model version (an attempt on an
+    older model says nothing of this one's time)."""
+    if not os.path.exists(path):
+        return {}
+    longest = {}
+    for row in csv.DictReader(open(path)):
+        try:
+            same = int(row["model_version"]) == records.MODEL_VERSION
+            seconds = float(row["seconds"])
+        except (KeyError, TypeError, ValueError):
+            continue
+        if same:
+            longest[row["job"]] = max(seconds, longest.get(row["job"], 0.0))
+    return longest
+
+
+def job_estimate(per_cost: float, interrupted: dict):
+    """A campaign's estimate of a job's seconds: its cost weight times the campaign's seconds per
+    unit of cost, and no less than INTERRUPTED_MARGIN times its longest interrupted attempt."""
+    return lambda r: max(per_cost * cost_weight(r), INTERRUPTED_MARGIN * interrupted.get(r["description"], 0.0))
+
+
 # seconds per unit of cost_weight when a campaign has no finished record to measure it on: a UCS
 # test at w/d 45 of model version 2 takes about 20 min beside another job
 FALLBACK_SECONDS_PER_COST = 1200.0 / 45 ** 3
@@ -567,7 +723,7 @@ def deadline_order(todo: list, jobs: int, seconds_left: float, estimate, margin:
     times its estimate; when none would, the longest left (it runs again after the stop if it does
     not end). Without a stop in sight this is ``run_order``: the tail of a session runs the short
     jobs the plain order leaves to the end of the campaign."""
-    pending = run_order(todo)
+    pending = longest_first(todo, estimate)
     slots = [0.0] * max(1, jobs)
     order, ending = [], 0
     while pending:
@@ -592,9 +748,9 @@ def estimate(table_path: str, jobs: int = 2) -> dict:
     check(rows, table_path)
     done = [r for r in rows if finished(r)]
     todo = [r for r in rows if not finished(r)]
-    per_cost = seconds_per_cost(done)
-    core_s = per_cost * sum(cost_weight(r) for r in todo)
-    longest = max((per_cost * cost_weight(r) for r in todo), default=0.0)
+    job_s = job_estimate(seconds_per_cost(done), interrupted_seconds(interrupted_csv(default_runs_csv(table_path))))
+    core_s = sum(job_s(r) for r in todo)
+    longest = max((job_s(r) for r in todo), default=0.0)
     return {"campaign": campaign_name(table_path), "jobs": len(rows), "done": len(done), "to_run": len(todo),
             "measured": bool(done), "core_hours": core_s / 3600.0,
             # the pool ends no earlier than its longest job
@@ -773,6 +929,9 @@ def main(argv=None) -> int:
     except CampaignError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except PoolStopped as stop:
+        print(f"stopped by {stop}: the jobs in flight were ended and noted; run again to resume", file=sys.stderr)
+        return 128 + stop.signum
     return 1 if any(s["failed"] for s in summaries) else 0
 
 
