@@ -500,3 +500,16 @@ def test_a_pool_stopped_by_sigterm_ends_its_jobs_and_notes_how_long_they_ran(tmp
     # the next pool reads them as lower bounds
     campaign = cr._prepare(str(table), str(runs_csv), lambda _: None)
     assert set(campaign["interrupted"]) == {"dtt_t4", "ucs_t4"}
+
+
+def test_a_process_s_age_is_read_from_proc():
+    """A job carried over from an earlier pool is noted with its process's age at a stop."""
+    child = subprocess.Popen(["sleep", "5"])
+    try:
+        time.sleep(1.0)
+        age = cr.process_age(child.pid)
+        assert 0.8 < age < 3.0
+    finally:
+        child.kill()
+        child.wait()
+    assert cr.process_age(child.pid) is None
