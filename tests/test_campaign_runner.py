@@ -294,7 +294,10 @@ def test_a_job_carried_over_from_an_earlier_pool_holds_its_core(tmp_path, monkey
     cr.write_table(str(table), jobs)
     (tmp_path / "records").mkdir()
     line = next(r["_line"] for r in cr.read_table(str(table)) if r["description"] == "ucs_t8")
-    carried = subprocess.Popen(["sleep", "3"], env=dict(os.environ, YADE_BATCH=f"{table}:{line}"))
+    # the carried job ends after 3 s with its record
+    record = json.dumps({"model_version": records.MODEL_VERSION, "WD": 8.0, "T_BOND": 8.0})
+    carried = subprocess.Popen(["sh", "-c", f"sleep 3; echo '{record}' > {tmp_path}/records/ucs_t8.json"],
+                               env=dict(os.environ, YADE_BATCH=f"{table}:{line}"))
     started, live = [], []
 
     class Job:                       # a yade-batch call that takes 1.5 s
@@ -312,12 +315,14 @@ def test_a_job_carried_over_from_an_earlier_pool_holds_its_core(tmp_path, monkey
 
     monkeypatch.setattr(cr.subprocess, "Popen", Job)
     try:
-        campaign = cr._prepare(str(table), None, lambda _: None)
+        campaign = cr._prepare(str(table), str(tmp_path / "runs.csv"), lambda _: None)
         cr._run_pool([campaign], 2, lambda _: None, finish_by=None)
     finally:
         carried.kill()
         carried.wait()
     assert len(started) == 3                                  # ucs_t4 and the two DTTs, not ucs_t8
+    # once it ended, the carried job counts as done and is in runs.csv
+    assert campaign["skipped"] == 1 and "ucs_t8" in open(campaign["runs_csv"]).read()
     # while the carried job lived, the pool ran one job at a time on the other core
     assert all(others == 0 for _, alive, others in started if alive)
     assert any(not alive and others == 1 for _, alive, others in started)

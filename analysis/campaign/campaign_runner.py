@@ -495,12 +495,25 @@ def process_age(pid: int, now: float | None = None, proc: str = "/proc") -> floa
     return (time.time() if now is None else now) - started
 
 
+def _count_carried_ends(campaigns: list, ended: list):
+    """A job carried over from an earlier pool that ended with its record counts as done before
+    (skipped) in the progress lines, and goes into its campaign's runs.csv."""
+    for c in campaigns:
+        lines = [c.get("carried_rows", {}).pop(pid) for pid in ended if pid in c.get("carried_rows", {})]
+        rows = [r for r in c["rows"] if r["_line"] in lines]
+        if any(finished(r) for r in rows):
+            c["skipped"] += sum(1 for r in rows if finished(r))
+            collect(c["rows"], c["runs_csv"])
+
+
 def _pool_loop(campaigns, jobs, echo, finish_by, n_main, start, pendings, done, running, carried):
     """_run_pool's loop: start jobs while cores are free, collect each one's record as it ends.
     ``running`` is the pool's own list, so that a stop can end and note what is in flight."""
     fills = len(campaigns) - n_main
     while any(pendings[:n_main]) or running:
-        carried = [pid for pid in carried if _alive(pid)]     # jobs of an earlier pool hold their cores
+        ended = [pid for pid in carried if not _alive(pid)]
+        carried = [pid for pid in carried if pid not in ended]     # jobs of an earlier pool hold their cores
+        _count_carried_ends(campaigns, ended)
         while len(running) + len(carried) < jobs:
             _drop_finished_elsewhere(campaigns, pendings, echo)
             estimates = [job_estimate(seconds_per_cost([r for r in c["rows"] if finished(r)]), c.get("interrupted", {}))
