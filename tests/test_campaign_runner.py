@@ -518,3 +518,21 @@ def test_a_process_s_age_is_read_from_proc():
         child.kill()
         child.wait()
     assert cr.process_age(child.pid) is None
+
+
+def test_the_pool_s_time_left_is_its_jobs_estimates_shared_by_the_cores(tmp_path):
+    """Not the pool's own time per finished job: a pool that began beside two carried jobs and
+    whose first job ran twice its estimate would promise days for hours."""
+    ucs, dtt = "yade_scripts/uniaxial_compression.py", "yade_scripts/direct_tension.py"
+    out = tmp_path / "done.json"
+    out.write_text(json.dumps({"wall_time_s": 1500.0, "model_version": records.MODEL_VERSION, "WD": 45.0}))
+    rows = [dict(description="done", WD="45", OUT=str(out), **{"!SCRIPT": ucs})]
+    rows += [dict(description=f"ucs{i}", WD="45", OUT=str(tmp_path / f"u{i}.json"), **{"!SCRIPT": ucs}) for i in range(3)]
+    rows += [dict(description="dtt", WD="45", OUT=str(tmp_path / "d.json"), **{"!SCRIPT": dtt})]
+    fill = [dict(description="fill", WD="60", OUT=str(tmp_path / "f.json"), **{"!SCRIPT": ucs})]
+    campaigns = [{"rows": rows}, {"rows": fill}]
+    now = time.time()
+    running = [(None, 0, rows[1], now + 600.0, now - 900.0)]          # 10 min of its estimate left
+    left = cr.pool_time_left(campaigns, [rows[2:], fill], running, n_main=1, jobs=2)
+    dtt_s = 1500.0 * cr.SCENE_COST["direct_tension.py"]
+    assert left == pytest.approx((2 * 1500.0 + dtt_s + 600.0) / 2, rel=1e-3)   # the filling job not counted

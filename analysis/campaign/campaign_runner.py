@@ -405,7 +405,6 @@ def _run_pool(campaigns: list, jobs: int, echo, finish_by: float | None, fills: 
              f"planned to end before it (the longest that fit, then the short ones), the rest after it; "
              "the next job is chosen again whenever a core frees"
              + (f"; {sum(len(c['todo']) for c in campaigns[n_main:])} jobs can fill" if fills else ""))
-    start = time.time()
     pendings = [list(c["todo"]) for c in campaigns]
     for c in campaigns:
         c["started"] = []
@@ -414,7 +413,7 @@ def _run_pool(campaigns: list, jobs: int, echo, finish_by: float | None, fills: 
     carried = [pid for c in campaigns for pid in c.get("carried", [])]
     previous = _on_stop_signals(_stop_requested)
     try:
-        _pool_loop(campaigns, jobs, echo, finish_by, n_main, start, pendings, done, running, carried)
+        _pool_loop(campaigns, jobs, echo, finish_by, n_main, pendings, done, running, carried)
     except PoolStopped as stop:
         _on_stop_signals(signal.SIG_IGN)          # a second signal must not cut the noting short
         _stop_running(campaigns, running, echo, stop)
@@ -506,7 +505,20 @@ def _count_carried_ends(campaigns: list, ended: list):
             collect(c["rows"], c["runs_csv"])
 
 
-def _pool_loop(campaigns, jobs, echo, finish_by, n_main, start, pendings, done, running, carried):
+def pool_time_left(campaigns: list, pendings: list, running: list, n_main: int, jobs: int) -> float:
+    """Seconds until the pool's campaigns (not the filling ones) are done: every job still to start
+    at its campaign's estimate (job_estimate, from the campaign's records) and what the running ones
+    have left of theirs, shared by the cores.  (The pool's own time so far per finished job would
+    count the cores that jobs of an earlier pool held, and a first job that ran long, many times.)"""
+    now = time.time()
+    to_start = sum(job_estimate(seconds_per_cost([r for r in campaigns[k]["rows"] if finished(r)]),
+                                campaigns[k].get("interrupted", {}))(r)
+                   for k in range(n_main) for r in pendings[k])
+    in_flight = sum(max(0.0, e[3] - now) for e in running if e[1] < n_main)
+    return (to_start + in_flight) / max(1, jobs)
+
+
+def _pool_loop(campaigns, jobs, echo, finish_by, n_main, pendings, done, running, carried):
     """_run_pool's loop: start jobs while cores are free, collect each one's record as it ends.
     ``running`` is the pool's own list, so that a stop can end and note what is in flight."""
     fills = len(campaigns) - n_main
@@ -539,9 +551,7 @@ def _pool_loop(campaigns, jobs, echo, finish_by, n_main, start, pendings, done, 
             i, row = entry[1], entry[2]
             c = campaigns[i]
             done[i].append(row)
-            # the time left of the whole pool: its time so far per unit of cost, times the cost still to run
-            left = time_left(time.time() - start, [r for d in done for r in d],
-                             [r for p in pendings[:n_main] for r in p] + [e[2] for e in running])
+            left = pool_time_left(campaigns, pendings, running, n_main, jobs)
             echo(f"progress: {'' if len(campaigns) == 1 else campaign_name(c['table']) + ' '}"
                  f"{c['skipped'] + len(done[i])}/{len(c['rows'])} jobs done, about {_duration(left)} left"
                  + ("" if len(campaigns) == 1 else " (all campaigns)"))
