@@ -536,3 +536,22 @@ def test_the_pool_s_time_left_is_its_jobs_estimates_shared_by_the_cores(tmp_path
     left = cr.pool_time_left(campaigns, [rows[2:], fill], running, n_main=1, jobs=2)
     dtt_s = 1500.0 * cr.SCENE_COST["direct_tension.py"]
     assert left == pytest.approx((2 * 1500.0 + dtt_s + 600.0) / 2, rel=1e-3)   # the filling job not counted
+
+
+def test_a_scene_with_records_of_its_own_is_estimated_on_them(tmp_path):
+    """The regression's DTTs ran 0.77 times and its UCS tests 1.22 times the campaign's pooled rate:
+    each scene with three records of its own is estimated on them."""
+    ucs, dtt = "yade_scripts/uniaxial_compression.py", "yade_scripts/direct_tension.py"
+    done = []
+    for i, (scene, wall) in enumerate([(ucs, 1800.0), (ucs, 2000.0), (ucs, 2200.0), (dtt, 100.0), (dtt, 120.0)]):
+        out = tmp_path / f"r{i}.json"
+        out.write_text(json.dumps({"wall_time_s": wall}))
+        done.append(dict(description=f"r{i}", WD="45", OUT=str(out), **{"!SCRIPT": scene}))
+    rates = cr.scene_rates(done)
+    assert set(rates) == {None, ucs}                       # two DTTs are not enough of their own
+    assert rates[ucs] * cr.cost_weight(done[0]) == pytest.approx(2000.0)
+    est = cr.job_estimate(rates, {})
+    assert est(dict(description="u", WD="45", **{"!SCRIPT": ucs})) == pytest.approx(2000.0)
+    dtt_row = dict(description="d", WD="45", **{"!SCRIPT": dtt})
+    assert est(dtt_row) == pytest.approx(rates[None] * cr.cost_weight(dtt_row))
+    assert cr.job_estimate(rates[None], {})(dtt_row) == est(dtt_row)       # a plain rate still works

@@ -397,7 +397,7 @@ def _run_pool(campaigns: list, jobs: int, echo, finish_by: float | None, fills: 
     longer than their estimate nor take lines of another table.)"""
     n_main = len(campaigns) - fills
     if finish_by is not None:
-        per_cost = seconds_per_cost([r for c in campaigns for r in c["rows"] if finished(r)])
+        per_cost = scene_rates([r for c in campaigns for r in c["rows"] if finished(r)])
         every = [r for c in campaigns[:n_main] for r in c["todo"]]
         lower = {job: s for c in campaigns[:n_main] for job, s in c.get("interrupted", {}).items()}
         _, ending = deadline_order(every, jobs, finish_by - time.time(), job_estimate(per_cost, lower))
@@ -511,7 +511,7 @@ def pool_time_left(campaigns: list, pendings: list, running: list, n_main: int, 
     have left of theirs, shared by the cores.  (The pool's own time so far per finished job would
     count the cores that jobs of an earlier pool held, and a first job that ran long, many times.)"""
     now = time.time()
-    to_start = sum(job_estimate(seconds_per_cost([r for r in campaigns[k]["rows"] if finished(r)]),
+    to_start = sum(job_estimate(scene_rates([r for r in campaigns[k]["rows"] if finished(r)]),
                                 campaigns[k].get("interrupted", {}))(r)
                    for k in range(n_main) for r in pendings[k])
     in_flight = sum(max(0.0, e[3] - now) for e in running if e[1] < n_main)
@@ -528,7 +528,7 @@ def _pool_loop(campaigns, jobs, echo, finish_by, n_main, pendings, done, running
         _count_carried_ends(campaigns, ended)
         while len(running) + len(carried) < jobs:
             _drop_finished_elsewhere(campaigns, pendings, echo)
-            estimates = [job_estimate(seconds_per_cost([r for r in c["rows"] if finished(r)]), c.get("interrupted", {}))
+            estimates = [job_estimate(scene_rates([r for r in c["rows"] if finished(r)]), c.get("interrupted", {}))
                          for c in campaigns]
             now = time.time()
             main_running = [e[3] - now for e in running if e[1] < n_main]
@@ -707,10 +707,30 @@ def interrupted_seconds(path: str) -> dict:
     return longest
 
 
-def job_estimate(per_cost: float, interrupted: dict):
-    """A campaign's estimate of a job's seconds: its cost weight times the campaign's seconds per
-    unit of cost, and no less than INTERRUPTED_MARGIN times its longest interrupted attempt."""
-    return lambda r: max(per_cost * cost_weight(r), INTERRUPTED_MARGIN * interrupted.get(r["description"], 0.0))
+# a scene's own finished records set its seconds per unit of cost once it has this many: SCENE_COST's
+# ratios are not every campaign's (the regression's DTTs ran 0.77 times and its UCS tests 1.22
+# times the pooled median, so a UCS test near a stop overran the 1.5 margin one time in four)
+MIN_RECORDS_PER_SCENE = 3
+
+
+def scene_rates(done: list) -> dict:
+    """Seconds per unit of cost of a campaign's finished jobs: {None: all of them (seconds_per_cost),
+    scene: that scene's own, where it has MIN_RECORDS_PER_SCENE records}."""
+    rates = {None: seconds_per_cost(done)}
+    for scene in {r.get("!SCRIPT") for r in done}:
+        own = [r for r in done if r.get("!SCRIPT") == scene]
+        if len(own) >= MIN_RECORDS_PER_SCENE:
+            rates[scene] = seconds_per_cost(own)
+    return rates
+
+
+def job_estimate(per_cost, interrupted: dict):
+    """A campaign's estimate of a job's seconds: its cost weight times the seconds per unit of cost
+    (a number, or scene_rates: the job's scene's, else all jobs'), and no less than
+    INTERRUPTED_MARGIN times its longest interrupted attempt."""
+    rates = per_cost if isinstance(per_cost, dict) else {None: per_cost}
+    return lambda r: max(rates.get(r.get("!SCRIPT"), rates[None]) * cost_weight(r),
+                         INTERRUPTED_MARGIN * interrupted.get(r["description"], 0.0))
 
 
 # seconds per unit of cost_weight when a campaign has no finished record to measure it on: a UCS
@@ -771,7 +791,7 @@ def estimate(table_path: str, jobs: int = 2) -> dict:
     check(rows, table_path)
     done = [r for r in rows if finished(r)]
     todo = [r for r in rows if not finished(r)]
-    job_s = job_estimate(seconds_per_cost(done), interrupted_seconds(interrupted_csv(default_runs_csv(table_path))))
+    job_s = job_estimate(scene_rates(done), interrupted_seconds(interrupted_csv(default_runs_csv(table_path))))
     core_s = sum(job_s(r) for r in todo)
     longest = max((job_s(r) for r in todo), default=0.0)
     return {"campaign": campaign_name(table_path), "jobs": len(rows), "done": len(done), "to_run": len(todo),
