@@ -300,10 +300,10 @@ def test_a_job_carried_over_from_an_earlier_pool_holds_its_core(tmp_path, monkey
                                env=dict(os.environ, YADE_BATCH=f"{table}:{line}"))
     started, live = [], []
 
-    class Job:                       # a yade-batch call that takes 1.5 s
+    class Job:                       # a yade-batch call that takes 2 s (the carried job ends mid-way through the second)
         def __init__(self, cmd, **_):
             started.append((time.time(), carried.poll() is None, len(live)))
-            self.end = time.time() + 1.5
+            self.end = time.time() + 2.0
             live.append(self)
 
         def poll(self):
