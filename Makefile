@@ -20,7 +20,7 @@ QUIET_YADE := grep -v -E "^(Welcome to Yade|Using python version|TCP python prom
 
 .PHONY: setup ucs biaxial brazilian dtt envelope biaxial-cost envelope-sweep brazilian-rate bts-ratio bts-rocks findings test clean-cache cost-accuracy benchmark sensitivity wd-sweep regression calibrate validate \
         model-change stop-rule g0-rule slurm-local benchmark-executors regression-design study carving results-summary \
-        campaign-costs campaigns study-campaigns
+        campaign-costs campaigns
 JOBS ?= 2
 # where campaign jobs and calibration runs execute: local (yade-batch, JOBS at a time) or slurm
 # (one job array; PARTITION, ACCOUNT, TIME per task, CPUS_PER_TASK, SBATCH_ARGS)
@@ -207,14 +207,13 @@ campaign-costs: setup
 results-summary: setup
 	$(PY) -m analysis.studies.results_summary
 
-## study: the paper's whole study on the current model, in order and resumable (a stopped one goes on where it
-##   stopped): sensitivity, w/d sweep, regression, the five calibrations and validation, then what changed
-study: study-campaigns sensitivity wd-sweep regression validate findings results-summary
-
-# the study's campaigns as one pool first, so that no core idles between them (their targets then only analyse)
-study-campaigns: setup
-	$(RUNNER) campaigns/sensitivity.table campaigns/sensitivity_fixed_speed.table campaigns/wd_sweep.table \
-	    campaigns/regression.table
+## study: the whole study on the current model (analysis/campaign/whole_study.py): every campaign, the regression, the
+##   five calibrations (and the envelope ones), the envelopes, the Brazilian tests and every analysis, each step once
+##   its inputs are complete; resumable (run it again to go on), FINISH_BY-aware; PLAN=1 shows what is ready and what waits
+study: setup
+	$(PY) -m analysis.campaign.whole_study FINISH_BY='$(FINISH_BY)' PLAN='$(PLAN)' JOBS='$(JOBS)' EXECUTOR='$(EXECUTOR)' \
+	    PARTITION='$(PARTITION)' ACCOUNT='$(ACCOUNT)' TIME='$(TIME)' CPUS_PER_TASK='$(CPUS_PER_TASK)' \
+	    SBATCH_ARGS='$(SBATCH_ARGS)'
 
 ## validate: calibrate every rock of the table (keeping results already there; locally JOBS rocks at a time, one
 ##   worker each, logs in cache/logs/validate/), then Tables 6-7, R2, AAREP, Fig 12

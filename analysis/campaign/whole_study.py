@@ -1,0 +1,279 @@
+"""The whole study on the current model in dependency order, resumable and aware of a stop (`make study`).
+
+    /usr/bin/python3 -m analysis.campaign.whole_study [FINISH_BY=HH:MM] [JOBS=2] [PLAN=1] [EXECUTOR=...]
+
+Every committed result comes from a campaign or a calibration, and several wait on others: the
+five calibrations on the regression's fit (Eqs 15-20), the envelope calibrations (issue 18) on the
+envelope sweep's m_i relationship, a rock's envelope and its Brazilian tests on the rock's final
+calibration. One call runs, in the order of ``STEPS``, every step whose inputs are complete on the
+current model version, and looks again at what is complete after each step, so that a step that
+becomes ready (the regression fitted once its last run ends) runs in the same call. A step whose
+inputs are not complete is left for a later call; every step is resumable (campaigns skip their
+finished jobs, calibrations their finished runs), so calling again goes on where the last call
+stopped.
+
+The order puts the calibration path first (its campaigns pooled, the w/d sweep and the envelope
+sweep filling the cores), then the calibrations and what is measured on the calibrated rocks, then
+the other campaigns, then the analyses of every complete campaign, ``make findings`` and README's
+results block. A rock with an m_i in ``campaigns/rocks.csv`` is calibrated on the four properties
+first (φb = 35°, as the paper) and again with its envelope once the m_i relationship is fitted;
+its envelope and Brazilian tests wait for that second calibration, so they are measured once, on
+the micro-parameters that stay.
+
+FINISH_BY (HH:MM or epoch seconds): no step starts after it, and each step gets it (the pools
+order their jobs for it, calibrations start no run that would not end before it). The call ends
+with status 3 when the deadline stopped it with work left, 1 when a step failed (the others whose
+inputs are complete still run), 0 when nothing is left. PLAN=1 prints the steps ready now and what
+each of the others waits for, and runs nothing.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+from analysis import command_line
+from analysis.campaign import campaign_runner as cr, records
+
+REPO = records.REPO
+DEADLINE_EXIT = 3
+# the paper's calibration path: the regression (and the sensitivity, which the paper runs first)
+FIRST = ("regression", "sensitivity", "sensitivity_fixed_speed")
+# the envelope calibrations' path (issue 18)
+ENVELOPE_SWEEP = "envelope_sweep"
+# campaigns that fill the cores beside the first ones, near a stop or beside their last jobs
+FILL = (ENVELOPE_SWEEP, "wd_sweep")
+# everything else: the size effect and the studies behind the defaults and the model
+LAST = ("wd_sweep", "cost_accuracy", "biaxial_cost", "brazilian_rate", "bts_ratio", "model_change",
+        "stop_rule", "g0_rule", "carving")
+# the make target that analyses each campaign (sensitivity's two tables share one)
+ANALYSIS = {"sensitivity": ("sensitivity", "sensitivity_fixed_speed"), "regression": ("regression",),
+            "envelope-sweep": (ENVELOPE_SWEEP,), "wd-sweep": ("wd_sweep",), "cost-accuracy": ("cost_accuracy",),
+            "biaxial-cost": ("biaxial_cost",), "brazilian-rate": ("brazilian_rate",), "bts-ratio": ("bts_ratio",),
+            "model-change": ("model_change",), "stop-rule": ("stop_rule",), "g0-rule": ("g0_rule",),
+            "carving": ("carving",)}
+# the rock calibrated to a Brazilian strength (issue 19: granite's 13 MPa read as a BTS), on the four
+# properties only: what it shows is the tensile test's part
+BRAZILIAN_ROCK = "granite"
+PASSED = ("JOBS", "EXECUTOR", "PARTITION", "ACCOUNT", "TIME", "CPUS_PER_TASK", "SBATCH_ARGS")
+
+
+class WholeStudyError(ValueError):
+    """Bad input (refused before anything runs)."""
+
+
+@dataclass
+class Rock:
+    name: str
+    m_i: bool               # the rock table gives an m_i: calibrated with its envelope once it can be
+    calibrated: bool        # results/calibration/<name>.json of the current model version
+    envelope: bool          # ... and calibrated with the envelope target
+    micro: str = ""         # its micro-parameters (a rock recalibrated is measured again)
+
+
+@dataclass
+class State:
+    """What is complete on the current model version: the campaigns, the rocks' calibrations."""
+    complete: dict                      # campaign -> every job has its record
+    rocks: list = field(default_factory=list)
+    brazilian: bool = False             # BRAZILIAN_ROCK's Brazilian calibration
+
+    def done(self, *campaigns) -> bool:
+        return all(self.complete.get(c, False) for c in campaigns)
+
+    def relationship(self) -> bool:
+        """The envelope calibrations' first guess can be made (the sweep is complete; the step that
+        fits it runs before any calibration)."""
+        return self.done(ENVELOPE_SWEEP)
+
+    def final(self, rock: Rock) -> bool:
+        """A rock whose calibration stays: calibrated, with its envelope where the table gives m_i (its
+        four-property calibration is replaced once the sweep is complete)."""
+        return rock.calibrated and (rock.envelope or not rock.m_i)
+
+
+@dataclass
+class Step:
+    name: str
+    make: Callable[[State], list]              # make target and its variables
+    ready: Callable[[State], bool]
+    waits_for: str                             # what it waits for, when not ready (PLAN=1)
+    key: Callable[[State], object] = lambda s: None   # a step runs again in a call when its key changes
+    deadline: bool = False                     # takes FINISH_BY
+
+
+def _incomplete(state: State, names) -> list:
+    return [n for n in names if not state.done(n)]
+
+
+def _pool(tables, fills, local: bool) -> list:
+    # FILL needs the local pool; on SLURM every campaign is one job array and the cluster shares them
+    if not local:
+        return ["campaigns", f"TABLES={' '.join(list(tables) + list(fills))}"]
+    return ["campaigns", f"TABLES={' '.join(tables)}"] + ([f"FILL={' '.join(fills)}"] if fills else [])
+
+
+def steps(rock_names: list, local: bool = True) -> list[Step]:
+    """The study's steps in the order a call takes them (each time, the first ready one not yet run)."""
+    out = [Step("campaigns: calibration path",
+                lambda s: _pool(_incomplete(s, FIRST), _incomplete(s, FILL), local),
+                lambda s: bool(_incomplete(s, FIRST)), "nothing (runs while its campaigns are incomplete)",
+                deadline=True)]
+    for target in ("sensitivity", "regression", "envelope-sweep"):
+        out.append(Step(f"analysis: {target}", lambda s, t=target: [t], lambda s, t=target: s.done(*ANALYSIS[t]),
+                        f"campaign(s) {', '.join(ANALYSIS[target])} complete"))
+    out.append(Step("validate: calibrate every rock", lambda s: ["validate"], lambda s: s.done("regression"),
+                    "the regression campaign complete",
+                    key=lambda s: s.relationship(), deadline=True))
+    out.append(Step(f"calibrate {BRAZILIAN_ROCK} to a Brazilian strength",
+                    lambda s: ["calibrate", f"ROCK={BRAZILIAN_ROCK}", "TS_TEST=brazilian", "ENVELOPE=0"],
+                    lambda s: s.done("regression") and not s.brazilian,
+                    "the regression campaign complete (and runs once)", deadline=True))
+    for name in rock_names:
+        out.append(Step(f"envelope of {name}", lambda s, n=name: ["envelope", f"ROCK={n}"],
+                        lambda s, n=name: s.final(_rock(s, n)),
+                        f"{name}'s final calibration (with its envelope where rocks.csv gives m_i)",
+                        key=lambda s, n=name: _rock(s, n).micro, deadline=True))
+    out.append(Step("bts-rocks: Brazilian tests of the calibrated rocks", lambda s: ["bts-rocks"],
+                    lambda s: bool(s.rocks) and all(s.final(r) for r in s.rocks), "every rock's final calibration",
+                    key=lambda s: tuple(r.micro for r in s.rocks), deadline=True))
+    out.append(Step("campaigns: envelope sweep", lambda s: _pool([ENVELOPE_SWEEP], _incomplete(s, ["wd_sweep"]), local),
+                    lambda s: not s.done(ENVELOPE_SWEEP), "nothing (runs while the sweep is incomplete)",
+                    deadline=True))
+    out.append(Step("campaigns: the others", lambda s: _pool(_incomplete(s, LAST), [], local),
+                    lambda s: bool(_incomplete(s, LAST)), "nothing (runs while they are incomplete)", deadline=True))
+    for target, campaigns in ANALYSIS.items():
+        if target not in ("sensitivity", "regression", "envelope-sweep"):
+            out.append(Step(f"analysis: {target}", lambda s, t=target: [t], lambda s, c=campaigns: s.done(*c),
+                            f"campaign(s) {', '.join(campaigns)} complete"))
+    out.append(Step("findings", lambda s: ["findings"], lambda s: True, ""))
+    out.append(Step("README results", lambda s: ["results-summary"], lambda s: True, ""))
+    return out
+
+
+def _rock(state: State, name: str) -> Rock:
+    for rock in state.rocks:
+        if rock.name == name:
+            return rock
+    return Rock(name, False, False, False)
+
+
+def next_step(plan: list[Step], state: State, ran: set):
+    """The first step that is ready and has not run in this call with its present key."""
+    for step in plan:
+        if step.ready(state) and (step.name, step.key(state)) not in ran:
+            return step
+    return None
+
+
+def run_study(plan: list[Step], read_state: Callable[[], State], execute: Callable[[list], int],
+              deadline: float | None = None, echo=print, clock=time.time) -> int:
+    """Run the plan's steps as they become ready (``execute(make_args)`` returns the exit status);
+    0 when nothing is left, 1 if a step failed, DEADLINE_EXIT if the deadline stopped it."""
+    ran, failed = set(), []
+    while True:
+        state = read_state()
+        step = next_step(plan, state, ran)
+        if step is None:
+            break
+        if deadline is not None and clock() >= deadline:
+            echo(f"study: past FINISH_BY, not starting '{step.name}'; run again to resume")
+            return DEADLINE_EXIT
+        ran.add((step.name, step.key(state)))
+        args = step.make(state) + ([f"FINISH_BY={deadline:.0f}"] if step.deadline and deadline is not None else [])
+        echo(f"study: {time.strftime('%H:%M:%S')} {step.name}: make {' '.join(args)}")
+        status = execute(args)
+        if status == DEADLINE_EXIT:
+            echo(f"study: '{step.name}' stopped for FINISH_BY; run again to resume")
+            return DEADLINE_EXIT
+        if status != 0:
+            echo(f"study: '{step.name}' failed (exit {status}); the steps that do not need it go on")
+            failed.append(step.name)
+    if failed:
+        echo(f"study: failed: {', '.join(failed)}")
+        return 1
+    waiting = [s for s in plan if not s.ready(read_state())]
+    for s in waiting:
+        echo(f"study: '{s.name}' waits for {s.waits_for}")
+    return 0
+
+
+def describe(plan: list[Step], state: State) -> list[str]:
+    """PLAN=1: each step, ready or what it waits for."""
+    return [f"{'ready ' if s.ready(state) else 'waits '} {s.name}" + ("" if s.ready(state) else f": {s.waits_for}")
+            for s in plan]
+
+
+def campaign_complete(name: str) -> bool:
+    path = os.path.join(REPO, "campaigns", f"{name}.table")
+    return all(cr.finished(r) for r in cr.read_table(path))
+
+
+def rock_table_names(root: str = REPO) -> list[str]:
+    with open(os.path.join(root, "campaigns", "rocks.csv"), newline="") as f:
+        return [row["name"] for row in csv.DictReader(f)]
+
+
+def read_rocks(rocks_csv: str, folder: str) -> list[Rock]:
+    """The rock table's rocks and the state of their calibrations in ``folder``."""
+    out = []
+    with open(rocks_csv, newline="") as f:
+        for row in csv.DictReader(f):
+            path = os.path.join(folder, f"{row['name']}.json")
+            result = records.read(path) if os.path.exists(path) else {}
+            current = bool(result) and records.model_version(result) == records.MODEL_VERSION
+            out.append(Rock(row["name"], bool((row.get("m_i") or "").strip()), current,
+                            current and "envelope" in result,
+                            json.dumps(result.get("micro_parameters"), sort_keys=True) if current else ""))
+    return out
+
+
+def read_state(root: str = REPO) -> State:
+    names = sorted(set(FIRST) | set(FILL) | set(LAST))
+    folder = os.path.join(root, "results", "calibration")
+    brazilian = os.path.join(folder, f"{BRAZILIAN_ROCK}_brazilian.json")
+    return State({n: campaign_complete(n) for n in names},
+                 read_rocks(os.path.join(root, "campaigns", "rocks.csv"), folder),
+                 os.path.exists(brazilian) and records.model_version(records.read(brazilian)) == records.MODEL_VERSION)
+
+
+def main(argv=None) -> int:
+    try:
+        opts = command_line.key_values(sys.argv[1:] if argv is None else argv, WholeStudyError)
+        unknown = sorted(set(opts) - set(PASSED) - {"FINISH_BY", "PLAN"})
+        if unknown:
+            raise WholeStudyError(f"unknown option(s) {', '.join(unknown)}; known: FINISH_BY, PLAN, {', '.join(PASSED)}")
+        command_line.integer(opts, "JOBS", 2, 1, WholeStudyError)
+        if opts.get("PLAN", "0") not in ("0", "1"):
+            raise WholeStudyError(f"PLAN={opts['PLAN']}: must be 0 or 1")
+        deadline = cr.parse_finish_by(opts.get("FINISH_BY", ""))
+    except (WholeStudyError, cr.CampaignError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    plan = steps(rock_table_names(), local=opts.get("EXECUTOR", "local") == "local")
+    if opts.get("PLAN") == "1":
+        print("\n".join(describe(plan, read_state())))
+        left = [cr.estimate(os.path.join(REPO, "campaigns", f"{n}.table"), int(opts.get("JOBS", 2)))
+                for n in sorted(set(FIRST) | set(FILL) | set(LAST))]
+        print(f"campaigns left: {sum(e['to_run'] for e in left)} jobs, about "
+              f"{sum(e['core_hours'] for e in left):.1f} core-hours (make campaign-costs; the calibrations, "
+              f"envelopes and Brazilian tests of the rocks come on top)")
+        return 0
+    passed = [f"{k}={opts[k]}" for k in PASSED if k in opts]
+
+    # each step gets exactly the variables given here, not those of the `make study` that started this
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL", "MAKEOVERRIDES")}
+
+    def execute(args):
+        return subprocess.run(["make", "--no-print-directory", "-C", REPO] + args + passed, env=env).returncode
+
+    return run_study(plan, read_state, execute, deadline, echo=lambda s: print(s, flush=True))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

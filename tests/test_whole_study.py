@@ -1,0 +1,196 @@
+"""`make study`: the whole study in dependency order (analysis.campaign.whole_study), on a simulated
+repository whose campaigns and calibrations complete as their steps run."""
+import glob
+import os
+import re
+
+import pytest
+
+from analysis.campaign import whole_study as ws
+
+ROCKS = [("granite", True), ("sandstone", True), ("coal", False)]
+
+
+class FakeStudy:
+    """A repository's state that each make call moves on, as the real targets would."""
+
+    def __init__(self, complete=(), fail=(), stop_at=None):
+        names = set(ws.FIRST) | set(ws.FILL) | set(ws.LAST)
+        self.complete = {n: n in complete for n in names}
+        self.rocks = {name: ws.Rock(name, m_i, False, False) for name, m_i in ROCKS}
+        self.brazilian = False
+        self.calls = []
+        self.fail, self.stop_at = fail, stop_at
+
+    def state(self):
+        return ws.State(dict(self.complete), [ws.Rock(**vars(r)) for r in self.rocks.values()], self.brazilian)
+
+    def execute(self, args):
+        self.calls.append(args)
+        target = args[0]
+        if target in self.fail:
+            return 1
+        if self.stop_at == target:
+            return ws.DEADLINE_EXIT
+        if target == "campaigns":
+            for arg in args[1:]:
+                if arg.startswith("TABLES="):
+                    for t in arg.split("=", 1)[1].split():
+                        self.complete[t] = True
+        elif target == "validate":
+            sweep = self.complete[ws.ENVELOPE_SWEEP]
+            for r in self.rocks.values():
+                if not r.calibrated or (r.m_i and sweep and not r.envelope):
+                    r.calibrated, r.envelope = True, r.m_i and sweep
+                    r.micro = f"{r.name}-{'envelope' if r.envelope else 'four'}"
+        elif target == "calibrate":
+            self.brazilian = True
+        return 0
+
+
+def run(fake, **kw):
+    plan = ws.steps([n for n, _ in ROCKS])
+    return ws.run_study(plan, fake.state, fake.execute, echo=lambda s: None, **kw)
+
+
+def targets(fake):
+    return [" ".join(a for a in args if not a.startswith("FINISH_BY=")) for args in fake.calls]
+
+
+def test_from_nothing_every_step_runs_once_its_inputs_are_complete_and_in_dependency_order():
+    fake = FakeStudy()
+    assert run(fake) == 0
+    calls = targets(fake)
+    assert calls[0] == ("campaigns TABLES=regression sensitivity sensitivity_fixed_speed "
+                        "FILL=envelope_sweep wd_sweep")
+    assert calls.index("regression") < calls.index("validate")
+    # the four-property calibrations first; the rock without m_i has its envelope measured at once
+    first_validate = calls.index("validate")
+    assert calls.index("envelope ROCK=coal") > first_validate
+    assert calls.index("envelope ROCK=coal") < calls.index("campaigns TABLES=envelope_sweep FILL=wd_sweep")
+    # the rocks with m_i: calibrated again with the envelope once the sweep is fitted, then measured
+    second_validate = len(calls) - 1 - calls[::-1].index("validate")
+    assert calls.index("envelope-sweep") < second_validate
+    assert calls.index("envelope ROCK=granite") > second_validate
+    assert calls.index("bts-rocks") > second_validate and calls.count("bts-rocks") == 1
+    assert calls.count("envelope ROCK=granite") == calls.count("envelope ROCK=coal") == 1
+    assert calls.count("calibrate ROCK=granite TS_TEST=brazilian ENVELOPE=0") == 1
+    # the rest after the calibration path, then every analysis, the findings and README's block last
+    assert calls.index("campaigns TABLES=" + " ".join(ws.LAST)) > calls.index("bts-rocks")
+    assert calls[-2:] == ["findings", "results-summary"]
+    for target in ws.ANALYSIS:
+        assert calls.count(target) == 1, target
+    assert all(fake.complete.values()) and all(fake.state().final(r) for r in fake.state().rocks)
+
+
+def test_a_second_call_on_a_finished_study_only_regenerates_the_analyses():
+    fake = FakeStudy()
+    run(fake)
+    fake.calls.clear()
+    assert run(fake) == 0
+    calls = targets(fake)
+    assert not any(c.startswith("campaigns") for c in calls)      # no campaign is left to run
+    assert "calibrate ROCK=granite TS_TEST=brazilian ENVELOPE=0" not in calls
+    assert calls.count("validate") == 1 and calls[-1] == "results-summary"
+
+
+def test_the_deadline_is_passed_on_and_no_step_starts_after_it():
+    fake = FakeStudy(complete=ws.FIRST)
+    now = [1000.0]
+
+    def clock():
+        return now[0]
+
+    def execute(args):
+        now[0] += 600                       # every step takes ten minutes
+        return fake.execute(args)
+
+    plan = ws.steps([n for n, _ in ROCKS])
+    status = ws.run_study(plan, fake.state, execute, deadline=2800.0, echo=lambda s: None, clock=clock)
+    assert status == ws.DEADLINE_EXIT
+    # started at 1000, 1600 and 2200; nothing at 2800
+    assert [a[0] for a in fake.calls] == ["sensitivity", "regression", "validate"]
+    assert fake.calls[2] == ["validate", "FINISH_BY=2800"]
+    assert not any(a.startswith("FINISH_BY") for a in fake.calls[0] + fake.calls[1])   # analyses need none
+
+
+def test_a_step_stopped_for_the_deadline_ends_the_call_and_the_next_call_resumes_it():
+    fake = FakeStudy(complete=ws.FIRST, stop_at="validate")
+    assert run(fake) == ws.DEADLINE_EXIT
+    assert targets(fake)[-1] == "validate"
+    fake.stop_at, fake.calls = None, []
+    assert run(fake) == 0
+    assert "validate" in targets(fake) and "envelope ROCK=coal" in targets(fake)
+
+
+def test_a_failed_step_holds_back_only_what_needs_it():
+    fake = FakeStudy(complete=ws.FIRST, fail=("validate",))
+    assert run(fake) == 1
+    calls = targets(fake)
+    assert not any(c.startswith("envelope ROCK") or c == "bts-rocks" for c in calls)
+    assert "calibrate ROCK=granite TS_TEST=brazilian ENVELOPE=0" in calls      # needs only the regression
+    assert "campaigns TABLES=envelope_sweep FILL=wd_sweep" in calls and calls[-1] == "results-summary"
+
+
+def test_on_slurm_the_filling_campaigns_are_submitted_with_the_others():
+    plan = ws.steps(["coal"], local=False)
+    state = FakeStudy().state()
+    step = ws.next_step(plan, state, set())
+    assert step.make(state) == ["campaigns", "TABLES=regression sensitivity sensitivity_fixed_speed "
+                                             "envelope_sweep wd_sweep"]
+
+
+def test_every_committed_campaign_and_every_target_named_is_the_study_s():
+    repo = ws.REPO
+    tables = {os.path.splitext(os.path.basename(p))[0] for p in glob.glob(os.path.join(repo, "campaigns", "*.table"))}
+    rocks = [line.split(",")[0] for line in open(os.path.join(repo, "campaigns", "rocks.csv")).read().split("\n")[1:] if line]
+    own = {t for t in tables if not any(t.startswith(f"envelope_{r}") for r in rocks)}   # made by `make envelope`
+    assert own <= set(ws.FIRST) | set(ws.FILL) | set(ws.LAST)
+    assert {c for cs in ws.ANALYSIS.values() for c in cs} == set(ws.FIRST) | set(ws.FILL) | set(ws.LAST)
+    makefile = open(os.path.join(repo, "Makefile")).read()
+    defined = set(re.findall(r"^([a-z][a-z0-9-]*):", makefile, re.M))
+    fake = FakeStudy()
+    run(fake)
+    assert {args[0] for args in fake.calls} <= defined
+
+
+def test_plan_lists_what_is_ready_and_what_waits(capsys):
+    fake = FakeStudy(complete=ws.FIRST)
+    lines = ws.describe(ws.steps(["granite", "coal"]), fake.state())
+    assert any(line.startswith("ready") and "validate" in line for line in lines)
+    assert any(line.startswith("waits") and "envelope of granite" in line and "final calibration" in line
+               for line in lines)
+
+
+@pytest.mark.parametrize("argv, named", [(["JOBS=0"], "JOBS"), (["PLAN=2"], "PLAN"), (["FINISH_BY=25:00"], "FINISH_BY"),
+                                         (["ROCK=granite"], "ROCK"), (["oops"], "KEY=VALUE")])
+def test_bad_input_is_refused_naming_the_parameter(argv, named, capsys):
+    assert ws.main(argv) == 2
+    assert named in capsys.readouterr().err
+
+
+def test_plan_on_this_repository_names_every_step_and_runs_nothing(monkeypatch, capsys):
+    monkeypatch.setattr(ws.subprocess, "run", lambda *a, **k: pytest.fail("PLAN=1 ran a step"))
+    assert ws.main(["PLAN=1"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    names = [s.name for s in ws.steps(ws.rock_table_names())]
+    assert [line.split(None, 1)[1].split(":")[0] for line in out[:len(names)]] == [n.split(":")[0] for n in names]
+    assert all(line.split()[0] in ("ready", "waits") for line in out[:len(names)])
+    assert out[-1].startswith("campaigns left:") and "core-hours" in out[-1]
+
+
+def test_a_rock_s_calibration_counts_only_on_the_current_model_and_with_its_envelope_where_it_has_m_i(tmp_path):
+    import json
+    from analysis.campaign import records
+    (tmp_path / "rocks.csv").write_text("name,m_i\ngranite,32\ncoal,\nmarble,9\n")
+    folder = tmp_path / "calibration"
+    folder.mkdir()
+    v = records.MODEL_VERSION
+    (folder / "granite.json").write_text(json.dumps({"model_version": v, "micro_parameters": {"C_BOND": 100}}))
+    (folder / "coal.json").write_text(json.dumps({"model_version": v, "micro_parameters": {"C_BOND": 12}}))
+    (folder / "marble.json").write_text(json.dumps({"model_version": v - 1, "envelope": {}, "micro_parameters": {}}))
+    rocks = {r.name: r for r in ws.read_rocks(str(tmp_path / "rocks.csv"), str(folder))}
+    state = ws.State({}, list(rocks.values()))
+    assert rocks["granite"].calibrated and not rocks["granite"].envelope and not state.final(rocks["granite"])
+    assert state.final(rocks["coal"]) and '"C_BOND": 12' in rocks["coal"].micro
+    assert not rocks["marble"].calibrated and not state.final(rocks["marble"])      # an older model's
