@@ -143,8 +143,8 @@ def test_on_slurm_the_filling_campaigns_are_submitted_with_the_others():
 def test_every_committed_campaign_and_every_target_named_is_the_study_s():
     repo = ws.REPO
     tables = {os.path.splitext(os.path.basename(p))[0] for p in glob.glob(os.path.join(repo, "campaigns", "*.table"))}
-    rocks = [line.split(",")[0] for line in open(os.path.join(repo, "campaigns", "rocks.csv")).read().split("\n")[1:] if line]
-    own = {t for t in tables if not any(t.startswith(f"envelope_{r}") for r in rocks)}   # made by `make envelope`
+    # the tables `make envelope` (envelope_<rock>) and `make bts-rocks` write for the rocks of their call
+    own = {t for t in tables if t == ws.ENVELOPE_SWEEP or not (t.startswith("envelope_") or t == "bts_rocks")}
     assert own <= set(ws.FIRST) | set(ws.FILL) | set(ws.LAST)
     assert {c for cs in ws.ANALYSIS.values() for c in cs} == set(ws.FIRST) | set(ws.FILL) | set(ws.LAST)
     makefile = open(os.path.join(repo, "Makefile")).read()
