@@ -59,12 +59,56 @@ def test_a_complete_study_regenerates_its_outputs_byte_identical(copy, target):
         subprocess.run([sys.executable, "-m", "analysis.campaign.campaign_runner", table], cwd=copy, env=env,
                        check=True, capture_output=True)
     subprocess.run([sys.executable] + analysis, cwd=copy, env=env, check=True, capture_output=True)
-    folder = STUDY_TARGETS[target]
+    assert_same_outputs(copy, STUDY_TARGETS[target], target)
+
+
+def assert_same_outputs(copy, folder, what):
+    """The copy's results/<folder> holds the very files committed, byte for byte."""
     ours, theirs = os.path.join(REPO, "results", folder), os.path.join(copy, "results", folder)
-    assert files_under(theirs) == files_under(ours), f"{target} made other files than are committed"
+    assert files_under(theirs) == files_under(ours), f"{what} made other files than are committed"
     changed = [f for f in files_under(ours)
                if open(os.path.join(ours, f), "rb").read() != open(os.path.join(theirs, f), "rb").read()]
-    assert not changed, f"{target} regenerates these differently: {changed}"
+    assert not changed, f"{what} regenerates these differently: {changed}"
+
+
+def rock_names():
+    import csv
+    with open(os.path.join(REPO, "campaigns", "rocks.csv"), newline="") as f:
+        return [row["name"] for row in csv.DictReader(f)]
+
+
+def current(path) -> bool:
+    return os.path.exists(path) and records.model_version(records.read(path)) == records.MODEL_VERSION
+
+
+def table_complete(name) -> bool:
+    path = os.path.join(REPO, "campaigns", f"{name}.table")
+    return os.path.exists(path) and complete([os.path.relpath(path, REPO)])
+
+
+# what is made from the calibrated rocks, by a command of its own: (command, results folder, whether
+# its inputs are committed and complete on the current model)
+ROCK_OUTPUTS = {
+    "validate": (["-m", "analysis.calibration.validation"], "calibration",
+                 lambda: all(current(os.path.join(REPO, "results", "calibration", f"{r}.json")) for r in rock_names())),
+    "bts-rocks": (["-m", "analysis.studies.bts_rocks", "FIT_ONLY=1"], "bts_rocks", lambda: table_complete("bts_rocks")),
+    **{f"envelope-{r}": (["-m", "analysis.studies.envelope_study", f"ROCK={r}", "FIT_ONLY=1"], "envelope",
+                         lambda r=r: current(os.path.join(REPO, "results", "envelope", f"{r}.json"))
+                         and table_complete(f"envelope_{r}"))
+       for r in rock_names()},
+}
+
+
+@pytest.mark.parametrize("output", list(ROCK_OUTPUTS))
+def test_what_is_made_from_the_calibrated_rocks_regenerates_byte_identical(copy, output):
+    """make validate's tables and report, each rock's envelope and the rocks' Brazilian tests, from
+    their committed records (FIT_ONLY: nothing runs); skipped until they are of the current model."""
+    command, folder, ready = ROCK_OUTPUTS[output]
+    if not ready():
+        pytest.skip(f"{output}: not made on the current model yet")
+    env = dict(os.environ, FJM_CACHE_DIR=str(copy / "cache" / "specimens"))
+    subprocess.run([sys.executable] + command, cwd=copy, env=env, check=True, capture_output=True)
+    assert_same_outputs(copy, folder, output)
 
 
 def test_a_fit_s_output_does_not_depend_on_the_last_bits_of_its_least_squares_solution():
