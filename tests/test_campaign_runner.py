@@ -294,9 +294,12 @@ def test_a_job_carried_over_from_an_earlier_pool_holds_its_core(tmp_path, monkey
     cr.write_table(str(table), jobs)
     (tmp_path / "records").mkdir()
     line = next(r["_line"] for r in cr.read_table(str(table)) if r["description"] == "ucs_t8")
-    # the carried job ends after 3 s with its record
+    # the carried job ends after about 2.5 s with its record (the pool looks every second)
     record = json.dumps({"model_version": records.MODEL_VERSION, "WD": 8.0, "T_BOND": 8.0})
-    carried = subprocess.Popen(["sh", "-c", f"sleep 3; echo '{record}' > {tmp_path}/records/ucs_t8.json"],
+    # one process, as a yade job's own (a shell's `sleep` child would carry YADE_BATCH too, and be taken
+    # for the job, ending before its record is written)
+    carried = subprocess.Popen([sys.executable, "-c", f"import time; time.sleep(2.3); "
+                                f"open({str(tmp_path / 'records' / 'ucs_t8.json')!r}, 'w').write({record!r})"],
                                env=dict(os.environ, YADE_BATCH=f"{table}:{line}"))
     started, live = [], []
 
@@ -316,16 +319,21 @@ def test_a_job_carried_over_from_an_earlier_pool_holds_its_core(tmp_path, monkey
     monkeypatch.setattr(cr.subprocess, "Popen", Job)
     try:
         campaign = cr._prepare(str(table), str(tmp_path / "runs.csv"), lambda _: None)
-        cr._run_pool([campaign], 2, lambda _: None, finish_by=None)
+        said = []
+        cr._run_pool([campaign], 2, said.append, finish_by=None)
     finally:
         carried.kill()
         carried.wait()
     assert len(started) == 3                                  # ucs_t4 and the two DTTs, not ucs_t8
+    # the log says what starts, with its estimate, and when the carried job ends
+    assert sorted(line.split()[1] for line in said if line.startswith("start: ")) == ["dtt_t4", "dtt_t8", "ucs_t4"]
+    assert all("(estimated " in line for line in said if line.startswith("start: "))
+    assert "done: ucs_t8 (carried over from an earlier pool)" in said
     # once it ended, the carried job counts as done and is in runs.csv
     assert campaign["skipped"] == 1 and "ucs_t8" in open(campaign["runs_csv"]).read()
     # while the carried job lived, the pool ran one job at a time on the other core
     assert all(others == 0 for _, alive, others in started if alive)
-    assert any(not alive and others == 1 for _, alive, others in started)
+    assert any(not alive and others == 1 for _, alive, others in started), started
 
 
 def test_a_record_of_other_inputs_is_stale_and_its_job_runs_again(tmp_path):

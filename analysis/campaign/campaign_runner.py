@@ -494,12 +494,15 @@ def process_age(pid: int, now: float | None = None, proc: str = "/proc") -> floa
     return (time.time() if now is None else now) - started
 
 
-def _count_carried_ends(campaigns: list, ended: list):
+def _count_carried_ends(campaigns: list, ended: list, echo=lambda s: None):
     """A job carried over from an earlier pool that ended with its record counts as done before
     (skipped) in the progress lines, and goes into its campaign's runs.csv."""
     for c in campaigns:
         lines = [c.get("carried_rows", {}).pop(pid) for pid in ended if pid in c.get("carried_rows", {})]
         rows = [r for r in c["rows"] if r["_line"] in lines]
+        for r in rows:
+            echo(f"{'done' if finished(r) else 'ended without its record'}: {r['description']} "
+                 f"(carried over from an earlier pool)")
         if any(finished(r) for r in rows):
             c["skipped"] += sum(1 for r in rows if finished(r))
             collect(c["rows"], c["runs_csv"])
@@ -525,7 +528,7 @@ def _pool_loop(campaigns, jobs, echo, finish_by, n_main, pendings, done, running
     while any(pendings[:n_main]) or running:
         ended = [pid for pid in carried if not _alive(pid)]
         carried = [pid for pid in carried if pid not in ended]     # jobs of an earlier pool hold their cores
-        _count_carried_ends(campaigns, ended)
+        _count_carried_ends(campaigns, ended, echo)
         while len(running) + len(carried) < jobs:
             _drop_finished_elsewhere(campaigns, pendings, echo)
             estimates = [job_estimate(scene_rates([r for r in c["rows"] if finished(r)]), c.get("interrupted", {}))
@@ -545,6 +548,8 @@ def _pool_loop(campaigns, jobs, echo, finish_by, n_main, pendings, done, running
                    "--lines", str(row["_line"]), os.path.abspath(c["table"])]
             running.append((subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL), i, row,
                             now + estimates[i](row), now))
+            echo(f"start: {'' if len(campaigns) == 1 else campaign_name(c['table']) + ' '}{row['description']} "
+                 f"(estimated {_duration(estimates[i](row))})")
         time.sleep(1.0)
         for entry in [e for e in running if e[0].poll() is not None]:
             running.remove(entry)
