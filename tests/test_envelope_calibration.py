@@ -339,3 +339,56 @@ def test_the_deadline_estimate_uses_the_calibration_s_own_runs_then_any_calibrat
     (own / "ucs_seed1.json").write_text(json.dumps({"WD": 10.0, "wall_time_s": 50.0}))
     assert cr.seconds_per_cost(str(own), str(tmp_path / "others")) == pytest.approx(50.0 / weight)
     assert cr.seconds_per_cost(str(tmp_path / "none")) == campaign_runner.FALLBACK_SECONDS_PER_COST
+
+
+def test_an_envelope_calibration_starts_from_the_four_property_one_without_elastic_probes(tmp_path, monkeypatch):
+    """Its E* and k* were verified in full tests and φb does not move E and ν: the envelope
+    calibration starts there (φb for the target, c for that φb, the four-property run's own UCS
+    misfit taken out), skips the probes and runs fewer simulations than one from the regressions."""
+    from analysis.calibration import calibrate_rock as cr
+    from analysis.calibration import inversion as cal
+    fit = et.fit_relationship(synthetic_table())
+    monkeypatch.setattr(cr.subprocess, "run", SyntheticLab(fit))
+    target = cal.Target("granite", 192.0, 13.0, 72.0, 0.200)
+    common = dict(phi_b=35.0, wd=10.0, seeds=(1, 2), max_iter=6, jobs=1, echo=lambda s: None, elastic_iter=3)
+    four = cr.calibrate(target, paper_coefficients(), work=str(tmp_path / "four"), **common)
+    assert four["converged"] and four["simulations_by_kind"]["elastic"] > 0
+    envelope = et.EnvelopeTarget("m_i", 32.0)
+    cold = cr.calibrate(target, paper_coefficients(), work=str(tmp_path / "cold"), envelope=envelope,
+                        envelope_fit=fit, **common)
+    warm = cr.calibrate(target, paper_coefficients(), work=str(tmp_path / "warm"), envelope=envelope,
+                        envelope_fit=fit, warm=four, **common)
+    assert warm["converged"] and abs(warm["envelope"]["error"]) <= 10.0
+    assert warm["first_guess_from"] == "four-property calibration" and cold["first_guess_from"] == "regressions"
+    assert warm["simulations_by_kind"]["elastic"] == 0 < cold["simulations_by_kind"]["elastic"]
+    assert warm["simulations"] < cold["simulations"], (warm["simulations_by_kind"], cold["simulations_by_kind"])
+    start, verified = warm["first_guess"], four["micro_parameters"]
+    assert start["E_STAR"] == pytest.approx(verified["E_STAR"], rel=0.02)
+    assert start["K_STAR"] == pytest.approx(verified["K_STAR"], rel=0.02)
+    assert start["PHI_B"] != pytest.approx(35.0, abs=0.5)
+
+
+def test_the_envelope_calibration_starts_only_from_a_four_property_calibration_of_the_same_target(tmp_path):
+    import json
+    from analysis.calibration import calibrate_rock as cr
+    from analysis.calibration import inversion as cal
+    from analysis.campaign import records
+    target = cal.Target("granite", 192.0, 13.0, 72.0, 0.200)
+    o = {"WD": 45.0, "SEEDS": 3, "PHI_B": 35.0, "MODULUS": "initial", "TS_TEST": "direct",
+         "coefficients_sha256": "fit-a", "ENVELOPE_TARGET": et.EnvelopeTarget("m_i", 32.0)}
+    four = {"model_version": records.MODEL_VERSION, "coefficients_sha256": "fit-a", "target": target.as_dict(),
+            "wd": 45.0, "seeds": [1, 2, 3], "micro_parameters": dict(BASE, PHI_B=35.0), "modulus": "initial",
+            "ts_test": "direct"}
+    paths = {name: tmp_path / f"{name}.json" for name in ("current", "kept")}
+    write = lambda name, d: paths[name].write_text(json.dumps(d))
+    both = [str(paths["current"]), str(paths["kept"])]
+    assert cr.four_property_start(both, target, o) is None                       # none made yet
+    write("current", four)
+    assert cr.four_property_start(both, target, o) == str(paths["current"])
+    write("current", dict(four, envelope={"kind": "m_i"}, target=dict(target.as_dict(), m_i=32.0)))
+    write("kept", four)          # the envelope result replaced it, and kept it as <rock>_four_properties.json
+    assert cr.four_property_start(both, target, o) == str(paths["kept"])
+    for other in (dict(four, coefficients_sha256="fit-b"), dict(four, wd=20.0),
+                  dict(four, model_version=records.MODEL_VERSION - 1), dict(four, target=dict(four["target"], UCS_MPa=150.0))):
+        write("kept", other)
+        assert cr.four_property_start(both, target, o) is None

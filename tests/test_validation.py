@@ -96,3 +96,20 @@ def test_micro_parameters_moved_from_the_older_model_calibration(tmp_path):
     assert moved.loc["T_BOND", "change_pct"] == pytest.approx(-5.0)
     text = validation.moved_markdown(results, str(tmp_path))
     assert "| granite |" in text and "+5.0" in text and "coal" not in text
+
+
+def test_the_envelope_table_says_where_each_calibration_started_and_sets_the_four_property_cost_beside(tmp_path):
+    import json
+    import pandas as pd
+    from analysis.calibration import validation
+    t6 = pd.DataFrame({"envelope_calibrated": ["m_i", "no"], "error_m_i": [4.2, float("nan")], "lab_m_i": [32.0, 9.0],
+                       "yade_m_i": [33.3, float("nan")], "sd_m_i": [1.1, float("nan")], "yade_phi_deg": [48.0, float("nan")],
+                       "simulations": [21, 15], "simulation_time_min": [300.0, 200.0]}, index=["granite", "marble"])
+    (tmp_path / "granite.json").write_text(json.dumps({"micro_parameters": {"PHI_B": 44.0},
+                                                       "first_guess_from": "four-property calibration"}))
+    (tmp_path / "granite_four_properties.json").write_text(json.dumps({"simulations": 15, "simulation_time_s": 9000.0}))
+    text = validation.envelope_markdown(t6, str(tmp_path))
+    row = next(line for line in text.splitlines() if line.startswith("| granite"))
+    assert "four-property calibration | 15, 150" in row and "| 44 |" in row
+    assert "marble" not in text                         # not calibrated to its envelope
+    assert all(line.count("|") == 11 for line in text.splitlines() if line.startswith("|"))

@@ -18,7 +18,12 @@ table's ``m_i`` column) makes φb a calibrated micro-parameter too: its first gu
 relationship fitted on real confined runs (ENVELOPE_FIT, default results/envelope_sweep/
 relationship_m_i.json or relationship_phi_deg.json, made by ``make envelope-sweep``), every full
 iteration adds confined tests at σ3 = 0, 0.1 and 0.25 × the target UCS on every seed, and the loop
-stops when m_i is also within 10 % (φ within 2°).  The confined tests run at the envelopes' w/d
+stops when m_i is also within 10 % (φ within 2°).  Where a four-property calibration of the same
+target and options is there (results/calibration/<rock>.json before it is replaced, or
+<rock>_four_properties.json; same regression fit), the envelope calibration starts from it
+instead of the regressions: its micro-parameters corrected from what it measured, φb for the
+target and c for that φb, and no elastic probes (its E* and k* already gave E and ν, and φb does not
+move them).  The confined tests run at the envelopes' w/d
 (parameters.ENVELOPE_WD, 20), where ``make envelope`` measures m_i and the relationship was
 fitted, each seed's m_i from its own three peaks: at the calibration's w/d 45 they would cost
 about seven times the UCS test and DTT of an iteration.  ``ENVELOPE=0`` ignores the envelope target.  A
@@ -450,9 +455,11 @@ def _log(echo, micro, label, seeds):
 
 def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds=(1, 2, 3), max_iter=6,
               jobs=2, work=None, echo=print, elastic_iter=3, modulus="initial", slurm=None,
-              envelope=None, envelope_fit=None, ts_test="direct", finish_by=None) -> dict:
+              envelope=None, envelope_fit=None, ts_test="direct", finish_by=None, warm=None) -> dict:
     """The verification loop.  ``envelope`` (an ``et.EnvelopeTarget``) with its fitted relationship
     ``envelope_fit`` calibrates φb too; without them φb stays at ``phi_b`` (the paper's way).
+    ``warm``: a four-property calibration of this target (its result), where an envelope calibration
+    starts (warm_first_guess) instead of from the regressions, without elastic probes.
     ``finish_by`` (epoch seconds): a run that would not end before it is not started, and the loop
     raises DeadlineReached once the runs already started have ended (a second call resumes)."""
     start = time.time()
@@ -468,8 +475,13 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
     kinds = ("ucs", TS_TESTS[ts_test])
     if ts_test != "direct":
         work = os.path.join(work, ts_test)
-    if envelope is not None:
+    if envelope is not None and warm is not None:
+        # its E* and k* already gave E and ν in full tests, and φb does not move them: no probes
+        micro = first = warm_first_guess(target, coefficients, envelope, envelope_fit, warm)
+        elastic_iter = 0
+    elif envelope is not None:
         micro = first = envelope_first_guess(target, coefficients, envelope, envelope_fit, micro)
+    if envelope is not None:
         kinds = kinds + tuple(confined_kind(s) for s in [0.0] + et.confinements(target.UCS_MPa))
         work = os.path.join(work, "envelope")
     extrapolated = cal.outside_domain(micro, coefficients)
@@ -543,6 +555,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
     }
     if envelope is not None:
         add_envelope(result, final, envelope, envelope_fit)
+        result["first_guess_from"] = "four-property calibration" if warm is not None else "regressions"
     return result
 
 
@@ -559,6 +572,36 @@ def envelope_first_guess(target, coefficients, envelope, fit, micro) -> dict:
         return micro
     except et.EnvelopeError as err:
         raise cal.CalibrationError(str(err)) from None
+
+
+def warm_first_guess(target, coefficients, envelope, fit, four: dict) -> dict:
+    """An envelope calibration's start from a four-property calibration of the same target: its
+    verified micro-parameters corrected, as after a verification iteration, from what it measured,
+    with φb for the envelope (the relationship at those micro-parameters) and c for that φb (Eq 20
+    with that calibration's own misfit factor); repeated while t/c moves with c."""
+    base = dict(four["micro_parameters"])
+    mean = {k: four["achieved"][k]["mean"] for k in PROPS}
+    micro = base
+    try:
+        for _ in range(20):
+            nxt = cal.correct(base, target, mean, coefficients, phi_b=et.phi_b_for(envelope, fit, micro))
+            if abs(nxt["PHI_B"] - micro["PHI_B"]) < 1e-6 and abs(nxt["C_BOND"] - micro["C_BOND"]) < 1e-9 * micro["C_BOND"]:
+                return nxt
+            micro = nxt
+        return micro
+    except et.EnvelopeError as err:
+        raise cal.CalibrationError(str(err)) from None
+
+
+def four_property_start(paths, target, o: dict):
+    """The first of ``paths`` holding a four-property calibration of this target with these options
+    (current model, same regression fit, w/d, seeds, modulus, tensile test, φb): where an envelope
+    calibration starts.  None if there is none."""
+    four = dict(o, ENVELOPE_TARGET=None)
+    for path in paths:
+        if already_done(path, target, four) and "envelope" not in records.read(path):
+            return path
+    return None
 
 
 def add_envelope(result: dict, final: dict, envelope, fit):
@@ -703,10 +746,18 @@ def main(argv=None) -> int:
             print(f"warning: {os.path.relpath(path, REPO)} was fitted on {state['sets_fitted']} of "
                   f"{state['sets_planned']} regression sets; the first guess is rougher, the verification "
                   "loop still decides", flush=True)
+        warm = None
+        if envelope is not None:       # start from the four-property calibration of this target, if made
+            start_from = four_property_start(
+                [previous, os.path.join(REPO, "results", "calibration", f"{stem}_four_properties.json")], target, o)
+            if start_from is not None:
+                warm = records.read(start_from)
+                print(f"{target.name}: starting from the four-property calibration {os.path.relpath(start_from, REPO)} "
+                      "(no elastic probes)", flush=True)
         result = calibrate(target, coefficients, phi_b=o["PHI_B"], wd=o["WD"], seeds=tuple(range(1, o["SEEDS"] + 1)),
                            max_iter=o["MAX_ITER"], elastic_iter=o["ELASTIC_ITER"], jobs=o["JOBS"], modulus=o["MODULUS"],
                            slurm=o["SLURM"], envelope=envelope, envelope_fit=envelope_fit, ts_test=o["TS_TEST"],
-                           finish_by=o["FINISH_BY"], echo=lambda s: print(s, flush=True))
+                           finish_by=o["FINISH_BY"], echo=lambda s: print(s, flush=True), warm=warm)
     except cal.CalibrationError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
