@@ -559,38 +559,34 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
     return result
 
 
-def envelope_first_guess(target, coefficients, envelope, fit, micro) -> dict:
-    """φb for the envelope target, and c for that φb (Eq 20): repeated, since t/c (a candidate
-    regressor of the relationship) moves with c; refused before any simulation if out of reach."""
+def _phi_b_and_c(envelope, fit, micro: dict, step) -> dict:
+    """φb for the envelope target (the relationship at ``micro``) and the micro-parameters
+    ``step(φb)`` gives for it, repeated until they agree, since t/c (a candidate regressor of the
+    relationship) moves with c; refused before any simulation if out of reach."""
     try:
         for _ in range(20):
-            phi_b = et.phi_b_for(envelope, fit, micro)
-            nxt = cal.first_guess(target, coefficients, phi_b)
+            nxt = step(et.phi_b_for(envelope, fit, micro))
             if abs(nxt["PHI_B"] - micro["PHI_B"]) < 1e-6 and abs(nxt["C_BOND"] - micro["C_BOND"]) < 1e-9 * micro["C_BOND"]:
                 return nxt
             micro = nxt
         return micro
     except et.EnvelopeError as err:
         raise cal.CalibrationError(str(err)) from None
+
+
+def envelope_first_guess(target, coefficients, envelope, fit, micro) -> dict:
+    """From the regressions: φb for the envelope target, and c for that φb (Eq 20)."""
+    return _phi_b_and_c(envelope, fit, micro, lambda phi_b: cal.first_guess(target, coefficients, phi_b))
 
 
 def warm_first_guess(target, coefficients, envelope, fit, four: dict) -> dict:
     """An envelope calibration's start from a four-property calibration of the same target: its
     verified micro-parameters corrected, as after a verification iteration, from what it measured,
     with φb for the envelope (the relationship at those micro-parameters) and c for that φb (Eq 20
-    with that calibration's own misfit factor); repeated while t/c moves with c."""
+    with that calibration's own misfit factor)."""
     base = dict(four["micro_parameters"])
     mean = {k: four["achieved"][k]["mean"] for k in PROPS}
-    micro = base
-    try:
-        for _ in range(20):
-            nxt = cal.correct(base, target, mean, coefficients, phi_b=et.phi_b_for(envelope, fit, micro))
-            if abs(nxt["PHI_B"] - micro["PHI_B"]) < 1e-6 and abs(nxt["C_BOND"] - micro["C_BOND"]) < 1e-9 * micro["C_BOND"]:
-                return nxt
-            micro = nxt
-        return micro
-    except et.EnvelopeError as err:
-        raise cal.CalibrationError(str(err)) from None
+    return _phi_b_and_c(envelope, fit, base, lambda phi_b: cal.correct(base, target, mean, coefficients, phi_b=phi_b))
 
 
 def four_property_start(paths, target, o: dict):
