@@ -170,13 +170,46 @@ def test_bad_input_is_refused_naming_the_parameter(argv, named, capsys):
 
 
 def test_plan_on_this_repository_names_every_step_and_runs_nothing(monkeypatch, capsys):
-    monkeypatch.setattr(ws.subprocess, "run", lambda *a, **k: pytest.fail("PLAN=1 ran a step"))
+    real = ws.subprocess.run
+
+    def run(cmd, *a, **k):          # a make call is a step; libraries may call others (platform's `uname -p`)
+        if cmd and cmd[0] == "make":
+            pytest.fail("PLAN=1 ran a step")
+        return real(cmd, *a, **k)
+    monkeypatch.setattr(ws.subprocess, "run", run)
     assert ws.main(["PLAN=1"]) == 0
     out = capsys.readouterr().out.splitlines()
     names = [s.name for s in ws.steps(ws.rock_table_names())]
     assert [line.split(None, 1)[1].split(":")[0] for line in out[:len(names)]] == [n.split(":")[0] for n in names]
     assert all(line.split()[0] in ("ready", "waits") for line in out[:len(names)])
-    assert out[-1].startswith("campaigns left:") and "core-hours" in out[-1]
+    assert out[-3].startswith("campaigns left:") and out[-2].startswith("the rocks' steps, roughly")
+    total = float(out[-1].split()[3])
+    parts = [float(x) for x in re.findall(r"(\d+\.\d) core-hours \(make", out[-3])] + \
+        [float(x) for x in re.findall(r" (\d+\.\d)(?:,| core-hours)", out[-2])]
+    assert out[-1].startswith("in all about") and abs(total - sum(parts)) <= 1.0
+
+
+def test_the_rocks_steps_are_estimated_from_each_rock_s_last_calibration_and_the_campaigns_rates():
+    rates = {k: 1.0 for k in ws.RATE_CAMPAIGN}           # one second per unit of cost, every kind
+    micro = {"K_STAR": 2.0, "C_BOND": 40.0, "T_BOND": 4.0, "PHI_B": 35.0}
+    last = {"micro_parameters": micro, "simulations_by_kind": {"ucs": 6, "dtt": 6, "elastic": 3}, "seeds": [1, 2, 3]}
+    rock = {"name": "coal", "UCS_MPa": 70.0, "WD": 45, "m_i": False, "last": last}
+    nothing = ws.State({}, [ws.Rock("coal", False, False, False)])
+    hours = ws.rock_steps_estimate([rock], nothing, rates)
+    one = {k: ws.run_seconds(k, micro, 45, rates) for k in ("ucs", "dtt", "elastic", "brazilian")}
+    assert hours["calibrations"] * 3600 == pytest.approx(6 * one["ucs"] + 6 * one["dtt"] + 3 * one["elastic"])
+    assert hours["envelope calibrations"] == 0 and hours["Brazilian calibration"] == 0      # no m_i; not granite
+    assert hours["Brazilian tests"] * 3600 == pytest.approx(3 * one["brazilian"])
+    assert hours["envelopes"] > 0
+    # calibrated, its envelope and Brazilian tests made: nothing left
+    done = ws.State({}, [ws.Rock("coal", False, True, False, "x")])
+    assert sum(ws.rock_steps_estimate([dict(rock, envelope_done=True, bts_done=True)], done, rates).values()) == 0
+    # a rock with m_i: its envelope calibration has the last one's full iterations (2), each adding
+    # three confined tests per seed, and no probes
+    granite = dict(rock, name="granite", m_i=True)
+    four_done = ws.State({}, [ws.Rock("granite", True, True, False, "x")], brazilian=True)
+    h = ws.rock_steps_estimate([granite], four_done, rates)
+    assert h["calibrations"] == 0 and h["envelope calibrations"] > 2 * 3 * (one["ucs"] + one["dtt"]) / 3600
 
 
 def test_a_rock_s_calibration_counts_only_on_the_current_model_and_with_its_envelope_where_it_has_m_i(tmp_path):

@@ -23,8 +23,9 @@ the micro-parameters that stay.
 FINISH_BY (HH:MM or epoch seconds): no step starts after it, and each step gets it (the pools
 order their jobs for it, calibrations start no run that would not end before it). The call ends
 with status 3 when the deadline stopped it with work left, 1 when a step failed (the others whose
-inputs are complete still run), 0 when nothing is left. PLAN=1 prints the steps ready now and what
-each of the others waits for, and runs nothing.
+inputs are complete still run), 0 when nothing is left. PLAN=1 prints the steps ready now, what
+each of the others waits for and the core-hours left (the campaigns', and roughly the rocks' steps:
+``rock_steps_estimate``), and runs nothing.
 """
 from __future__ import annotations
 
@@ -209,6 +210,91 @@ def describe(plan: list[Step], state: State) -> list[str]:
             for s in plan]
 
 
+# the rocks' steps, roughly (PLAN=1): runs by kind, each at its cost weight times its scene's seconds
+# per unit of cost measured in the campaigns (analysis.campaign.campaign_runner.cost_weight)
+SCENE_OF_KIND = {"ucs": "yade_scripts/uniaxial_compression.py", "elastic": "yade_scripts/uniaxial_compression.py",
+                 "dtt": "yade_scripts/direct_tension.py", "brazilian": "yade_scripts/brazilian.py",
+                 "confined": "yade_scripts/confined_compression.py"}
+RATE_CAMPAIGN = {"ucs": "regression", "elastic": "regression", "dtt": "regression", "brazilian": "bts_ratio",
+                 "confined": ENVELOPE_SWEEP}
+ENVELOPE_LEVELS, ENVELOPE_SEEDS = 5, 3      # make envelope's defaults (analysis.studies.envelope_study)
+DEFAULT_RUNS = {"ucs": 6, "dtt": 6, "elastic": 3}   # a calibration with no earlier one to go by (granite's)
+
+
+def run_seconds(kind: str, micro: dict, wd: float, rates: dict, sigma3: float = 0.0) -> float:
+    """One run's estimated seconds: its cost weight times its scene's seconds per unit of cost."""
+    row = {"!SCRIPT": SCENE_OF_KIND[kind], "WD": str(wd), **{k: str(v) for k, v in micro.items()}}
+    if kind == "elastic":
+        row["ELASTIC_ONLY"] = "1"
+    if kind == "confined":
+        row["SIGMA3"] = str(sigma3)
+    return cr.cost_weight(row) * rates[kind]
+
+
+def rock_steps_estimate(rocks: list, state: State, rates: dict) -> dict:
+    """Core-hours left in the rocks' steps, if each calibration takes as many runs as the rock's last
+    one (``rocks``: dicts of name, UCS_MPa, WD, m_i (bool), last = its last calibration's result or
+    None): the four-property calibrations, the envelope calibrations (as many full iterations, each
+    adding 3 confined tests per seed, no probes), the Brazilian calibration, the envelopes (5
+    confinements x 3 seeds at w/d 20) and the Brazilian tests of the rocks (one per seed)."""
+    from analysis.calibration import envelope_target
+    from analysis.fits import envelope as fits
+    from analysis.model import parameters
+    hours = {"calibrations": 0.0, "envelope calibrations": 0.0, "Brazilian calibration": 0.0,
+             "envelopes": 0.0, "Brazilian tests": 0.0}
+    for rock in rocks:
+        have = _rock(state, rock["name"])
+        last = rock.get("last") or {}
+        micro = {k: v for k, v in last.get("micro_parameters", {}).items() if k in ("K_STAR", "C_BOND", "T_BOND", "PHI_B")}
+        runs = last.get("simulations_by_kind") or DEFAULT_RUNS
+        seeds = len(last.get("seeds", [1, 2, 3]))
+        wd = float(rock["WD"])
+        sec = {k: run_seconds(k, micro, wd, rates) for k in ("ucs", "dtt", "elastic", "brazilian")}
+        four = sum(runs.get(k, 0) * sec[k] for k in ("ucs", "dtt", "elastic"))
+        if not have.calibrated:
+            hours["calibrations"] += four / 3600
+        if rock["name"] == BRAZILIAN_ROCK and not state.brazilian:
+            hours["Brazilian calibration"] += (four - runs.get("dtt", 0) * (sec["dtt"] - sec["brazilian"])) / 3600
+        confined = [run_seconds("confined", micro, parameters.ENVELOPE_WD, rates, s3)
+                    for s3 in [0.0] + envelope_target.confinements(float(rock["UCS_MPa"]))]
+        if rock["m_i"] and not have.envelope:
+            iterations = max(1, runs.get("ucs", seeds) // seeds)
+            hours["envelope calibrations"] += iterations * seeds * (sec["ucs"] + sec["dtt"] + sum(confined)) / 3600
+        if not state.final(have) or not rock.get("envelope_done"):
+            hours["envelopes"] += ENVELOPE_SEEDS * sum(
+                run_seconds("confined", micro, parameters.ENVELOPE_WD, rates, s3)
+                for s3 in fits.confinements(float(rock["UCS_MPa"]), ENVELOPE_LEVELS)) / 3600
+        if not state.final(have) or not rock.get("bts_done"):
+            hours["Brazilian tests"] += seeds * sec["brazilian"] / 3600
+    return hours
+
+
+def read_rates(root: str = REPO) -> dict:
+    """Seconds per unit of cost of each kind of run, from its campaign's finished records."""
+    out = {}
+    for kind, campaign in RATE_CAMPAIGN.items():
+        rows = [r for r in cr.read_table(os.path.join(root, "campaigns", f"{campaign}.table")) if cr.finished(r)]
+        out[kind] = cr.scene_rates(rows).get(SCENE_OF_KIND[kind], cr.seconds_per_cost(rows))
+    return out
+
+
+def read_rock_rows(state: State, root: str = REPO) -> list:
+    """The rock table's rows with each rock's last calibration (of any model version) and whether its
+    envelope and Brazilian tests are of the current model."""
+    folder = os.path.join(root, "results", "calibration")
+    out = []
+    with open(os.path.join(root, "campaigns", "rocks.csv"), newline="") as f:
+        for row in csv.DictReader(f):
+            path = os.path.join(folder, f"{row['name']}.json")
+            env = os.path.join(root, "results", "envelope", f"{row['name']}.json")
+            out.append({"name": row["name"], "UCS_MPa": row["UCS_MPa"], "WD": row.get("WD") or 45, "m_i": bool((row.get("m_i") or "").strip()),
+                        "last": records.read(path) if os.path.exists(path) else None,
+                        "envelope_done": os.path.exists(env) and records.model_version(records.read(env)) == records.MODEL_VERSION,
+                        "bts_done": os.path.exists(os.path.join(root, "campaigns", "bts_rocks.table"))
+                        and all(cr.finished(r) for r in cr.read_table(os.path.join(root, "campaigns", "bts_rocks.table")))})
+    return out
+
+
 def campaign_complete(name: str) -> bool:
     path = os.path.join(REPO, "campaigns", f"{name}.table")
     return all(cr.finished(r) for r in cr.read_table(path))
@@ -260,9 +346,14 @@ def main(argv=None) -> int:
         print("\n".join(describe(plan, read_state())))
         left = [cr.estimate(os.path.join(REPO, "campaigns", f"{n}.table"), int(opts.get("JOBS", 2)))
                 for n in sorted(set(FIRST) | set(FILL) | set(LAST))]
-        print(f"campaigns left: {sum(e['to_run'] for e in left)} jobs, about "
-              f"{sum(e['core_hours'] for e in left):.1f} core-hours (make campaign-costs; the calibrations, "
-              f"envelopes and Brazilian tests of the rocks come on top)")
+        campaigns = sum(e["core_hours"] for e in left)
+        print(f"campaigns left: {sum(e['to_run'] for e in left)} jobs, about {campaigns:.1f} core-hours (make campaign-costs)")
+        state = read_state()
+        rocks = rock_steps_estimate(read_rock_rows(state), state, read_rates())
+        print("the rocks' steps, roughly (each calibration taking as many runs as the rock's last one): "
+              + ", ".join(f"{k} {v:.1f}" for k, v in rocks.items()) + " core-hours")
+        total = campaigns + sum(rocks.values())
+        print(f"in all about {total:.0f} core-hours, {total / int(opts.get('JOBS', 2)):.0f} h on {opts.get('JOBS', 2)} cores")
         return 0
     passed = [f"{k}={opts[k]}" for k in PASSED if k in opts]
 
