@@ -324,21 +324,42 @@ def test_a_calibration_stopped_for_the_deadline_exits_3_and_writes_no_result(tmp
     assert lab.calls == 0 and not list((tmp_path / "results").rglob("*.json"))    # no result, no record
 
 
-def test_the_deadline_estimate_uses_the_calibration_s_own_runs_then_any_calibration_s(tmp_path):
+def test_the_deadline_estimate_uses_the_calibration_s_own_runs_then_any_calibration_s(tmp_path, monkeypatch):
     from analysis.calibration import calibrate_rock as cr
-    from analysis.campaign import campaign_runner
+    from analysis.campaign import campaign_runner, records
     import json
+    v = records.MODEL_VERSION
     own, others = tmp_path / "own", tmp_path / "others" / "granite" / "iter0"
     own.mkdir()
     others.mkdir(parents=True)
     for seed, wall in ((1, 100.0), (2, 300.0), (3, 200.0)):
-        (others / f"ucs_seed{seed}.json").write_text(json.dumps({"WD": 10.0, "wall_time_s": wall}))
-    (others / "dtt_seed1.json").write_text(json.dumps({"WD": 10.0}))           # no wall time: left out
+        (others / f"ucs_seed{seed}.json").write_text(json.dumps({"WD": 10.0, "wall_time_s": wall, "model_version": v}))
+    (others / "dtt_seed1.json").write_text(json.dumps({"WD": 10.0, "model_version": v}))     # no wall time: left out
+    # an older model's run (another loading) is left out too
+    (others / "ucs_seed4.json").write_text(json.dumps({"WD": 10.0, "wall_time_s": 9000.0, "model_version": v - 1}))
     weight = campaign_runner.cost_weight({"WD": 10.0, "!SCRIPT": cr.SCENES["ucs"][0]})
     assert cr.seconds_per_cost(str(own), str(tmp_path / "others")) == pytest.approx(200.0 / weight)
-    (own / "ucs_seed1.json").write_text(json.dumps({"WD": 10.0, "wall_time_s": 50.0}))
+    (own / "ucs_seed1.json").write_text(json.dumps({"WD": 10.0, "wall_time_s": 50.0, "model_version": v}))
     assert cr.seconds_per_cost(str(own), str(tmp_path / "others")) == pytest.approx(50.0 / weight)
+    # no calibration has run: the regression campaign's UCS tests, else the runner's fallback
+    monkeypatch.setattr(cr, "campaign_rate", lambda: 0.05)
+    assert cr.seconds_per_cost(str(tmp_path / "none")) == 0.05
+    monkeypatch.setattr(cr, "campaign_rate", lambda: None)
     assert cr.seconds_per_cost(str(tmp_path / "none")) == campaign_runner.FALLBACK_SECONDS_PER_COST
+
+
+def test_a_first_calibration_takes_its_estimate_from_the_regression_s_ucs_tests():
+    from analysis.calibration import calibrate_rock as cr
+    from analysis.campaign import campaign_runner
+    rate = cr.campaign_rate()
+    import os
+    rows = [r for r in campaign_runner.read_table(os.path.join(campaign_runner.REPO, "campaigns", "regression.table"))
+            if campaign_runner.finished(r)]
+    ucs = [r for r in rows if r["!SCRIPT"] == cr.SCENES["ucs"][0]]
+    if len(ucs) < campaign_runner.MIN_RECORDS_PER_SCENE:
+        assert rate is None
+    else:
+        assert rate == pytest.approx(campaign_runner.seconds_per_cost(ucs))
 
 
 def test_an_envelope_calibration_starts_from_the_four_property_one_without_elastic_probes(tmp_path, monkeypatch):

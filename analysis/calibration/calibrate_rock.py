@@ -336,14 +336,27 @@ class DeadlineReached(RuntimeError):
 def seconds_per_cost(*folders: str) -> float:
     """Median wall time per unit of cost weight of the finished runs under the first of ``folders``
     that has any (a calibration's own folder, every iteration; then every calibration's, since a
-    rock's micro-parameters move its UCS test between 12 and 54 min at w/d 45), or the campaign
-    runner's fallback when there is none yet."""
+    rock's micro-parameters move its UCS test between 12 and 108 min at w/d 45); with none yet, the
+    regression campaign's UCS tests' (campaign_rate), else the campaign runner's fallback."""
     import glob
     for folder in folders:
         rates = _rates(glob.glob(os.path.join(folder, "**", "*_seed*.json"), recursive=True))
         if rates:
             return float(np.median(rates))
-    return campaign_runner.FALLBACK_SECONDS_PER_COST
+    return campaign_rate() or campaign_runner.FALLBACK_SECONDS_PER_COST
+
+
+def campaign_rate() -> float | None:
+    """Seconds per unit of cost of the regression campaign's finished UCS tests (the calibration's
+    own scene and loading, on this model version), or None if it has fewer than three.  A first
+    calibration on a new machine starts from it: the runner's fixed fallback (a 20 min UCS test at
+    w/d 45) is 0.63 times what the regression's 62 UCS tests took, so with the 1.5 margin a run
+    started near the stop would not end before it."""
+    table = os.path.join(REPO, "campaigns", "regression.table")
+    if not os.path.exists(table):
+        return None
+    rows = [r for r in campaign_runner.read_table(table) if campaign_runner.finished(r)]
+    return campaign_runner.scene_rates(rows).get(SCENES["ucs"][0])
 
 
 def _rates(paths) -> list:
@@ -352,7 +365,8 @@ def _rates(paths) -> list:
         rec = records.read(path)
         kind = os.path.basename(path).rsplit("_seed", 1)[0]
         wall = rec.get("wall_time_s")
-        if not isinstance(wall, (int, float)) or wall <= 0 or (kind not in SCENES and sigma3_of(kind) is None):
+        if not isinstance(wall, (int, float)) or wall <= 0 or (kind not in SCENES and sigma3_of(kind) is None) \
+                or records.model_version(rec) != records.MODEL_VERSION:     # an older model ran another loading
             continue
         scene, extra = (CONFINED_SCENE, {}) if sigma3_of(kind) is not None else SCENES[kind]
         row = dict(extra, **{k: v for k, v in rec.items() if isinstance(v, (int, float))}, **{"!SCRIPT": scene})
