@@ -278,10 +278,12 @@ def read_rates(root: str = REPO) -> dict:
     return out
 
 
-def read_rock_rows(state: State, root: str = REPO) -> list:
+def read_rock_rows(root: str = REPO) -> list:
     """The rock table's rows with each rock's last calibration (of any model version) and whether its
     envelope and Brazilian tests are of the current model."""
     folder = os.path.join(root, "results", "calibration")
+    bts_table = os.path.join(root, "campaigns", "bts_rocks.table")
+    bts_done = os.path.exists(bts_table) and all(cr.finished(r) for r in cr.read_table(bts_table))
     out = []
     with open(os.path.join(root, "campaigns", "rocks.csv"), newline="") as f:
         for row in csv.DictReader(f):
@@ -290,8 +292,7 @@ def read_rock_rows(state: State, root: str = REPO) -> list:
             out.append({"name": row["name"], "UCS_MPa": row["UCS_MPa"], "WD": row.get("WD") or 45, "m_i": bool((row.get("m_i") or "").strip()),
                         "last": records.read(path) if os.path.exists(path) else None,
                         "envelope_done": os.path.exists(env) and records.model_version(records.read(env)) == records.MODEL_VERSION,
-                        "bts_done": os.path.exists(os.path.join(root, "campaigns", "bts_rocks.table"))
-                        and all(cr.finished(r) for r in cr.read_table(os.path.join(root, "campaigns", "bts_rocks.table")))})
+                        "bts_done": bts_done})
     return out
 
 
@@ -349,7 +350,7 @@ def main(argv=None) -> int:
         campaigns = sum(e["core_hours"] for e in left)
         print(f"campaigns left: {sum(e['to_run'] for e in left)} jobs, about {campaigns:.1f} core-hours (make campaign-costs)")
         state = read_state()
-        rocks = rock_steps_estimate(read_rock_rows(state), state, read_rates())
+        rocks = rock_steps_estimate(read_rock_rows(), state, read_rates())
         print("the rocks' steps, roughly (each calibration taking as many runs as the rock's last one): "
               + ", ".join(f"{k} {v:.1f}" for k, v in rocks.items()) + " core-hours")
         total = campaigns + sum(rocks.values())
