@@ -17,6 +17,19 @@ from conftest import REPO
 UCS, DTT, BIAXIAL, BRAZILIAN, CARVING = cr.SCENES
 
 
+def exec_done(proc, timeout=5.0):
+    """Wait until a just-started process's /proc environ is its own: Popen returns once exec is past
+    its point of no return, but the kernel sets the new environ's bounds a moment later, and a read
+    in that window is empty (the CI flake of stop 36)."""
+    end = time.time() + timeout
+    while time.time() < end:
+        with open(f"/proc/{proc.pid}/environ", "rb") as f:
+            if f.read():
+                return proc
+        time.sleep(0.01)
+    raise AssertionError(f"process {proc.pid} has no environ after {timeout} s")
+
+
 def smoke_jobs(folder, levels=(4, 8)):
     jobs = []
     for t in levels:
@@ -271,7 +284,7 @@ def test_a_job_still_running_from_an_earlier_pool_is_not_started_again_nor_clear
     writing = tmp_path / "records" / "ucs_t4.json.tmp"
     writing.write_text("{")
     env = dict(os.environ, YADE_BATCH=f"{table}:{ucs_row['_line']}")
-    job = subprocess.Popen(["sleep", "30"], env=env)
+    job = exec_done(subprocess.Popen(["sleep", "30"], env=env))
     try:
         assert cr.running_jobs(str(table)) == {ucs_row["_line"]: job.pid}
         assert cr.running_jobs(str(tmp_path / "other.table")) == {}
@@ -301,6 +314,7 @@ def test_a_job_carried_over_from_an_earlier_pool_holds_its_core(tmp_path, monkey
     carried = subprocess.Popen([sys.executable, "-c", f"import time; time.sleep(2.3); "
                                 f"open({str(tmp_path / 'records' / 'ucs_t8.json')!r}, 'w').write({record!r})"],
                                env=dict(os.environ, YADE_BATCH=f"{table}:{line}"))
+    exec_done(carried)
     started, live = [], []
 
     class Job:                       # a yade-batch call that takes 2 s (the carried job ends mid-way through the second)
