@@ -352,11 +352,7 @@ def campaign_rate() -> float | None:
     calibration on a new machine starts from it: the runner's fixed fallback (a 20 min UCS test at
     w/d 45) is 0.63 times what the regression's 62 UCS tests took, so with the 1.5 margin a run
     started near the stop would not end before it."""
-    table = os.path.join(REPO, "campaigns", "regression.table")
-    if not os.path.exists(table):
-        return None
-    rows = [r for r in campaign_runner.read_table(table) if campaign_runner.finished(r)]
-    return campaign_runner.scene_rates(rows).get(SCENES["ucs"][0])
+    return campaign_runner.scene_rate(os.path.join(REPO, "campaigns", "regression.table"), SCENES["ucs"][0])
 
 
 def _rates(paths) -> list:

@@ -729,6 +729,14 @@ def scene_rates(done: list) -> dict:
     return rates
 
 
+def scene_rate(table_path: str, scene: str) -> float | None:
+    """Seconds per unit of cost of one scene's finished jobs in a campaign (scene_rates), or None
+    if the campaign has no table or fewer than MIN_RECORDS_PER_SCENE of them."""
+    if not os.path.exists(table_path):
+        return None
+    return scene_rates([r for r in read_table(table_path) if finished(r)]).get(scene)
+
+
 def job_estimate(per_cost, interrupted: dict):
     """A campaign's estimate of a job's seconds: its cost weight times the seconds per unit of cost
     (a number, or scene_rates: the job's scene's, else all jobs'), and no less than

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from analysis import command_line
+from analysis.calibration import calibrate_rock
 from analysis.campaign import campaign_runner as cr, records
 
 REPO = records.REPO
@@ -212,9 +213,8 @@ def describe(plan: list[Step], state: State) -> list[str]:
 
 # the rocks' steps, roughly (PLAN=1): runs by kind, each at its cost weight times its scene's seconds
 # per unit of cost measured in the campaigns (analysis.campaign.campaign_runner.cost_weight)
-SCENE_OF_KIND = {"ucs": "yade_scripts/uniaxial_compression.py", "elastic": "yade_scripts/uniaxial_compression.py",
-                 "dtt": "yade_scripts/direct_tension.py", "brazilian": "yade_scripts/brazilian.py",
-                 "confined": "yade_scripts/confined_compression.py"}
+SCENE_OF_KIND = {**{kind: scene for kind, (scene, _) in calibrate_rock.SCENES.items()},
+                 "confined": calibrate_rock.CONFINED_SCENE}
 RATE_CAMPAIGN = {"ucs": "regression", "elastic": "regression", "dtt": "regression", "brazilian": "bts_ratio",
                  "confined": ENVELOPE_SWEEP}
 ENVELOPE_LEVELS, ENVELOPE_SEEDS = 5, 3      # make envelope's defaults (analysis.studies.envelope_study)
@@ -273,8 +273,9 @@ def read_rates(root: str = REPO) -> dict:
     """Seconds per unit of cost of each kind of run, from its campaign's finished records."""
     out = {}
     for kind, campaign in RATE_CAMPAIGN.items():
-        rows = [r for r in cr.read_table(os.path.join(root, "campaigns", f"{campaign}.table")) if cr.finished(r)]
-        out[kind] = cr.scene_rates(rows).get(SCENE_OF_KIND[kind], cr.seconds_per_cost(rows))
+        table = os.path.join(root, "campaigns", f"{campaign}.table")
+        out[kind] = cr.scene_rate(table, SCENE_OF_KIND[kind]) or cr.seconds_per_cost(
+            [r for r in cr.read_table(table) if cr.finished(r)])
     return out
 
 
