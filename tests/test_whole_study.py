@@ -114,10 +114,15 @@ def test_the_deadline_is_passed_on_and_no_step_starts_after_it():
     assert not any(a.startswith("FINISH_BY") for a in fake.calls[0] + fake.calls[1])   # analyses need none
 
 
-def test_a_step_stopped_for_the_deadline_ends_the_call_and_the_next_call_resumes_it():
+def test_a_step_stopped_for_the_deadline_lets_the_later_steps_use_the_time_left_and_the_next_call_resumes_it():
+    # validate ends early when no rock's next UCS test fits before FINISH_BY: the envelope sweep's
+    # shorter runs take the cores meanwhile, instead of both idling until the stop
     fake = FakeStudy(complete=ws.FIRST, stop_at="validate")
     assert run(fake) == ws.DEADLINE_EXIT
-    assert targets(fake)[-1] == "validate"
+    calls = targets(fake)
+    assert calls.index("campaigns TABLES=envelope_sweep FILL=wd_sweep") > calls.index("validate")
+    # nothing that needs validate's rocks ran
+    assert not any(c.startswith("envelope ROCK") or c == "bts-rocks" for c in calls)
     fake.stop_at, fake.calls = None, []
     assert run(fake) == 0
     assert "validate" in targets(fake) and "envelope ROCK=coal" in targets(fake)

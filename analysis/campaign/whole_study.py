@@ -21,8 +21,9 @@ its envelope and Brazilian tests wait for that second calibration, so they are m
 the micro-parameters that stay.
 
 FINISH_BY (HH:MM or epoch seconds): no step starts after it, and each step gets it (the pools
-order their jobs for it, calibrations start no run that would not end before it). The call ends
-with status 3 when the deadline stopped it with work left, 1 when a step failed (the others whose
+order their jobs for it, calibrations start no run that would not end before it). A step stopped
+for it before it (a calibration whose next runs do not fit) does not end the call: the steps after
+it use the time left. The call ends with status 3 when the deadline stopped it with work left, 1 when a step failed (the others whose
 inputs are complete still run), 0 when nothing is left. PLAN=1 prints the steps ready now, what
 each of the others waits for and the core-hours left (the campaigns', and roughly the rocks' steps:
 ``rock_steps_estimate``), and runs nothing.
@@ -176,8 +177,9 @@ def next_step(plan: list[Step], state: State, ran: set):
 def run_study(plan: list[Step], read_state: Callable[[], State], execute: Callable[[list], int],
               deadline: float | None = None, echo=print, clock=time.time) -> int:
     """Run the plan's steps as they become ready (``execute(make_args)`` returns the exit status);
-    0 when nothing is left, 1 if a step failed, DEADLINE_EXIT if the deadline stopped it."""
-    ran, failed = set(), []
+    0 when nothing is left, 1 if a step failed, DEADLINE_EXIT if the deadline stopped one (the steps
+    after it still run while the deadline is ahead) or came before the steps left."""
+    ran, failed, stopped = set(), [], []
     while True:
         state = read_state()
         step = next_step(plan, state, ran)
@@ -191,14 +193,19 @@ def run_study(plan: list[Step], read_state: Callable[[], State], execute: Callab
         echo(f"study: {time.strftime('%H:%M:%S')} {step.name}: make {' '.join(args)}")
         status = execute(args)
         if status == DEADLINE_EXIT:
+            # it ends once no run of its own fits before FINISH_BY, which can be long before it (a rock's
+            # next UCS tests take 30-90 min): the steps after it use the time left with shorter runs
             echo(f"study: '{step.name}' stopped for FINISH_BY; run again to resume")
-            return DEADLINE_EXIT
+            stopped.append(step.name)
+            continue
         if status != 0:
             echo(f"study: '{step.name}' failed (exit {status}); the steps that do not need it go on")
             failed.append(step.name)
     if failed:
         echo(f"study: failed: {', '.join(failed)}")
         return 1
+    if stopped:
+        return DEADLINE_EXIT
     waiting = [s for s in plan if not s.ready(read_state())]
     for s in waiting:
         echo(f"study: '{s.name}' waits for {s.waits_for}")
