@@ -64,3 +64,35 @@ def test_each_local_calibration_gets_one_worker_and_the_slurm_options_pass_on():
 def test_bad_input_is_refused_naming_the_parameter(capsys):
     assert ca.main(["JOBS=0"]) == 2 and "JOBS=0" in capsys.readouterr().err
     assert ca.main(["ROCKS=x"]) == 2 and "unknown option ROCKS" in capsys.readouterr().err
+
+
+def test_the_longest_rock_goes_first_and_alone_when_one_worker_could_not_run_two_of_its_tests_before_the_stop():
+    seconds = {"granite": 1800.0, "sandstone": 1700.0, "coal": 2400.0, "hawkesbury": 5500.0}
+    order, alone = ca.plan(seconds, seconds_left=160 * 60)
+    assert order == ["hawkesbury", "coal", "granite", "sandstone"]
+    assert alone == {"hawkesbury"}             # 2 x 1.5 x 92 min > 160 min; coal's 2 x 1.5 x 40 min is not
+    assert ca.plan(seconds, seconds_left=None) == (order, set())      # no stop: order only
+    # estimated from the rock's w/d (and micro-parameters): Hawkesbury's w/d 67.5 is 3.4 times the cost
+    rows = {r["name"]: r for r in ca.rock_rows()}
+    ratio = ca.ucs_seconds(dict(rows["granite"], name="nowhere"), 1.0) / ca.ucs_seconds(
+        dict(rows["granite"], name="nowhere", WD="67.5"), 1.0)
+    assert abs(ratio - (45 / 67.5) ** 3) < 1e-9
+
+
+def test_a_rock_alone_takes_every_worker_and_the_others_wait_for_it(tmp_path):
+    stamps = tmp_path / "stamps"
+    stamps.mkdir()
+    workers = {}
+
+    def stand_in(rock, n):
+        workers[rock] = n
+        code = (f"import time; open(r'{stamps}/{rock}.start','w').write(repr(time.time())); time.sleep(0.4); "
+                f"open(r'{stamps}/{rock}.end','w').write(repr(time.time()))")
+        return [sys.executable, "-c", code]
+    failed, stopped = ca.run_all(["hawkesbury", "granite", "sandstone", "coal"], 2, stand_in, str(tmp_path / "logs"),
+                                 echo=lambda s: None, poll_s=0.05, alone={"hawkesbury"})
+    assert failed == stopped == []
+    assert workers == {"hawkesbury": 2, "granite": 1, "sandstone": 1, "coal": 2}
+    when = {r: (float((stamps / f"{r}.start").read_text()), float((stamps / f"{r}.end").read_text())) for r in workers}
+    assert all(when[r][0] >= when["hawkesbury"][1] for r in ("granite", "sandstone", "coal"))
+    assert when["sandstone"][0] < when["granite"][1]                  # the others side by side after it
