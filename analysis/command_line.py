@@ -1,6 +1,23 @@
 """The KEY=VALUE command lines of the make targets that take options (`make calibrate ROCK=granite`)."""
 from __future__ import annotations
 
+import os
+
+# exit status of a command stopped by FINISH_BY with work left (not a failure: the same command resumes)
+DEADLINE_EXIT = 3
+# make turns every failing status into 2; a caller that must tell such a stop from a failure through
+# make (`make study`) names a file here, and the command stopped by FINISH_BY creates it
+DEADLINE_MARK = "FJM_DEADLINE_MARK"
+
+
+def stopped_for_deadline() -> int:
+    """DEADLINE_EXIT, after creating the file DEADLINE_MARK names (if it is set)."""
+    mark = os.environ.get(DEADLINE_MARK)
+    if mark:
+        with open(mark, "w") as f:
+            f.write(f"{os.getpid()}\n")
+    return DEADLINE_EXIT
+
 
 def key_values(argv, error=ValueError) -> dict:
     """``KEY=VALUE`` arguments as {KEY (upper case): VALUE}; an empty value counts as not given (make

@@ -232,3 +232,16 @@ def test_a_rock_s_calibration_counts_only_on_the_current_model_and_with_its_enve
     assert rocks["granite"].calibrated and not rocks["granite"].envelope and not state.final(rocks["granite"])
     assert state.final(rocks["coal"]) and '"C_BOND": 12' in rocks["coal"].micro
     assert not rocks["marble"].calibrated and not state.final(rocks["marble"])      # an older model's
+
+
+def test_a_step_stopped_for_the_deadline_is_told_from_a_failure_through_make(tmp_path):
+    # make says 2 for any failing recipe; the stopped command says it in the study's mark file
+    stop = ("from analysis import command_line; import sys; "
+            "sys.exit(command_line.stopped_for_deadline())")
+    (tmp_path / "Makefile").write_text(f"stop:\n\t/usr/bin/python3 -c '{stop}'\nfail:\n\texit 3\nok:\n\ttrue\n")
+    env = dict(os.environ, PYTHONPATH=ws.REPO)
+    execute = ws.make_runner(str(tmp_path), [], env, str(tmp_path / "cache" / "mark"))
+    assert execute(["stop"]) == ws.DEADLINE_EXIT
+    assert execute(["fail"]) == 2               # a plain exit 3 is a failure, as make says
+    assert execute(["ok"]) == 0
+    assert not (tmp_path / "cache" / "mark").exists()

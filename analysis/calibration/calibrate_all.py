@@ -96,7 +96,9 @@ def run_all(rocks: list[str], jobs: int, make_command, log_dir: str, echo=print,
             workers = jobs if rock in alone or not pending else 1
             log = os.path.join(log_dir, f"{rock}.log")
             handle = open(log, "w")
-            running[rock] = (subprocess.Popen(make_command(rock, workers), cwd=REPO, stdout=handle,
+            # a rock's own stop is told by its exit status here, not by the mark of the whole command
+            env = {k: v for k, v in os.environ.items() if k != command_line.DEADLINE_MARK}
+            running[rock] = (subprocess.Popen(make_command(rock, workers), cwd=REPO, stdout=handle, env=env,
                                               stderr=subprocess.STDOUT), handle, log)
             echo(f"{rock}: calibrating (log {os.path.relpath(log, REPO)})")
         time.sleep(poll_s)
@@ -159,7 +161,7 @@ def main(argv=None) -> int:
         return 1
     if stopped:
         print(f"stopped for FINISH_BY: {', '.join(stopped)} not finished; the same command resumes them", file=sys.stderr)
-        return DEADLINE_EXIT
+        return command_line.stopped_for_deadline()
     return 0
 
 

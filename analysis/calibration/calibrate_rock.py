@@ -87,7 +87,7 @@ SCENES = {"ucs": ("yade_scripts/uniaxial_compression.py", {}),
 # what each kind of run measures
 MEASURES = {"ucs": ("UCS_MPa", "E_GPa", "nu"), "dtt": ("TS_MPa",), "brazilian": ("TS_MPa",), "elastic": cal.ELASTIC}
 # exit status of a calibration stopped by FINISH_BY (not a failure: the same command resumes it)
-DEADLINE_EXIT = 3
+DEADLINE_EXIT = command_line.DEADLINE_EXIT
 TS_TESTS = {"direct": "dtt", "brazilian": "brazilian"}     # TS_TEST -> the kind of run that measures TS
 BTS_FIT = os.path.join(REPO, "results", "bts_ratio", "relationship.json")
 CONFINED_SCENE = "yade_scripts/confined_compression.py"
@@ -770,7 +770,7 @@ def main(argv=None) -> int:
     except DeadlineReached as stop:
         print(f"{target.name}: stopped for the deadline ({stop}); its finished runs are kept, and the same "
               "command resumes from them", flush=True)
-        return DEADLINE_EXIT
+        return command_line.stopped_for_deadline()
     result["source"] = source
     result["model_version"] = records.MODEL_VERSION
     result["coefficients"] = os.path.relpath(path, REPO)

@@ -44,7 +44,7 @@ from analysis.calibration import calibrate_rock
 from analysis.campaign import campaign_runner as cr, records
 
 REPO = records.REPO
-DEADLINE_EXIT = 3
+DEADLINE_EXIT = command_line.DEADLINE_EXIT
 # the paper's calibration path: the regression (and the sensitivity, which the paper runs first)
 FIRST = ("regression", "sensitivity", "sensitivity_fixed_speed")
 # the envelope calibrations' path (issue 18)
@@ -337,6 +337,24 @@ def read_state(root: str = REPO) -> State:
                  os.path.exists(brazilian) and records.model_version(records.read(brazilian)) == records.MODEL_VERSION)
 
 
+def make_runner(repo: str, passed: list, env: dict, mark: str) -> Callable[[list], int]:
+    """``execute(make_args)``: runs ``make -C repo make_args passed`` and returns its status, or
+    DEADLINE_EXIT where the step stopped for FINISH_BY: make says 2 for any failing recipe, so the
+    step says it in the file ``mark`` (command_line.stopped_for_deadline)."""
+    env = dict(env, **{command_line.DEADLINE_MARK: mark})
+    os.makedirs(os.path.dirname(mark), exist_ok=True)
+
+    def execute(args):
+        if os.path.exists(mark):
+            os.remove(mark)
+        status = subprocess.run(["make", "--no-print-directory", "-C", repo] + args + passed, env=env).returncode
+        stopped = os.path.exists(mark)
+        if stopped:
+            os.remove(mark)
+        return DEADLINE_EXIT if status != 0 and stopped else status
+    return execute
+
+
 def main(argv=None) -> int:
     try:
         opts = command_line.key_values(sys.argv[1:] if argv is None else argv, WholeStudyError)
@@ -369,8 +387,7 @@ def main(argv=None) -> int:
     # each step gets exactly the variables given here, not those of the `make study` that started this
     env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL", "MAKEOVERRIDES")}
 
-    def execute(args):
-        return subprocess.run(["make", "--no-print-directory", "-C", REPO] + args + passed, env=env).returncode
+    execute = make_runner(REPO, passed, env, os.path.join(REPO, "cache", f"study_deadline_mark.{os.getpid()}"))
 
     return run_study(plan, read_state, execute, deadline, echo=lambda s: print(s, flush=True))
 
