@@ -6,27 +6,37 @@ import time
 from analysis.calibration import calibrate_all as ca
 
 
-def test_rocks_run_side_by_side_and_a_failure_is_named(tmp_path):
-    stamps = tmp_path / "stamps"
-    stamps.mkdir()
+class StampingStandIn:
+    """A stand-in calibration command that stamps when each rock started and ended (and runs ``then``
+    after), noting the workers it was given."""
 
-    workers = {}
+    def __init__(self, folder, seconds, then=lambda rock: ""):
+        self.stamps, self.seconds, self.then, self.workers = folder / "stamps", seconds, then, {}
+        self.stamps.mkdir()
 
-    def stand_in(rock, n):
-        workers[rock] = n
-        # records when it started and ended, says what a calibration says, fails for "coal"
-        code = (f"import time,sys; open(r'{stamps}/{rock}.start','w').write(repr(time.time())); time.sleep(0.6); "
-                f"open(r'{stamps}/{rock}.end','w').write(repr(time.time())); print('iteration 0'); "
-                f"print('{rock}: converged after 1 full iteration(s)'); print('UCS 1 2 3'); "
-                f"sys.exit(1 if '{rock}' == 'coal' else 0)")
+    def __call__(self, rock, n):
+        self.workers[rock] = n
+        code = (f"import time,sys; open(r'{self.stamps}/{rock}.start','w').write(repr(time.time())); "
+                f"time.sleep({self.seconds}); open(r'{self.stamps}/{rock}.end','w').write(repr(time.time())); "
+                + self.then(rock))
         return [sys.executable, "-c", code]
+
+    def when(self):
+        return {r: (float((self.stamps / f"{r}.start").read_text()), float((self.stamps / f"{r}.end").read_text()))
+                for r in self.workers}
+
+
+def test_rocks_run_side_by_side_and_a_failure_is_named(tmp_path):
+    # says what a calibration says, fails for "coal"
+    stand_in = StampingStandIn(tmp_path, 0.6, lambda rock: (
+        f"print('iteration 0'); print('{rock}: converged after 1 full iteration(s)'); print('UCS 1 2 3'); "
+        f"sys.exit(1 if '{rock}' == 'coal' else 0)"))
     said = []
     failed, stopped = ca.run_all(["granite", "sandstone", "coal"], 2, stand_in, str(tmp_path / "logs"),
                                  echo=said.append, poll_s=0.05)
     assert failed == ["coal"] and stopped == []
-    assert workers == {"granite": 1, "sandstone": 1, "coal": 2}     # the last one alone takes both cores
-    when = {r: (float((stamps / f"{r}.start").read_text()), float((stamps / f"{r}.end").read_text()))
-            for r in ("granite", "sandstone", "coal")}
+    assert stand_in.workers == {"granite": 1, "sandstone": 1, "coal": 2}     # the last one alone takes both cores
+    when = stand_in.when()
     # two at a time: the first two overlap, the third starts once one of them has ended
     assert when["sandstone"][0] < when["granite"][1] and when["granite"][0] < when["sandstone"][1]
     assert when["coal"][0] >= min(when["granite"][1], when["sandstone"][1])
@@ -80,19 +90,11 @@ def test_the_longest_rock_goes_first_and_alone_when_one_worker_could_not_run_two
 
 
 def test_a_rock_alone_takes_every_worker_and_the_others_wait_for_it(tmp_path):
-    stamps = tmp_path / "stamps"
-    stamps.mkdir()
-    workers = {}
-
-    def stand_in(rock, n):
-        workers[rock] = n
-        code = (f"import time; open(r'{stamps}/{rock}.start','w').write(repr(time.time())); time.sleep(0.4); "
-                f"open(r'{stamps}/{rock}.end','w').write(repr(time.time()))")
-        return [sys.executable, "-c", code]
+    stand_in = StampingStandIn(tmp_path, 0.4)
     failed, stopped = ca.run_all(["hawkesbury", "granite", "sandstone", "coal"], 2, stand_in, str(tmp_path / "logs"),
                                  echo=lambda s: None, poll_s=0.05, alone={"hawkesbury"})
     assert failed == stopped == []
-    assert workers == {"hawkesbury": 2, "granite": 1, "sandstone": 1, "coal": 2}
-    when = {r: (float((stamps / f"{r}.start").read_text()), float((stamps / f"{r}.end").read_text())) for r in workers}
+    assert stand_in.workers == {"hawkesbury": 2, "granite": 1, "sandstone": 1, "coal": 2}
+    when = stand_in.when()
     assert all(when[r][0] >= when["hawkesbury"][1] for r in ("granite", "sandstone", "coal"))
     assert when["sandstone"][0] < when["granite"][1]                  # the others side by side after it
