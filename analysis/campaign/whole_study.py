@@ -24,9 +24,9 @@ FINISH_BY (HH:MM or epoch seconds): no step starts after it, and each step gets 
 order their jobs for it, calibrations start no run that would not end before it). A step stopped
 for it before it (a calibration whose next runs do not fit) does not end the call: the steps after
 it use the time left. The call ends with status 3 when the deadline stopped it with work left, 1
-when a step failed (the others whose inputs are complete still run), 0 when nothing is left. PLAN=1 prints the steps ready now, what
-each of the others waits for and the core-hours left (the campaigns', and roughly the rocks' steps:
-``rock_steps_estimate``), and runs nothing.
+when a step failed (the others whose inputs are complete still run), 0 when nothing is left.
+PLAN=1 prints the steps ready now, what each of the others waits for and the core-hours left (the
+campaigns', and roughly the rocks' steps: ``rock_steps_estimate``), and runs nothing.
 """
 from __future__ import annotations
 
