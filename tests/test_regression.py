@@ -132,6 +132,20 @@ def test_ucs_tests_without_a_peak_stay_out_of_eq20_but_serve_the_elastic_fits():
     assert "lower bound" in rg.report({**fits, "campaign": rg.campaign_state(len(table), 100)}, len(table))
 
 
+def test_a_ucs_test_that_blew_up_stays_out_of_eq20():
+    # one set whose kinetic energy outgrew the platens' work (set098 of model version 2: 394 times,
+    # a "UCS" of 7.8 c where the others give at most 2.8 c): it alone took Eq 20's R² from 0.90 to 0.22
+    table = synthetic()
+    table["max_ke_over_work_prepeak"] = 1e-3
+    table.loc[table.index[5], "max_ke_over_work_prepeak"] = 394.0
+    table.loc[table.index[5], "UCS_MPa"] *= 3.0
+    fits = rg.fit_all(table)
+    assert fits["eq20_UCS"]["excluded_unstable"] == [str(table.index[5])]
+    assert fits["eq20_UCS"]["n"] == len(table) - 1 and fits["eq17_E"]["n"] == len(table)
+    assert fits["eq20_UCS"]["R2"] > 0.9
+    assert "not quasi-static" in rg.report({**fits, "campaign": rg.campaign_state(len(table), 100)}, len(table))
+
+
 def test_design_study_finds_how_many_sets_reproduce_the_full_fit():
     """Prefixes of a 90-set design plus a 10-set supplement: a large enough prefix keeps every term
     and coefficient of the full fit; the chosen size is the smallest such prefix."""

@@ -11,7 +11,8 @@ Forms, as in the paper:
   Eq 19  TS/t   = a ln k* + b
   (each also fitted with a curvature term a2 (ln k*)², kept only if it earns its place)
   Eq 20  UCS/c  = a1 k* + a2 tan φb + a3 E*/c + a4 t/c + a0
-Eq 20 is fitted only on UCS tests that reached a peak: a test stopped at MAX_STRAIN before its
+Eq 20 is fitted only on UCS tests that reached a peak and stayed quasi-static (a test whose
+kinetic energy outgrew the platens' work blew up: KE_OVER_WORK_LIMIT): a test stopped at MAX_STRAIN before its
 stress fell gives a lower bound, not a strength (it happens where c/E* is large, bond strains of
 1 % or more, far from real rocks); such sets are listed in the result, and still serve Eqs 15-19.
 Every term of Eq 20 is tested (F-test of the nested fit without it, and AIC), starting with the
@@ -175,12 +176,14 @@ def fit_all(table: pd.DataFrame) -> dict:
     for name, response in (("eq15_nu", "nu"), ("eq17_E", "E_over_E_star"), ("eq19_TS", "TS_over_t")):
         result[name] = k_star_relationship(d, name, response)
     peaked = reached_peak(table)
-    d20 = d[peaked]
+    steady = quasi_static(table)
+    d20 = d[peaked & steady]
     full = Relationship("eq20_UCS", "UCS_over_c", EQ20_TERMS).fit(d20)
     paper_form_tests = drop_one_tests(d20, full)
     chosen, steps = backward_elimination(d20, full, paper_form_tests)
     summary = chosen.summary(d20)
     summary["excluded_no_peak"] = [str(s) for s in table.index[~peaked]]
+    summary["excluded_unstable"] = [str(s) for s in table.index[peaked & ~steady]]
     summary["paper_form_tests"] = paper_form_tests
     summary["eliminated"] = steps
     k_test = summary["paper_form_tests"]["k_star"]
@@ -196,6 +199,20 @@ def reached_peak(table: pd.DataFrame) -> pd.Series:
     if "stopped_by" not in table:
         return pd.Series(True, index=table.index)
     return table["stopped_by"].astype(str).map(records.peak_found)
+
+
+# a UCS test whose kinetic energy exceeded the platens' work before its peak gained energy the loading
+# did not give it (the 305 committed compression records: median 8e-4, 99 % of them below 1): it blew
+# up, and its "UCS" is not a strength
+KE_OVER_WORK_LIMIT = 1.0
+
+
+def quasi_static(table: pd.DataFrame) -> pd.Series:
+    """Whether each set's UCS test stayed quasi-static up to its peak (max_ke_over_work_prepeak at
+    most KE_OVER_WORK_LIMIT; True for records without it)."""
+    if "max_ke_over_work_prepeak" not in table:
+        return pd.Series(True, index=table.index)
+    return ~(table["max_ke_over_work_prepeak"].astype(float) > KE_OVER_WORK_LIMIT)
 
 
 DOMAIN_INPUTS = ("K_STAR", "E_STAR", "T_BOND", "C_BOND", "PHI_B")
@@ -339,6 +356,11 @@ def report(coefficients: dict, n_sets: int) -> str:
             lines += [f"Not fitted: {', '.join(fit['excluded_no_peak'])}, whose UCS test reached the strain limit "
                       "(MAX_STRAIN) before its stress fell, so their UCS is a lower bound, not a strength "
                       "(large c/E*: bond strains of 1 % or more, unlike any rock; their E, ν and TS serve Eqs 15-19).", ""]
+        if fit.get("excluded_unstable"):
+            lines += [f"Not fitted: {', '.join(fit['excluded_unstable'])}, whose UCS test was not quasi-static: its "
+                      f"kinetic energy reached more than {KE_OVER_WORK_LIMIT:g} times the platens' work before the peak "
+                      "(energy the loading did not give; the other tests stay near 1e-3), so its UCS is not a strength "
+                      "(its E and ν, measured before, and its TS serve Eqs 15-19).", ""]
         if "paper_form_tests" in fit:
             lines += ["Does each term of the paper's form earn its place? (F-test and AIC of the fit without it)", "",
                       "| term | F | p | AIC with | AIC without |", "|---|---|---|---|---|"]
