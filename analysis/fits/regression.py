@@ -358,7 +358,7 @@ def report(coefficients: dict, n_sets: int) -> str:
                       "(large c/E*: bond strains of 1 % or more, unlike any rock; their E, ν and TS serve Eqs 15-19).", ""]
         if fit.get("excluded_unstable"):
             lines += [f"Not fitted: {', '.join(fit['excluded_unstable'])}, whose UCS test was not quasi-static: its "
-                      f"kinetic energy reached more than {KE_OVER_WORK_LIMIT:g} times the platens' work before the peak "
+                      "kinetic energy outgrew the platens' work before the peak "
                       "(energy the loading did not give; the other tests stay near 1e-3), so its UCS is not a strength "
                       "(its E and ν, measured before, and its TS serve Eqs 15-19).", ""]
         if "paper_form_tests" in fit:
