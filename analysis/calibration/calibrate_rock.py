@@ -74,7 +74,6 @@ from analysis import command_line
 from analysis.calibration import envelope_target as et
 from analysis.calibration import inversion as cal
 from analysis.campaign import campaign_runner, records
-from analysis.fits import regression
 from analysis.model import parameters
 from analysis.campaign.executors import slurm as slurm_executor
 
@@ -433,7 +432,7 @@ def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initi
             warning = ("" if records.peak_found(rec.get("stopped_by"))
                        else " WARNING: no peak before MAX_STRAIN, UCS is a lower bound")
             ke = rec.get("max_ke_over_work_prepeak")
-            if isinstance(ke, (int, float)) and ke > regression.KE_OVER_WORK_LIMIT:     # as set098 of the regression
+            if not records.quasi_static(ke):     # as set098 of the regression
                 warning += f" WARNING: not quasi-static (kinetic energy {ke:.3g} times the platens' work before the peak)"
             echo(f"    {kind} seed {seed}: {shown} ({time.time() - start:.0f} s){warning}")
         return rec

@@ -107,6 +107,20 @@ def peak_found(stopped_by) -> bool:
     return stopped_by != NO_PEAK
 
 
+# a test whose kinetic energy exceeded the platens' work before its peak gained energy the loading
+# did not give it (the 305 compression records of model version 2: median 8e-4, 99 % below 1): it
+# blew up, and its peak is not a strength
+KE_OVER_WORK_LIMIT = 1.0
+
+
+def quasi_static(max_ke_over_work_prepeak) -> bool:
+    """Whether a test stayed quasi-static up to its peak (True where the record has no such value)."""
+    try:
+        return not float(max_ke_over_work_prepeak) > KE_OVER_WORK_LIMIT
+    except (TypeError, ValueError):
+        return True
+
+
 def curve_path(record_path: str) -> str:
     root, _ = os.path.splitext(record_path)
     return root + "_curve.csv"

@@ -12,7 +12,7 @@ Forms, as in the paper:
   (each also fitted with a curvature term a2 (ln k*)², kept only if it earns its place)
   Eq 20  UCS/c  = a1 k* + a2 tan φb + a3 E*/c + a4 t/c + a0
 Eq 20 is fitted only on UCS tests that reached a peak and stayed quasi-static (a test whose
-kinetic energy outgrew the platens' work blew up: KE_OVER_WORK_LIMIT): a test stopped at MAX_STRAIN before its
+kinetic energy outgrew the platens' work blew up: records.KE_OVER_WORK_LIMIT): a test stopped at MAX_STRAIN before its
 stress fell gives a lower bound, not a strength (it happens where c/E* is large, bond strains of
 1 % or more, far from real rocks); such sets are listed in the result, and still serve Eqs 15-19.
 Every term of Eq 20 is tested (F-test of the nested fit without it, and AIC), starting with the
@@ -201,18 +201,12 @@ def reached_peak(table: pd.DataFrame) -> pd.Series:
     return table["stopped_by"].astype(str).map(records.peak_found)
 
 
-# a UCS test whose kinetic energy exceeded the platens' work before its peak gained energy the loading
-# did not give it (the 305 committed compression records: median 8e-4, 99 % of them below 1): it blew
-# up, and its "UCS" is not a strength
-KE_OVER_WORK_LIMIT = 1.0
-
-
 def quasi_static(table: pd.DataFrame) -> pd.Series:
     """Whether each set's UCS test stayed quasi-static up to its peak (max_ke_over_work_prepeak at
-    most KE_OVER_WORK_LIMIT; True for records without it)."""
+    most records.KE_OVER_WORK_LIMIT; True for records without it)."""
     if "max_ke_over_work_prepeak" not in table:
         return pd.Series(True, index=table.index)
-    return ~(table["max_ke_over_work_prepeak"].astype(float) > KE_OVER_WORK_LIMIT)
+    return table["max_ke_over_work_prepeak"].map(records.quasi_static).astype(bool)
 
 
 DOMAIN_INPUTS = ("K_STAR", "E_STAR", "T_BOND", "C_BOND", "PHI_B")
