@@ -48,6 +48,19 @@ def test_base_case_is_quasi_static(scene):
     assert r["max_extent_ratio_elastic"] < 1.01
 
 
+# The bond keeper's lag creates no energy (model version 3): at a keeper period three times the
+# default the broken interfaces that close again between passes are seated where they are found.
+# Model version 2 pushed them back from their installed position at once, and this w/d-10 test came
+# out at 455-1240 MPa with kinetic energy 1400 times the platens' work (seeds 1-3), as regression
+# set098 did once at the default period (UCS 7.8 c).
+def test_a_long_keeper_period_creates_no_energy(scene):
+    common = dict(WD=10, DENSITY_SCALING=10, SEED=2)
+    lagging = scene("uniaxial_compression", KEEPER_STEPS=30, **common)
+    careful = scene("uniaxial_compression", KEEPER_STEPS=5, **common)
+    assert lagging["max_ke_over_work_prepeak"] < KE_LIMIT_BASE
+    assert lagging["UCS_MPa"] == pytest.approx(careful["UCS_MPa"], rel=0.15)
+
+
 def test_a_setting_that_cannot_be_stable_is_refused():
     with pytest.raises(parameters.ParameterError, match="cannot be stable"):
         parameters.validate({"DT_SAFETY": 0.6, "DAMPING": 0.5})

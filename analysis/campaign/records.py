@@ -32,7 +32,11 @@ def git_commit() -> str:
 #      stop at the first 5 % drop, E and ν up to the first broken bond
 #   2  broken flat joints kept (analysis.model.flatjoint), platens 100 x, stop rule confirmed past the
 #      peak, initial window to 0.2 % broken bonds, E_gauge / E50 / ν50, free-sided DTT grips
-MODEL_VERSION = 2
+#   3  a broken interface found closed again is seated where it was found (and a freshly broken one
+#      keeps the force its pair carries), instead of pushing back at once from u_n0: the bond keeper's
+#      lag no longer creates energy (version 2 blew up at keeper periods of 20 and 30 steps, and once
+#      at 10, regression set098)
+MODEL_VERSION = 3
 OLD_MODEL_VERSION = 1   # what a record without ``model_version`` is
 
 

@@ -21,16 +21,16 @@ The micro-parameters of the paper map onto the interface as
                                                            (``shearAdhesion``, ``tangensOfFrictionAngle``)
 * after breakage      see "Broken flat joints" below
 
-Broken flat joints (model version 2)
-------------------------------------
+Broken flat joints (model version 2; seated re-closing since version 3)
+------------------------------------------------------------------------
 A flat joint that breaks, in tension or in shear, keeps its notional surfaces (Potyondy 2012; the
 paper's Section 2.2: "the fully de-bonded interface is not removed").  Let u_n be YADE's normal
 displacement (``penetrationDepth``, positive in overlap) and u_n0 its value at installation
 (negative for a bond installed across a gap).  The broken interface has no strength and carries
 
-* normal force        F_n = kn (u_n - u_n0)  if u_n >= u_n0   (closed: back at or past the
-                                                                installed position)
-                      F_n = 0                 if u_n <  u_n0   (open: no tension)
+* normal force        F_n = kn (u_n - u_s)   if u_n >= u_s    (closed: back at or past its seat)
+                      F_n = 0                 if u_n <  u_s    (open: no tension)
+  with the seat u_s = u_n0, the installed position, up to the keeper's lag (below)
 * shear force         |F_s| <= μ F_n          (Coulomb sliding, incremental, ks as the bond)
 * bending moment      |M| <= r̄ F_n, elastic with kr below that limit (the flat interface
                       resists relative rotation until the normal force reaches its edge);
@@ -46,8 +46,20 @@ YADE's law is plastic in tension (it moves unp with the opening), so the scene's
 
 * turns every bond broken since its last pass into a broken interface (a bond broken in tension
   is erased by YADE: it is re-created between the same two particles);
-* sets kn = ks = kr = 0 (and zeroes F_s, M) on an interface found open, keeping unp = u_n0, and
-  restores them when the interface is found closed again; on a closed one it resets unp = u_n0.
+* sets kn = ks = kr = 0 (and zeroes F_s, M) on an interface found open (u_n < u_n0), and
+  restores them when the interface is found closed again, seated where it was found:
+  u_s = u_n at that pass, so that it pushes back from zero force;
+* on a closed interface lowers the seat to u_n if it relaxed below it (never below u_n0) and
+  resets unp = u_s, undoing YADE's plastic shift if it opened and closed between passes;
+* seats a freshly broken bond so that it keeps the normal force its pair carried at that step
+  (u_s = u_n - F_n / kn, within [u_n0, u_n]; zero force for a bond YADE erased and that is
+  re-created).
+
+The seat is what keeps the rule from creating energy.  Model version 2 pushed back from u_n0 at
+once: an interface that closed just after a pass was switched on at the next one with the force
+kn (u_n - u_n0) of the whole lag, work it had never done; at keeper periods of 20 and 30 steps
+that blew every w/d-20 test up (UCS 4-10 times too high), and once at the default 10 steps (a
+weak-bond regression set).  Version 3 only ever switches on a force from zero or lowers one.
 
 Contacts between particles that were never bonded are linear frictional contacts with the flat
 joint's deformability (kn of a mean-radius pair, ks = kn / k*), friction μ and no rolling
@@ -76,8 +88,9 @@ What YADE's CohFrictMat moment law (2023.02a) cannot match exactly
 * The broken-interface rule is applied by a pass every ``BROKEN_BOND_UPDATE_STEPS`` steps, so it
   lags by at most that many steps: a freshly broken bond slides with tan φb and keeps its
   bending, an interface that opens carries no tension but a little spurious compression if it
-  re-closes before the next pass, one that closes again overlaps its installed position by the
-  motion of those steps before it pushes back.
+  re-closes before the next pass, one that closes again is seated up to the closing motion of
+  those steps past its installed position (a compliance that the seat loses again as the
+  interface unloads; under quasi-static loading, far below the elastic overlap of a contact).
 * PFC deletes a broken flat joint once its notional surfaces are farther apart than the contact
   detection distance; here it is kept at any opening (it carries nothing while open).
 * New contacts get YADE's own stiffness, kn = 2 Y R1 R2 / (R1 + R2); ``new_contact_material``

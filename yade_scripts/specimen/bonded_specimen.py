@@ -48,6 +48,7 @@ class BondKeeper:
         self.watch = [(i, i.phys, k) for k, i in enumerate(interactions)]   # bonds not yet seen broken
         self.pairs = [(int(a), int(b)) for a, b in pairs]
         self.unp0 = [float(i.phys.unp) for i in interactions]
+        self.seat = list(self.unp0)   # u_n from which a closed broken interface pushes back (>= u_n0)
         # a closed broken interface's stiffnesses: the bond's, without kr when it carries no moment
         kr = attrs["kr"].tolist() if rolling else [0.0] * len(interactions)
         self.stiff = list(zip(attrs["kn"].tolist(), attrs["ks"].tolist(), kr))
@@ -80,16 +81,21 @@ class BondKeeper:
         self.watch = still
         for entry in self.broken:
             geom, phys, k, is_open = entry
-            if geom.penetrationDepth < self.unp0[k]:
+            un = geom.penetrationDepth
+            if un < self.unp0[k]:                 # the notional surfaces are apart: open
                 if not is_open:
                     self._open(phys, k)
                     entry[3] = True
-            elif is_open:
+            elif is_open:                         # closed again since the last pass: seated where found
                 phys.kn, phys.ks, phys.kr = self.stiff[k]
-                phys.unp = self.unp0[k]
+                self.seat[k] = un
+                phys.unp = un
                 entry[3] = False
             else:
-                phys.unp = self.unp0[k]   # undo YADE's plastic shift if it opened and closed between passes
+                # a closed interface that relaxed is re-seated toward u_n0 (never past it); one YADE
+                # shifted in tension between passes is put back on its seat
+                self.seat[k] = min(self.seat[k], un)
+                phys.unp = self.seat[k]
 
     def _interface(self, i, k):
         """The interaction that becomes bond k's broken interface: the bond itself if YADE kept it,
@@ -105,13 +111,14 @@ class BondKeeper:
         return utils.createInteraction(a, b)
 
     def _keep_broken(self, i, k, mode):
-        phys = i.phys
+        phys, un = i.phys, i.geom.penetrationDepth
+        # the force the pair carries now (0 on a re-created interaction), which the seat keeps
+        carried = float(phys.normalForce.dot(i.geom.normal)) if phys.kn > 0 else 0.0
         for name, value in self.common.items():
             setattr(phys, name, value)
         phys.kn, phys.ks, phys.kr = self.stiff[k]
         phys.ktw = 0.0
         phys.maxRollPl = self.rbar[k]
-        phys.unp = self.unp0[k]
         if mode == "tensile":
             phys.shearForce = Vector3(0, 0, 0)
             phys.moment_bending = Vector3(0, 0, 0)
@@ -119,9 +126,12 @@ class BondKeeper:
         else:
             self.shear_cracks += 1
         self.cracks.append((k, mode, O.iter))
-        is_open = i.geom.penetrationDepth < self.unp0[k]
+        is_open = un < self.unp0[k]
         if is_open:
             self._open(phys, k)
+        else:
+            self.seat[k] = min(max(un - max(carried, 0.0) / phys.kn, self.unp0[k]), un)
+            phys.unp = self.seat[k]
         self.broken.append([i.geom, phys, k, is_open])
 
     def _open(self, phys, k):
