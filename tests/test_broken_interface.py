@@ -3,7 +3,8 @@
 After a tensile break the interface carries no tension, pushes back as soon as it is back at its
 installed position (0.05 mm apart: the bond was installed across a gap) with the bond's kn, and
 resists relative rotation elastically up to r̄ |Fn|; a bond broken in shear is counted as a shear
-crack and behaves the same way.
+crack and behaves the same way.  An interface that closes between two passes of the bond keeper is
+seated where the pass finds it (model version 3), so it pushes back from zero force.
 """
 import json
 import os
@@ -51,7 +52,11 @@ def test_a_pair_broken_in_shear_is_a_shear_crack_with_the_same_interface():
     shear = two_particles("shear")
     assert (shear["shear_cracks"], shear["tensile_cracks"]) == (1, 0)
     assert shear["moment_N_m"] == pytest.approx(shear["moment_limit_N_m"], rel=1e-6)
-    assert shear["normal_force_N"] == pytest.approx(shear["kn_times_overlap_N"], rel=1e-6)
+    # it slid open and was pressed closed again between two keeper passes: seated where the pass
+    # found it, at most one pass's closing motion past its installed position, never before it
+    seat_offset = (shear["kn_times_overlap_N"] - shear["normal_force_N"]) / shear["bond_kn"]
+    assert 0.0 <= seat_offset <= shear["lag_distance"]
+    assert shear["normal_force_N"] > 1e4
 
 
 def test_the_platens_add_no_compliance_to_a_bonded_column():

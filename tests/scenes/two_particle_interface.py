@@ -82,7 +82,9 @@ def drive(vel, steps, angvel=0.0):
     return np.array(rows)
 
 
-out = {"unp0": unp0, "rbar": rbar}
+# how far an interface closes between two keeper passes, at the closing speed of both modes
+out = {"unp0": unp0, "rbar": rbar, "bond_kn": keeper.stiff[0][0],
+       "lag_distance": SPEED * O.dt * flatjoint.BROKEN_BOND_UPDATE_STEPS}
 if MODE == "tension":
     pulled = drive((SPEED, 0, 0), 4000)        # opens 0.8 µm: the bond (t A / kn = 0.4 µm) breaks
 else:
@@ -94,7 +96,6 @@ if MODE == "tension":
     back = drive((-SPEED, 0, 0), 8000)         # closes back past the installed position
     closed = np.nonzero(back[:, 1] > 0)[0]
     out["un_at_first_push_minus_unp0"] = float(back[closed[0], 0] - unp0) if len(closed) else None
-    out["lag_distance"] = SPEED * O.dt * flatjoint.BROKEN_BOND_UPDATE_STEPS
     out["force_while_open_N"] = float(np.max(np.abs(back[back[:, 0] < unp0 - 2 * out["lag_distance"], 1]))) \
         if np.any(back[:, 0] < unp0 - 2 * out["lag_distance"]) else 0.0
 else:
