@@ -747,8 +747,10 @@ def job_estimate(per_cost, interrupted: dict):
 
 
 # seconds per unit of cost_weight when a campaign has no finished record to measure it on: a UCS
-# test at w/d 45 of model version 2 takes about 20 min beside another job
-FALLBACK_SECONDS_PER_COST = 1200.0 / 45 ** 3
+# test at w/d 45 takes about 30 min beside another job (model version 2, per unit of cost: the
+# regression's 74 a median of 35 min, the sensitivity's 30, the w/d sweep's 23)
+FALLBACK_MINUTES_PER_WD45_UCS = 30
+FALLBACK_SECONDS_PER_COST = FALLBACK_MINUTES_PER_WD45_UCS * 60.0 / 45 ** 3
 # a job counts as ending before the stop only if it would with this much more time than estimated
 # (UCS tests of one campaign take 0.6-2 times their median, by their micro-parameters)
 DEADLINE_MARGIN = 1.5
@@ -962,7 +964,7 @@ def main(argv=None) -> int:
                 e = estimate(table, args.jobs)
                 print(f"{e['campaign']}: {e['done']} of {e['jobs']} jobs done, {e['to_run']} to run: about "
                       f"{e['core_hours']:.1f} core-hours, {e['wall_hours']:.1f} h on {args.jobs} cores"
-                      + ("" if e["measured"] or not e["to_run"] else " (no record yet: a w/d 45 UCS test taken as 20 min)"))
+                      + ("" if e["measured"] or not e["to_run"] else f" (no record yet: a w/d 45 UCS test taken as {FALLBACK_MINUTES_PER_WD45_UCS} min)"))
         except CampaignError as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
