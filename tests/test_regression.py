@@ -162,3 +162,23 @@ def test_design_study_finds_how_many_sets_reproduce_the_full_fit():
     main, supplement = rd.split_sets(table, 90)
     assert main[:2] == ["set000", "set001"] and supplement == [f"set{i:03d}" for i in range(90, 100)]
     assert "fewest main sets" in rd.report(summ, "synthetic", chosen)
+
+
+def test_the_earlier_model_is_set_beside_ours_set_by_set_and_term_by_term():
+    # the same sets run by two model versions: UCS 5 % lower now, the rest unchanged; one set blew up
+    # on the earlier model, so its UCS is not compared (its E, nu and TS are)
+    before = synthetic(n=40, with_k_in_ucs=False)
+    before.index = [f"set{i:03d}" for i in range(len(before))]
+    before["max_ke_over_work_prepeak"] = 1e-3
+    before.loc["set007", ["max_ke_over_work_prepeak", "UCS_MPa"]] = [394.0, 5 * before.loc["set007", "UCS_MPa"]]
+    now = before.drop(index=["set039"]).copy()          # a set not yet re-run
+    now["max_ke_over_work_prepeak"] = 1e-3
+    now["UCS_MPa"] = 0.95 * before.loc[now.index, "UCS_MPa"].where(now.index != "set007", now["UCS_MPa"] / 5)
+    shift = rg.model_shift(now, before)
+    assert len(shift) == 39 and np.isnan(shift.loc["set007", "UCS_MPa_change_pct"])
+    summary = rg.shift_summary(shift)
+    assert summary.loc["UCS_MPa", "sets"] == 38 and summary.loc["UCS_MPa", "mean_pct"] == pytest.approx(-5.0)
+    assert summary.loc["E_GPa", "sets"] == 39 and summary.loc["E_GPa", "max_pct"] == pytest.approx(0.0)
+    text = rg.comparison_markdown(rg.fit_all(now), rg.fit_all(before), 2, shift)
+    assert "| UCS_MPa | 38 | -5.00 |" in text
+    assert "## Against model version 2" in text and "| eq20_UCS | tan_phi_b |" in text

@@ -3,7 +3,10 @@
 Fit objects do no I/O: ``fit_all(table)`` takes one row per parameter set (k*, E*, t, c, φb and
 E, ν, UCS, TS) and returns the fitted relationships; ``main()`` reads
 ``results/regression/runs.csv`` and writes ``coefficients.json`` (the only input the calibration
-reads), figures and ``report.md``.
+reads), figures and ``report.md``.  Where the campaign of an earlier model version is kept
+(``results/regression/model_v<N>/runs.csv``, frozen when that version was replaced), the report
+sets its fit beside ours and gives each property's shift on the sets both versions ran
+(``model_shift.csv``).
 
 Forms, as in the paper:
   Eq 15  ν      = a ln k* + b
@@ -371,6 +374,71 @@ def report(coefficients: dict, n_sets: int) -> str:
     return "\n".join(lines) + "\n"
 
 
+SHIFT_PROPERTIES = ("nu", "E_GPa", "TS_MPa", "UCS_MPa")
+
+
+def earlier_model_runs(folder: str) -> tuple[int, str] | None:
+    """(version, path) of the newest earlier model's frozen campaign under ``folder`` (model_v<N>/runs.csv)."""
+    for version in range(records.MODEL_VERSION - 1, 0, -1):
+        path = os.path.join(folder, f"model_v{version}", "runs.csv")
+        if os.path.exists(path):
+            return version, path
+    return None
+
+
+def model_shift(now: pd.DataFrame, before: pd.DataFrame) -> pd.DataFrame:
+    """Per parameter set run by both model versions (``paired`` tables): each property then and now
+    and its change (%).  UCS is compared only where both tests found a quasi-static peak."""
+    common = now.index.intersection(before.index)
+    out = pd.DataFrame(index=common)
+    usable = {"now": reached_peak(now) & quasi_static(now), "before": reached_peak(before) & quasi_static(before)}
+    for prop in SHIFT_PROPERTIES:
+        a, b = before.loc[common, prop].astype(float), now.loc[common, prop].astype(float)
+        if prop == "UCS_MPa":
+            ok = usable["now"].reindex(common, fill_value=False) & usable["before"].reindex(common, fill_value=False)
+            a, b = a.where(ok), b.where(ok)
+        out[f"{prop}_before"], out[f"{prop}_now"] = a, b
+        out[f"{prop}_change_pct"] = 100.0 * (b / a - 1.0)
+    out.index.name = "set"
+    return out.sort_index()
+
+
+def shift_summary(shift: pd.DataFrame) -> pd.DataFrame:
+    """Mean, sd, range of each property's paired change (%) over the sets."""
+    rows = []
+    for prop in SHIFT_PROPERTIES:
+        c = shift[f"{prop}_change_pct"].dropna()
+        rows.append({"property": prop, "sets": len(c), "mean_pct": c.mean(), "sd_pct": c.std(ddof=1) if len(c) > 1 else float("nan"),
+                     "min_pct": c.min(), "max_pct": c.max()})
+    return pd.DataFrame(rows).set_index("property")
+
+
+def comparison_markdown(coefficients: dict, earlier: dict, version: int, shift: pd.DataFrame) -> str:
+    """The fits of both model versions term by term (with the paper's), and the paired shifts."""
+    lines = [f"## Against model version {version}", "",
+             f"The same campaign run with model version {version} (`model_v{version}/runs.csv`, kept when that "
+             "version was replaced) and fitted by the same code. Coefficients:", "",
+             f"| relationship | term | ours (v{records.MODEL_VERSION}) | v{version} | paper |", "|---|---|---|---|---|"]
+    for name in RELATIONSHIPS:
+        now, old = coefficients[name]["coefficients"], earlier[name]["coefficients"]
+        paper = PAPER.get(name, {})
+        for term in list(now) + [t for t in old if t not in now]:
+            cell = lambda c, t: f"{c[t]['value']:.4g} ± {c[t]['se']:.2g}" if t in c else "dropped"
+            lines.append(f"| {name} | {term} | {cell(now, term)} | {cell(old, term)} | {paper.get(term, '')} |")
+        lines.append(f"| {name} | R², leave-one-out error | {coefficients[name]['R2']:.4f}, "
+                     f"{coefficients[name]['loo_error_pct']:.2f} % | {earlier[name]['R2']:.4f}, "
+                     f"{earlier[name]['loo_error_pct']:.2f} % | {paper.get('R2', '')} |")
+    summary = shift_summary(shift)
+    lines += ["", f"Each property's change from v{version} to v{records.MODEL_VERSION} on the same parameter set, "
+              "specimen and loading (%; UCS only where both tests found a quasi-static peak; per set in "
+              "`model_shift.csv`):", "",
+              "| property | sets | mean | sd | min | max |", "|---|---|---|---|---|---|"]
+    for prop, r in summary.iterrows():
+        lines.append(f"| {prop} | {int(r['sets'])} | {r['mean_pct']:+.2f} | {r['sd_pct']:.2f} | "
+                     f"{r['min_pct']:+.2f} | {r['max_pct']:+.2f} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None) -> int:
     from analysis.campaign import campaign_tables
     folder = os.path.join(records.REPO, "results", "regression")
@@ -383,8 +451,15 @@ def main(argv=None) -> int:
     coefficients["campaign"] = campaign_state(len(table), campaign_tables.REGRESSION_SETS)
     records.write_text(os.path.join(folder, "coefficients.json"), records.fit_json(coefficients))
     _plots(table, coefficients, folder)
-    with open(os.path.join(folder, "report.md"), "w") as f:
-        f.write(report(coefficients, len(table)))
+    text = report(coefficients, len(table))
+    earlier = earlier_model_runs(folder)
+    if earlier:
+        version, path = earlier
+        before = paired(records.read_runs(path))
+        shift = model_shift(table, before)
+        shift.to_csv(os.path.join(folder, "model_shift.csv"), float_format="%.6g")
+        text += "\n" + comparison_markdown(coefficients, fit_all(before), version, shift)
+    records.write_text(os.path.join(folder, "report.md"), text)
     for name in RELATIONSHIPS:
         fit = coefficients[name]
         print(f"{name}: R2 {fit['R2']:.4f}, LOO error {fit['loo_error_pct']:.2f} %")
