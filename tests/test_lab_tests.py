@@ -65,6 +65,9 @@ def test_record_carries_inputs_outputs_and_provenance(scene):
                 "wall_time_s", "yade_version", "git_commit", "engines"):
         assert key in r
     assert r["yade_version"].startswith("2023")
+    # the commit the scene started from (read at its start: records can be committed while it runs)
+    head = subprocess.run(["git", "-C", REPO, "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+    assert r["git_commit"].split("-")[0] == head
     assert not any("Wall" in e for e in scene(DTT)["engines"])   # no platens in direct tension
     assert any("Wall" in e for e in r["engines"])
 

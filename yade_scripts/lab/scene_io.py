@@ -21,6 +21,8 @@ from analysis.model import parameters
 from analysis.campaign import records
 
 REPO = records.REPO
+# the code the scene runs: read when it starts, since commits (of records, say) can land while it runs
+GIT_COMMIT_AT_START = records.git_commit()
 
 
 def read_inputs(test_name: str) -> tuple[dict, str]:
@@ -64,7 +66,7 @@ def _refuse(message: str):
 def provenance(start_time: float) -> dict:
     return {
         "yade_version": yade.config.version,
-        "git_commit": records.git_commit(),
+        "git_commit": GIT_COMMIT_AT_START,
         "host": socket.gethostname(),
         "threads": yade.wrapper.Omega().numThreads,
         "wall_time_s": round(time.time() - start_time, 3),
