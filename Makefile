@@ -209,9 +209,11 @@ results-summary: setup
 
 ## study: the whole study on the current model (analysis/campaign/whole_study.py): every campaign, the regression, the
 ##   five calibrations (and the envelope ones), the envelopes, the Brazilian tests and every analysis, each step once
-##   its inputs are complete; resumable (run it again to go on), FINISH_BY-aware; PLAN=1 shows what is ready and what waits
+##   its inputs are complete; resumable (run it again to go on), FINISH_BY-aware; PLAN=1 shows what is ready and what waits;
+##   the loading defaults are re-checked first (make cost-accuracy): if it chose others, the lab tests wait (KEEP_DEFAULTS=1: go on)
 study: setup
-	$(PY) -m analysis.campaign.whole_study FINISH_BY='$(FINISH_BY)' PLAN='$(PLAN)' JOBS='$(JOBS)' EXECUTOR='$(EXECUTOR)' \
+	$(PY) -m analysis.campaign.whole_study FINISH_BY='$(FINISH_BY)' PLAN='$(PLAN)' KEEP_DEFAULTS='$(KEEP_DEFAULTS)' \
+	    JOBS='$(JOBS)' EXECUTOR='$(EXECUTOR)' \
 	    PARTITION='$(PARTITION)' ACCOUNT='$(ACCOUNT)' TIME='$(TIME)' CPUS_PER_TASK='$(CPUS_PER_TASK)' \
 	    SBATCH_ARGS='$(SBATCH_ARGS)'
 

@@ -14,16 +14,20 @@ ROCKS = [("granite", True), ("sandstone", True), ("coal", False)]
 class FakeStudy:
     """A repository's state that each make call moves on, as the real targets would."""
 
-    def __init__(self, complete=(), fail=(), stop_at=None):
-        names = set(ws.FIRST) | set(ws.FILL) | set(ws.LAST)
+    def __init__(self, complete=(), fail=(), stop_at=None, chosen_differs=(), keep_defaults=False):
+        names = set(ws.CAMPAIGNS)
         self.complete = {n: n in complete for n in names}
+        # the loading defaults' re-check: done (and agreeing) where its campaign is given as complete
+        self.defaults = [] if ws.DEFAULTS_CAMPAIGN in complete else None
+        self.chosen_differs, self.keep_defaults = list(chosen_differs), keep_defaults
         self.rocks = {name: ws.Rock(name, m_i, False, False) for name, m_i in ROCKS}
         self.brazilian = False
         self.calls = []
         self.fail, self.stop_at = fail, stop_at
 
     def state(self):
-        return ws.State(dict(self.complete), [ws.Rock(**vars(r)) for r in self.rocks.values()], self.brazilian)
+        return ws.State(dict(self.complete), [ws.Rock(**vars(r)) for r in self.rocks.values()], self.brazilian,
+                        self.defaults, self.keep_defaults)
 
     def execute(self, args):
         self.calls.append(args)
@@ -45,6 +49,8 @@ class FakeStudy:
                     r.micro = f"{r.name}-{'envelope' if r.envelope else 'four'}"
         elif target == "calibrate":
             self.brazilian = True
+        elif target == "cost-accuracy":
+            self.defaults = list(self.chosen_differs)
         return 0
 
 
@@ -61,8 +67,10 @@ def test_from_nothing_every_step_runs_once_its_inputs_are_complete_and_in_depend
     fake = FakeStudy()
     assert run(fake) == 0
     calls = targets(fake)
-    assert calls[0] == ("campaigns TABLES=regression sensitivity sensitivity_fixed_speed "
-                        "FILL=envelope_sweep wd_sweep")
+    # the loading defaults re-checked first (the calibration path filling beside its last jobs)
+    assert calls[:3] == ["campaigns TABLES=cost_accuracy FILL=regression sensitivity sensitivity_fixed_speed",
+                         "cost-accuracy",
+                         "campaigns TABLES=regression sensitivity sensitivity_fixed_speed FILL=envelope_sweep wd_sweep"]
     assert calls.index("regression") < calls.index("validate")
     # the four-property calibrations first; the rock without m_i has its envelope measured at once
     first_validate = calls.index("validate")
@@ -95,7 +103,7 @@ def test_a_second_call_on_a_finished_study_only_regenerates_the_analyses():
 
 
 def test_the_deadline_is_passed_on_and_no_step_starts_after_it():
-    fake = FakeStudy(complete=ws.FIRST)
+    fake = FakeStudy(complete=ws.FIRST + (ws.DEFAULTS_CAMPAIGN,))
     now = [1000.0]
 
     def clock():
@@ -106,18 +114,18 @@ def test_the_deadline_is_passed_on_and_no_step_starts_after_it():
         return fake.execute(args)
 
     plan = ws.steps([n for n, _ in ROCKS])
-    status = ws.run_study(plan, fake.state, execute, deadline=2800.0, echo=lambda s: None, clock=clock)
+    status = ws.run_study(plan, fake.state, execute, deadline=3400.0, echo=lambda s: None, clock=clock)
     assert status == ws.DEADLINE_EXIT
-    # started at 1000, 1600 and 2200; nothing at 2800
-    assert [a[0] for a in fake.calls] == ["sensitivity", "regression", "validate"]
-    assert fake.calls[2] == ["validate", "FINISH_BY=2800"]
-    assert not any(a.startswith("FINISH_BY") for a in fake.calls[0] + fake.calls[1])   # analyses need none
+    # started at 1000, 1600, 2200 and 2800; nothing at 3400
+    assert [a[0] for a in fake.calls] == ["cost-accuracy", "sensitivity", "regression", "validate"]
+    assert fake.calls[3] == ["validate", "FINISH_BY=3400"]
+    assert not any(a.startswith("FINISH_BY") for a in fake.calls[0] + fake.calls[1] + fake.calls[2])   # analyses need none
 
 
 def test_a_step_stopped_for_the_deadline_lets_the_later_steps_use_the_time_left_and_the_next_call_resumes_it():
     # validate ends early when no rock's next UCS test fits before FINISH_BY: the envelope sweep's
     # shorter runs take the cores meanwhile, instead of both idling until the stop
-    fake = FakeStudy(complete=ws.FIRST, stop_at="validate")
+    fake = FakeStudy(complete=ws.FIRST + (ws.DEFAULTS_CAMPAIGN,), stop_at="validate")
     assert run(fake) == ws.DEADLINE_EXIT
     calls = targets(fake)
     assert calls.index("campaigns TABLES=envelope_sweep FILL=wd_sweep") > calls.index("validate")
@@ -129,7 +137,7 @@ def test_a_step_stopped_for_the_deadline_lets_the_later_steps_use_the_time_left_
 
 
 def test_a_failed_step_holds_back_only_what_needs_it():
-    fake = FakeStudy(complete=ws.FIRST, fail=("validate",))
+    fake = FakeStudy(complete=ws.FIRST + (ws.DEFAULTS_CAMPAIGN,), fail=("validate",))
     assert run(fake) == 1
     calls = targets(fake)
     assert not any(c.startswith("envelope ROCK") or c == "bts-rocks" for c in calls)
@@ -141,8 +149,54 @@ def test_on_slurm_the_filling_campaigns_are_submitted_with_the_others():
     plan = ws.steps(["coal"], local=False)
     state = FakeStudy().state()
     step = ws.next_step(plan, state, set())
+    # the loading defaults' campaign alone: a job array of the regression beside it would not wait for them
+    assert step.make(state) == ["campaigns", "TABLES=cost_accuracy"]
+    state = FakeStudy(complete=(ws.DEFAULTS_CAMPAIGN,)).state()
+    step = ws.next_step(plan, state, {("analysis: cost-accuracy", None)})
     assert step.make(state) == ["campaigns", "TABLES=regression sensitivity sensitivity_fixed_speed "
                                              "envelope_sweep wd_sweep"]
+
+
+def test_other_loading_defaults_chosen_hold_back_every_lab_test_until_changed_or_kept(capsys):
+    differs = [("ucs", "V_PLATEN", 0.01, 0.02)]
+    fake = FakeStudy(chosen_differs=differs)
+    lines = []
+    assert run_with_echo(fake, lines) == 0
+    calls = targets(fake)
+    assert calls[:2] == ["campaigns TABLES=cost_accuracy FILL=regression sensitivity sensitivity_fixed_speed",
+                         "cost-accuracy"]
+    # nothing that runs lab tests after it; the analyses of what is committed still run
+    assert not any(c.startswith(("campaigns", "validate", "calibrate", "envelope ", "bts-rocks")) for c in calls[2:])
+    assert calls[-2:] == ["findings", "results-summary"]
+    said = "\n".join(lines)
+    assert "ucs V_PLATEN=0.01" in said and "ucs V_PLATEN=0.02" in said and "KEEP_DEFAULTS=1" in said
+    # KEEP_DEFAULTS=1: the study goes on with the defaults
+    fake.keep_defaults = True
+    fake.calls.clear()
+    run(fake)
+    assert "validate" in targets(fake)
+
+
+def run_with_echo(fake, lines):
+    return ws.run_study(ws.steps([n for n, _ in ROCKS]), fake.state, fake.execute, echo=lines.append)
+
+
+def test_the_defaults_check_reads_the_chosen_settings_of_the_current_model_only():
+    from analysis.campaign import records
+    from analysis.model import parameters
+    ucs, dtt = parameters.defaults("ucs"), parameters.defaults("dtt")
+    knobs = ("DENSITY_SCALING", "V_PLATEN", "INERTIA_SCALING", "KEEPER_STEPS", "DT_SAFETY", "DAMPING", "WD")
+    chosen = {"model_version": records.MODEL_VERSION, "campaign": {"complete": True},
+              "ucs": {"setting": "ds1", **{k: float(ucs[k]) for k in knobs}},
+              "dtt": {"setting": "inertia1.7", **{k: float(dtt[k]) for k in knobs}}}
+    assert ws.defaults_check(chosen, parameters.defaults) == []
+    assert ws.defaults_check({**chosen, "model_version": records.MODEL_VERSION - 1}, parameters.defaults) is None
+    assert ws.defaults_check({**chosen, "campaign": {"complete": False}}, parameters.defaults) is None
+    assert ws.defaults_check(None, parameters.defaults) is None
+    other = {**chosen, "ucs": {**chosen["ucs"], "V_PLATEN": 0.01}}
+    assert ws.defaults_check(other, parameters.defaults) == [("ucs", "V_PLATEN", 0.01, ucs["V_PLATEN"])]
+    none = {**chosen, "dtt": None}
+    assert ws.defaults_check(none, parameters.defaults)[0][:2] == ("dtt", "setting")
 
 
 def test_every_committed_campaign_and_every_target_named_is_the_study_s():
@@ -150,8 +204,8 @@ def test_every_committed_campaign_and_every_target_named_is_the_study_s():
     tables = {os.path.splitext(os.path.basename(p))[0] for p in glob.glob(os.path.join(repo, "campaigns", "*.table"))}
     # the tables `make envelope` (envelope_<rock>) and `make bts-rocks` write for the rocks of their call
     own = {t for t in tables if t == ws.ENVELOPE_SWEEP or not (t.startswith("envelope_") or t == "bts_rocks")}
-    assert own <= set(ws.FIRST) | set(ws.FILL) | set(ws.LAST)
-    assert {c for cs in ws.ANALYSIS.values() for c in cs} == set(ws.FIRST) | set(ws.FILL) | set(ws.LAST)
+    assert own <= set(ws.CAMPAIGNS)
+    assert {c for cs in ws.ANALYSIS.values() for c in cs} == set(ws.CAMPAIGNS)
     makefile = open(os.path.join(repo, "Makefile")).read()
     defined = set(re.findall(r"^([a-z][a-z0-9-]*):", makefile, re.M))
     fake = FakeStudy()
@@ -160,7 +214,7 @@ def test_every_committed_campaign_and_every_target_named_is_the_study_s():
 
 
 def test_plan_lists_what_is_ready_and_what_waits(capsys):
-    fake = FakeStudy(complete=ws.FIRST)
+    fake = FakeStudy(complete=ws.FIRST + (ws.DEFAULTS_CAMPAIGN,))
     lines = ws.describe(ws.steps(["granite", "coal"]), fake.state())
     assert any(line.startswith("ready") and "validate" in line for line in lines)
     assert any(line.startswith("waits") and "envelope of granite" in line and "final calibration" in line

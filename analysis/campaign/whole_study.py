@@ -1,6 +1,6 @@
 """The whole study on the current model in dependency order, resumable and aware of a stop (`make study`).
 
-    /usr/bin/python3 -m analysis.campaign.whole_study [FINISH_BY=HH:MM] [JOBS=2] [PLAN=1] [EXECUTOR=...]
+    /usr/bin/python3 -m analysis.campaign.whole_study [FINISH_BY=HH:MM] [JOBS=2] [PLAN=1] [KEEP_DEFAULTS=1] [EXECUTOR=...]
 
 Every committed result comes from a campaign or a calibration, and several wait on others: the
 five calibrations on the regression's fit (Eqs 15-20), the envelope calibrations (issue 18) on the
@@ -12,7 +12,14 @@ inputs are not complete is left for a later call; every step is resumable (campa
 finished jobs, calibrations their finished runs), so calling again goes on where the last call
 stopped.
 
-The order puts the calibration path first (its campaigns pooled, the w/d sweep and the envelope
+The loading defaults come first: every record after them depends on them, so on a new model
+version ``make cost-accuracy`` re-checks them (its campaign, the calibration path filling the cores
+beside its last jobs, then its analysis) before anything else. If its chosen settings
+(``results/cost_accuracy/chosen.json``, of the current model) are the scenes' defaults
+(``analysis/model/parameters.py``), the study goes on; if not, every step that runs lab tests waits,
+and the study names each difference: change the defaults (a new model version), or pass
+``KEEP_DEFAULTS=1`` to go on with them (for a difference inside the study's resolution, say).
+Then the calibration path (its campaigns pooled, the w/d sweep and the envelope
 sweep filling the cores), then the calibrations and what is measured on the calibrated rocks, then
 the other campaigns, then the analyses of every complete campaign, ``make findings`` and README's
 results block. A rock with an m_i in ``campaigns/rocks.csv`` is calibrated on the four properties
@@ -45,6 +52,10 @@ from analysis.campaign import campaign_runner as cr, records
 
 REPO = records.REPO
 DEADLINE_EXIT = command_line.DEADLINE_EXIT
+# the loading defaults' re-check: its chosen settings decide every later record's loading
+DEFAULTS_CAMPAIGN = "cost_accuracy"
+DEFAULTS_CHOSEN = os.path.join("results", "cost_accuracy", "chosen.json")
+DEFAULTS_TESTS = ("ucs", "dtt")
 # the paper's calibration path: the regression (and the sensitivity, which the paper runs first)
 FIRST = ("regression", "sensitivity", "sensitivity_fixed_speed")
 # the envelope calibrations' path (issue 18)
@@ -52,8 +63,10 @@ ENVELOPE_SWEEP = "envelope_sweep"
 # campaigns that fill the cores beside the first ones, near a stop or beside their last jobs
 FILL = (ENVELOPE_SWEEP, "wd_sweep")
 # everything else: the size effect and the studies behind the defaults and the model
-LAST = ("wd_sweep", "cost_accuracy", "biaxial_cost", "brazilian_rate", "bts_ratio", "model_change",
+LAST = ("wd_sweep", "biaxial_cost", "brazilian_rate", "bts_ratio", "model_change",
         "stop_rule", "g0_rule", "carving")
+# every campaign of the study
+CAMPAIGNS = tuple(sorted({DEFAULTS_CAMPAIGN, *FIRST, *FILL, *LAST}))
 # the make target that analyses each campaign (sensitivity's two tables share one)
 ANALYSIS = {"sensitivity": ("sensitivity", "sensitivity_fixed_speed"), "regression": ("regression",),
             "envelope-sweep": (ENVELOPE_SWEEP,), "wd-sweep": ("wd_sweep",), "cost-accuracy": ("cost_accuracy",),
@@ -85,6 +98,12 @@ class State:
     complete: dict                      # campaign -> every job has its record
     rocks: list = field(default_factory=list)
     brazilian: bool = False             # BRAZILIAN_ROCK's Brazilian calibration
+    # the loading defaults' re-check (defaults_check): None before it, else its differences ([]: none)
+    defaults: list | None = field(default_factory=list)
+    keep_defaults: bool = False         # KEEP_DEFAULTS=1: go on although the re-check differs
+
+    def defaults_confirmed(self) -> bool:
+        return self.defaults is not None and (not self.defaults or self.keep_defaults)
 
     def done(self, *campaigns) -> bool:
         return all(self.complete.get(c, False) for c in campaigns)
@@ -105,9 +124,49 @@ class Step:
     name: str
     make: Callable[[State], list]              # make target and its variables
     ready: Callable[[State], bool]
-    waits_for: str                             # what it waits for, when not ready (PLAN=1)
+    waits_for: str | Callable[[State], str]    # what it waits for, when not ready (PLAN=1)
     key: Callable[[State], object] = lambda s: None   # a step runs again in a call when its key changes
     deadline: bool = False                     # takes FINISH_BY
+
+
+def waits_for(step: Step, state: State) -> str:
+    return step.waits_for(state) if callable(step.waits_for) else step.waits_for
+
+
+def defaults_check(chosen: dict | None, defaults: Callable[[str], dict]) -> list | None:
+    """The loading defaults against what ``make cost-accuracy`` chose (its chosen.json, as a dict):
+    None if it has not chosen on the current model version with its campaign complete, else the
+    list of (test, knob, chosen, default) where they differ ([] : the defaults are confirmed)."""
+    if not chosen or chosen.get("model_version") != records.MODEL_VERSION \
+            or not (chosen.get("campaign") or {}).get("complete"):
+        return None
+    from analysis.studies.cost_accuracy import KNOBS
+    out = []
+    for test in DEFAULTS_TESTS:
+        setting, default = chosen.get(test), defaults(test)
+        if not setting:
+            out.append((test, "setting", None, "no setting within the tolerance"))
+            continue
+        out += [(test, k, setting[k], default[k]) for k in KNOBS
+                if k in setting and abs(float(setting[k]) - float(default[k])) > 1e-9 * abs(float(default[k]))]
+    return out
+
+
+def _defaults_wait(state: State) -> str:
+    if state.defaults is None:
+        return "the loading defaults re-checked on the current model (make cost-accuracy)"
+    return ("the loading defaults: make cost-accuracy chose "
+            + ", ".join(f"{t} {k}={c}" for t, k, c, _ in state.defaults)
+            + " where the scenes' defaults are " + ", ".join(f"{t} {k}={d}" for t, k, _, d in state.defaults)
+            + " (change analysis/model/parameters.py, a new model version, or run with KEEP_DEFAULTS=1)")
+
+
+def _gated(step: Step) -> Step:
+    """The step, waiting first for the loading defaults to be confirmed."""
+    ready, waits = step.ready, step.waits_for
+    return Step(step.name, step.make, lambda s: s.defaults_confirmed() and ready(s),
+                lambda s: (waits(s) if callable(waits) else waits) if s.defaults_confirmed() else _defaults_wait(s),
+                step.key, step.deadline)
 
 
 def _incomplete(state: State, names) -> list:
@@ -123,6 +182,12 @@ def _pool(tables, fills, local: bool) -> list:
 
 def steps(rock_names: list, local: bool = True) -> list[Step]:
     """The study's steps in the order a call takes them (each time, the first ready one not yet run)."""
+    first = [Step("campaigns: loading defaults",
+                  lambda s: _pool([DEFAULTS_CAMPAIGN], _incomplete(s, FIRST) if local else [], local),
+                  lambda s: not s.done(DEFAULTS_CAMPAIGN), "nothing (runs while its campaign is incomplete)",
+                  deadline=True),
+             Step("analysis: cost-accuracy", lambda s: ["cost-accuracy"], lambda s: s.done(DEFAULTS_CAMPAIGN),
+                  f"campaign(s) {DEFAULTS_CAMPAIGN} complete")]
     out = [Step("campaigns: calibration path",
                 lambda s: _pool(_incomplete(s, FIRST), _incomplete(s, FILL), local),
                 lambda s: bool(_incomplete(s, FIRST)), "nothing (runs while its campaigns are incomplete)",
@@ -151,12 +216,13 @@ def steps(rock_names: list, local: bool = True) -> list[Step]:
     out.append(Step("campaigns: the others", lambda s: _pool(_incomplete(s, LAST), [], local),
                     lambda s: bool(_incomplete(s, LAST)), "nothing (runs while they are incomplete)", deadline=True))
     for target, campaigns in ANALYSIS.items():
-        if target not in ("sensitivity", "regression", "envelope-sweep"):
+        if target not in ("sensitivity", "regression", "envelope-sweep", "cost-accuracy"):
             out.append(Step(f"analysis: {target}", lambda s, t=target: [t], lambda s, c=campaigns: s.done(*c),
                             f"campaign(s) {', '.join(campaigns)} complete"))
-    out.append(Step("findings", lambda s: ["findings"], lambda s: True, ""))
-    out.append(Step("README results", lambda s: ["results-summary"], lambda s: True, ""))
-    return out
+    # the findings and README's block only read what is committed: they do not wait for the defaults
+    return (first + [_gated(step) for step in out]
+            + [Step("findings", lambda s: ["findings"], lambda s: True, ""),
+               Step("README results", lambda s: ["results-summary"], lambda s: True, "")])
 
 
 def _rock(state: State, name: str) -> Rock:
@@ -208,13 +274,13 @@ def run_study(plan: list[Step], read_state: Callable[[], State], execute: Callab
         return DEADLINE_EXIT
     waiting = [s for s in plan if not s.ready(read_state())]
     for s in waiting:
-        echo(f"study: '{s.name}' waits for {s.waits_for}")
+        echo(f"study: '{s.name}' waits for {waits_for(s, read_state())}")
     return 0
 
 
 def describe(plan: list[Step], state: State) -> list[str]:
     """PLAN=1: each step, ready or what it waits for."""
-    return [f"{'ready ' if s.ready(state) else 'waits '} {s.name}" + ("" if s.ready(state) else f": {s.waits_for}")
+    return [f"{'ready ' if s.ready(state) else 'waits '} {s.name}" + ("" if s.ready(state) else f": {waits_for(s, state)}")
             for s in plan]
 
 
@@ -328,13 +394,17 @@ def read_rocks(rocks_csv: str, folder: str) -> list[Rock]:
     return out
 
 
-def read_state(root: str = REPO) -> State:
-    names = sorted(set(FIRST) | set(FILL) | set(LAST))
+def read_state(root: str = REPO, keep_defaults: bool = False) -> State:
+    from analysis.model import parameters
+    names = CAMPAIGNS
     folder = os.path.join(root, "results", "calibration")
     brazilian = os.path.join(folder, f"{BRAZILIAN_ROCK}_brazilian.json")
+    chosen = os.path.join(root, DEFAULTS_CHOSEN)
     return State({n: campaign_complete(n) for n in names},
                  read_rocks(os.path.join(root, "campaigns", "rocks.csv"), folder),
-                 os.path.exists(brazilian) and records.model_version(records.read(brazilian)) == records.MODEL_VERSION)
+                 os.path.exists(brazilian) and records.model_version(records.read(brazilian)) == records.MODEL_VERSION,
+                 defaults_check(records.read(chosen) if os.path.exists(chosen) else None, parameters.defaults),
+                 keep_defaults)
 
 
 def make_runner(repo: str, passed: list, env: dict, mark: str) -> Callable[[list], int]:
@@ -358,24 +428,28 @@ def make_runner(repo: str, passed: list, env: dict, mark: str) -> Callable[[list
 def main(argv=None) -> int:
     try:
         opts = command_line.key_values(sys.argv[1:] if argv is None else argv, WholeStudyError)
-        unknown = sorted(set(opts) - set(PASSED) - {"FINISH_BY", "PLAN"})
+        unknown = sorted(set(opts) - set(PASSED) - {"FINISH_BY", "PLAN", "KEEP_DEFAULTS"})
         if unknown:
-            raise WholeStudyError(f"unknown option(s) {', '.join(unknown)}; known: FINISH_BY, PLAN, {', '.join(PASSED)}")
+            raise WholeStudyError(f"unknown option(s) {', '.join(unknown)}; known: FINISH_BY, PLAN, KEEP_DEFAULTS, "
+                                  f"{', '.join(PASSED)}")
         command_line.integer(opts, "JOBS", 2, 1, WholeStudyError)
-        if opts.get("PLAN", "0") not in ("0", "1"):
-            raise WholeStudyError(f"PLAN={opts['PLAN']}: must be 0 or 1")
+        for flag in ("PLAN", "KEEP_DEFAULTS"):
+            if opts.get(flag, "0") not in ("", "0", "1"):
+                raise WholeStudyError(f"{flag}={opts[flag]}: must be 0 or 1")
         deadline = cr.parse_finish_by(opts.get("FINISH_BY", ""))
     except (WholeStudyError, cr.CampaignError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     plan = steps(rock_table_names(), local=opts.get("EXECUTOR", "local") == "local")
+    keep = opts.get("KEEP_DEFAULTS") == "1"
+    state_now = lambda: read_state(keep_defaults=keep)
     if opts.get("PLAN") == "1":
-        print("\n".join(describe(plan, read_state())))
+        print("\n".join(describe(plan, state_now())))
         left = [cr.estimate(os.path.join(REPO, "campaigns", f"{n}.table"), int(opts.get("JOBS", 2)))
-                for n in sorted(set(FIRST) | set(FILL) | set(LAST))]
+                for n in CAMPAIGNS]
         campaigns = sum(e["core_hours"] for e in left)
         print(f"campaigns left: {sum(e['to_run'] for e in left)} jobs, about {campaigns:.1f} core-hours (make campaign-costs)")
-        state = read_state()
+        state = state_now()
         rocks = rock_steps_estimate(read_rock_rows(), state, read_rates())
         print("the rocks' steps, roughly (each calibration taking as many runs as the rock's last one): "
               + ", ".join(f"{k} {v:.1f}" for k, v in rocks.items()) + " core-hours")
@@ -389,7 +463,12 @@ def main(argv=None) -> int:
 
     execute = make_runner(REPO, passed, env, os.path.join(REPO, "cache", f"study_deadline_mark.{os.getpid()}"))
 
-    return run_study(plan, read_state, execute, deadline, echo=lambda s: print(s, flush=True))
+    status = run_study(plan, state_now, execute, deadline, echo=lambda s: print(s, flush=True))
+    state = state_now()
+    if status == 0 and state.defaults and not state.keep_defaults:
+        print(f"error: the study waits for {_defaults_wait(state)}", file=sys.stderr)
+        return 1
+    return status
 
 
 if __name__ == "__main__":

@@ -706,7 +706,7 @@ def main(argv=None) -> int:
     plot(table, os.path.join(folder, "error_vs_time.png"))
     state = campaign_state(len(runs), len(campaign_runner.read_table(
         os.path.join(records.REPO, "campaigns", campaign + ".table"))))
-    out = {"tolerance_pct": TOLERANCE_PCT, "campaign": state,
+    out = {"model_version": records.MODEL_VERSION, "tolerance_pct": TOLERANCE_PCT, "campaign": state,
            "resolution_pct": {test: resolution(table, test) for test in tests}}
     for test, name in chosen.items():
         out[test] = None if name is None else {"setting": name, **{k: float(table.loc[f"{test}:{name}", k])
