@@ -163,9 +163,8 @@ def _defaults_wait(state: State) -> str:
 
 def _gated(step: Step) -> Step:
     """The step, waiting first for the loading defaults to be confirmed."""
-    ready, waits = step.ready, step.waits_for
-    return Step(step.name, step.make, lambda s: s.defaults_confirmed() and ready(s),
-                lambda s: (waits(s) if callable(waits) else waits) if s.defaults_confirmed() else _defaults_wait(s),
+    return Step(step.name, step.make, lambda s: s.defaults_confirmed() and step.ready(s),
+                lambda s: waits_for(step, s) if s.defaults_confirmed() else _defaults_wait(s),
                 step.key, step.deadline)
 
 
