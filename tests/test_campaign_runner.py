@@ -369,6 +369,31 @@ def test_a_record_of_other_inputs_is_stale_and_its_job_runs_again(tmp_path):
     assert cr.finished(row)
 
 
+def test_a_changed_loading_default_makes_stale_exactly_the_records_it_changes(tmp_path, monkeypatch):
+    """A table that leaves a loading knob to the scene's default ran with the default of its day
+    (a record keeps every input): when the default changes, its record is stale, while a row that
+    sets the knob itself, and a test whose defaults did not change, stay done."""
+    from analysis.campaign import records
+    from analysis.model import parameters
+    ucs_rec = dict(parameters.defaults("ucs"), test="uniaxial_compression", model_version=records.MODEL_VERSION)
+    dtt_rec = dict(parameters.defaults("dtt"), test="direct_tension", model_version=records.MODEL_VERSION)
+    rows = {}
+    for name, rec, extra in (("ucs_default", ucs_rec, {}), ("ucs_explicit", ucs_rec, {"INERTIA_SCALING": "1"}),
+                             ("dtt_default", dtt_rec, {})):
+        out = tmp_path / f"{name}.json"
+        out.write_text(json.dumps(rec))
+        rows[name] = {"description": name, "!SCRIPT": "x.py", "OUT": f"'{out}'", "WD": "45", **extra}
+    assert all(cr.finished(r) for r in rows.values())
+    changed = {t: dict(v) for t, v in parameters.TEST_DEFAULTS.items()}
+    changed["ucs"]["INERTIA_SCALING"] = 1.7
+    monkeypatch.setattr(parameters, "TEST_DEFAULTS", changed)
+    assert not cr.finished(rows["ucs_default"])
+    assert cr.stale_inputs(rows["ucs_default"], ucs_rec) == ["INERTIA_SCALING"]
+    assert cr.finished(rows["ucs_explicit"]) and cr.finished(rows["dtt_default"])
+    # a calibration's verification record is reused only for the defaults of today too
+    assert records.stale_inputs(ucs_rec, {"WD": 45.0}, missing_differs=True) == ["INERTIA_SCALING"]
+
+
 def test_a_core_that_frees_near_the_stop_takes_a_job_that_still_ends_before_it():
     ucs, dtt = "yade_scripts/uniaxial_compression.py", "yade_scripts/direct_tension.py"
     pending = [dict(description="ucs", WD="45", **{"!SCRIPT": ucs}), dict(description="dtt", WD="45", **{"!SCRIPT": dtt})]

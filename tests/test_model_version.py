@@ -72,3 +72,17 @@ def test_a_record_is_reused_only_for_the_inputs_it_ran_with():
     assert records.differing_inputs(rec, {"MU": 0.5}) == []
     assert records.differing_inputs(rec, {"MU": 0.5}, missing_differs=True) == ["MU"]
     assert records.differing_inputs(rec, {"OUT": "'results/x.json'"}) == []
+
+
+def test_a_result_made_with_other_loading_defaults_is_not_current(monkeypatch):
+    """A calibration or an envelope keeps the loading defaults it was made with: when one changes,
+    the result is stale as its records are (a result that does not keep them: by version only)."""
+    from analysis.model import parameters
+    made = {"model_version": records.MODEL_VERSION, "loading_defaults": records.loading_defaults()}
+    assert records.current(made) and records.current({"model_version": records.MODEL_VERSION})
+    assert not records.current(dict(made, model_version=records.MODEL_VERSION - 1))
+    changed = {t: dict(v) for t, v in parameters.TEST_DEFAULTS.items()}
+    changed["ucs"]["INERTIA_SCALING"] = 1.7
+    monkeypatch.setattr(parameters, "TEST_DEFAULTS", changed)
+    assert not records.current(made)
+    assert records.current({"model_version": records.MODEL_VERSION, "loading_defaults": records.loading_defaults()})

@@ -226,7 +226,7 @@ def already_done(path, target, o) -> bool:
     if not os.path.exists(path):
         return False
     old = records.read(path)
-    return (records.model_version(old) == records.MODEL_VERSION
+    return (records.current(old)
             and old.get("coefficients_sha256") in (None, o.get("coefficients_sha256"))
             and old.get("target") == target_dict(target, o.get("ENVELOPE_TARGET")) and old.get("wd") == o["WD"]
             and old.get("seeds") == list(range(1, o["SEEDS"] + 1))
@@ -295,7 +295,7 @@ def reusable(out, inputs) -> bool:
         return False
     old = records.read(out)
     return records.model_version(old) == records.MODEL_VERSION and \
-        not records.differing_inputs(old, inputs, missing_differs=True)
+        not records.stale_inputs(old, inputs, missing_differs=True)
 
 
 def run_scene(kind, micro, wd, seed, folder) -> dict:
@@ -776,6 +776,7 @@ def main(argv=None) -> int:
         return command_line.stopped_for_deadline()
     result["source"] = source
     result["model_version"] = records.MODEL_VERSION
+    result["loading_defaults"] = records.loading_defaults()
     result["coefficients"] = os.path.relpath(path, REPO)
     result["coefficients_sha256"] = o["coefficients_sha256"]
     result["coefficients_campaign"] = coefficients.get("campaign")   # what the first guess rested on

@@ -145,7 +145,7 @@ def record_file(row: dict) -> str:
 def finished(row: dict) -> bool:
     """A job is done when its record exists, comes from the current model version and ran the
     row's inputs; a record of an older model version, or of other inputs (a table remade for a
-    recalibrated rock, say), is stale and its job runs again (the new record replaces it)."""
+    recalibrated rock, or a loading default changed), is stale and its job runs again (the new record replaces it)."""
     path = record_file(row)
     if not os.path.exists(path):
         return False
@@ -154,9 +154,10 @@ def finished(row: dict) -> bool:
 
 
 def stale_inputs(row: dict, rec: dict) -> list:
-    """The row's inputs that its record ran with other values (the inputs a record keeps)."""
-    return records.differing_inputs(rec, {k: v for k, v in row.items()
-                                          if k not in ("!SCRIPT", "OUT", "description", "_line")})
+    """The inputs the row runs with now (its own, over its test's current defaults) that its record
+    ran with other values (the inputs a record keeps): ``records.stale_inputs``."""
+    return records.stale_inputs(rec, {k: v for k, v in row.items()
+                                      if k not in ("!SCRIPT", "OUT", "description", "_line")})
 
 
 def _log_dir(table_path: str) -> str:

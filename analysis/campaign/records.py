@@ -94,6 +94,38 @@ def differing_inputs(record: dict, inputs: dict, missing_differs: bool = False) 
     return out
 
 
+# a lab test's name in its record -> its inputs' name in analysis.model.parameters
+SCENE_TESTS = {"uniaxial_compression": "ucs", "direct_tension": "dtt", "confined_compression": "biaxial",
+               "brazilian": "brazilian"}
+
+
+def stale_inputs(record: dict, inputs: dict, missing_differs: bool = False) -> list:
+    """The inputs a scene given only ``inputs`` runs with today (``inputs`` over the current defaults
+    of the record's test) that ``record`` ran with differently.  A record keeps every input it ran
+    with, so a changed loading default makes stale exactly the records it changes, without a new
+    model version: the model is the same, and records of explicit settings stay current.
+    ``missing_differs`` as in ``differing_inputs``, for ``inputs`` only (a default the record does
+    not keep is an input its scene did not have then)."""
+    from analysis.model import parameters
+    test = SCENE_TESTS.get(record.get("test"))
+    defaults = {k: v for k, v in parameters.defaults(test).items() if k not in inputs} if test else {}
+    return differing_inputs(record, inputs, missing_differs) + differing_inputs(record, defaults)
+
+
+def loading_defaults() -> dict:
+    """The lab tests' loading defaults of today (``analysis.model.parameters.TEST_DEFAULTS``), as
+    a result made from lab tests (a calibration, an envelope) keeps them."""
+    from analysis.model import parameters
+    return json.loads(json.dumps(parameters.TEST_DEFAULTS))
+
+
+def current(result: dict) -> bool:
+    """Whether a result made from lab tests is of the current model version and, when it keeps
+    them, of today's loading defaults (a changed default makes it stale as it makes its records)."""
+    return model_version(result) == MODEL_VERSION and \
+        result.get("loading_defaults", loading_defaults()) == loading_defaults()
+
+
 def read_runs(path: str):
     """A campaign's runs.csv as a DataFrame, refused (MixedModelVersions) if it mixes model versions."""
     import pandas as pd

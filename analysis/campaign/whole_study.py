@@ -17,7 +17,8 @@ version ``make cost-accuracy`` re-checks them (its campaign, the calibration pat
 beside its last jobs, then its analysis) before anything else. If its chosen settings
 (``results/cost_accuracy/chosen.json``, of the current model) are the scenes' defaults
 (``analysis/model/parameters.py``), the study goes on; if not, every step that runs lab tests waits,
-and the study names each difference: change the defaults (a new model version), or pass
+and the study names each difference: change the defaults (the records and results that a changed
+default affects are stale and run again: ``records.stale_inputs``, ``records.current``), or pass
 ``KEEP_DEFAULTS=1`` to go on with them (for a difference inside the study's resolution, say).
 Then the calibration path (its campaigns pooled, the w/d sweep and the envelope
 sweep filling the cores), then the calibrations and what is measured on the calibrated rocks, then
@@ -158,7 +159,8 @@ def _defaults_wait(state: State) -> str:
     return ("the loading defaults: make cost-accuracy chose "
             + ", ".join(f"{t} {k}={c}" for t, k, c, _ in state.defaults)
             + " where the scenes' defaults are " + ", ".join(f"{t} {k}={d}" for t, k, _, d in state.defaults)
-            + " (change analysis/model/parameters.py, a new model version, or run with KEEP_DEFAULTS=1)")
+            + " (change analysis/model/parameters.py: the records and results a changed default affects run"
+            " again, the others stay; or run with KEEP_DEFAULTS=1)")
 
 
 def _gated(step: Step) -> Step:
@@ -364,7 +366,7 @@ def read_rock_rows(root: str = REPO) -> list:
             env = os.path.join(root, "results", "envelope", f"{row['name']}.json")
             out.append({"name": row["name"], "UCS_MPa": row["UCS_MPa"], "WD": row.get("WD") or 45, "m_i": bool((row.get("m_i") or "").strip()),
                         "last": records.read(path) if os.path.exists(path) else None,
-                        "envelope_done": os.path.exists(env) and records.model_version(records.read(env)) == records.MODEL_VERSION,
+                        "envelope_done": os.path.exists(env) and records.current(records.read(env)),
                         "bts_done": bts_done})
     return out
 
@@ -386,7 +388,7 @@ def read_rocks(rocks_csv: str, folder: str) -> list[Rock]:
         for row in csv.DictReader(f):
             path = os.path.join(folder, f"{row['name']}.json")
             result = records.read(path) if os.path.exists(path) else {}
-            current = bool(result) and records.model_version(result) == records.MODEL_VERSION
+            current = bool(result) and records.current(result)
             out.append(Rock(row["name"], bool((row.get("m_i") or "").strip()), current,
                             current and "envelope" in result,
                             json.dumps(result.get("micro_parameters"), sort_keys=True) if current else ""))
@@ -401,7 +403,7 @@ def read_state(root: str = REPO, keep_defaults: bool = False) -> State:
     chosen = os.path.join(root, DEFAULTS_CHOSEN)
     return State({n: campaign_complete(n) for n in names},
                  read_rocks(os.path.join(root, "campaigns", "rocks.csv"), folder),
-                 os.path.exists(brazilian) and records.model_version(records.read(brazilian)) == records.MODEL_VERSION,
+                 os.path.exists(brazilian) and records.current(records.read(brazilian)),
                  defaults_check(records.read(chosen) if os.path.exists(chosen) else None, parameters.defaults),
                  keep_defaults)
 
