@@ -245,6 +245,26 @@ def test_a_saving_that_changes_the_result_by_itself_is_ruled_out_of_the_choice()
     assert ca.inertia_excluded(table, dict(trend, inertia_shift_pct=-0.5)) == {}
 
 
+def test_a_setting_whose_mean_passes_by_its_seeds_chance_is_ruled_out_by_the_rate_trend():
+    """The trend of every seed puts ten times the density at 0.02 m/s +3 % off; its own 3-seed mean
+    happens to be +0.5 %.  It is ruled out, and the slower setting the trend puts within 1 % is
+    chosen; the confined rule reads the same trend the same way."""
+    table = ca.settings_table(runs({
+        "reference": (1000, 1.0, 1.0, 1.0, 0.001),
+        "ds1": (400, 1.0, 1.006, 1.0, 0.001),
+        "default": (150, 1.0, 1.005, 1.0, 0.001),
+    }))
+    for setting, ds, v in (("reference", 1, 0.01), ("ds1", 1, 0.02), ("default", 10, 0.02)):
+        table.loc[f"ucs:{setting}", ["DENSITY_SCALING", "V_PLATEN"]] = [ds, v]
+    trend = {"property": "UCS_MPa", "x_ref": 0.01, "slope_pct_per_m_s": 56.0, "slope_se": 16.0}
+    assert ca.trend_deviation(trend, table.loc["ucs:default"]) == pytest.approx(56 * (0.02 * 10 ** 0.5 - 0.01))
+    excluded = ca.rate_excluded(table, trend)
+    assert set(excluded) == {"default"} and "+3.0 %" in excluded["default"]
+    assert ca.choose(table, "ucs") == "default"
+    assert ca.choose(table, "ucs", excluded=excluded) == "ds1"
+    assert ca.rate_excluded(table, None) == {}
+
+
 def test_the_resolution_says_what_three_seeds_can_tell_apart():
     """Paired deviations scattering by 2 % from seed to seed: 3 seeds resolve 2 x 2/√3 = 2.3 %; the
     choice still asks for 1 %, so a setting 1.6 % off is not chosen and nothing here is."""

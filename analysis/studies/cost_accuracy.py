@@ -15,7 +15,8 @@ differences tell how sure that comparison is.  Writes, under ``results/cost_accu
 * ``error_vs_time.png``  worst deviation against steps, one panel per test, front marked;
 * ``chosen.json``  for each test, the cheapest setting (in steps, which are deterministic) whose
                    3-seed mean stays within TOLERANCE_PCT of the reference's on every property of the
-                   test (UCS test: E, ν, UCS; DTT: TS);
+                   test (UCS test: E, ν, UCS; DTT: TS), and for UCS that the rate trend of every seed
+                   (``rate_trend``, finer than a 3-seed mean) puts within it too;
 * ``report.md``    the tables and the choice, in words.
 
 The maths (``settings_table``, ``keeper_table``, ``choose``, ``pareto_front``) does no I/O.
@@ -309,6 +310,31 @@ def rate_trend(runs: pd.DataFrame, test: str = "ucs", prop: str = "UCS_MPa", ref
     return out
 
 
+def trend_deviation(trend: dict, row) -> float:
+    """What the UCS rate trend (``rate_trend``) puts a setting's deviation at (%), from its V √DS
+    and whether it scales the inertia: for any setting, also one the fit did not take in."""
+    x = float(row["V_PLATEN"]) * np.sqrt(float(row["DENSITY_SCALING"])) - trend["x_ref"]
+    return trend["slope_pct_per_m_s"] * x + (trend.get("inertia_shift_pct", 0.0)
+                                             if not np.isclose(float(row["INERTIA_SCALING"]), 1.0) else 0.0)
+
+
+def rate_excluded(table: pd.DataFrame, trend: dict, test: str = "ucs", tolerance: float = TOLERANCE_PCT) -> dict:
+    """Settings that the rate trend puts more than the tolerance off the reference.  The trend is
+    fitted on every seed of every setting at once, so it resolves a setting's bias more finely
+    than the setting's own 3-seed mean (whose resolution, ``resolution``, is coarser than 1 % for
+    UCS): a setting whose mean passes while the trend puts it beyond the tolerance passes by its
+    seeds' chance.  {} without a trend."""
+    if not trend:
+        return {}
+    out = {}
+    for _, r in table[(table["test"] == test) & (table["setting"] != REFERENCE)].iterrows():
+        dev = trend_deviation(trend, r)
+        if abs(dev) > tolerance:
+            out[str(r["setting"])] = (f"the rate trend puts {trend['property']} {dev:+.1f} % off at its V √DS "
+                                      f"({trend['slope_pct_per_m_s']:+.0f} ± {trend['slope_se']:.0f} % per m/s)")
+    return out
+
+
 def inertia_excluded(table: pd.DataFrame, trend: dict, test: str = "ucs") -> dict:
     """Settings that scale the rotational inertia, ruled out when the rate trend shows the scaling
     moving the property by itself (|b| above twice its standard error): that is a change of the
@@ -436,9 +462,7 @@ def confined_rule(table: pd.DataFrame, biaxial_trends: list, ucs_trend: dict = N
     excluded = {}
     if ucs_trend:
         for _, r in sub.iterrows():
-            x = float(r["V_PLATEN"]) * np.sqrt(float(r["DENSITY_SCALING"])) - ucs_trend["x_ref"]
-            dev = ucs_trend["slope_pct_per_m_s"] * x + (ucs_trend.get("inertia_shift_pct", 0.0)
-                                                          if not np.isclose(float(r["INERTIA_SCALING"]), 1.0) else 0.0)
+            dev = trend_deviation(ucs_trend, r)
             if abs(dev) > tolerance:
                 excluded[str(r["setting"])] = (f"the UCS study's rate trend puts the unconfined strength {dev:+.1f} % "
                                                "off at its V √DS (σ3 = 0 is the UCS test)")
@@ -533,7 +557,7 @@ def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, s
            campaign: str = "cost_accuracy", sides: pd.DataFrame = None, trend: dict = None, excluded: dict = None,
            brazilian_excluded: dict = None, wd_check: pd.DataFrame = None, first_stops: tuple = None,
            biaxial_trends: list = None, biaxial_tolerance: dict = None, biaxial_excluded: dict = None):
-    title = {"cost_accuracy": "Accuracy against time (base parameters, w/d 45, model version 2)",
+    title = {"cost_accuracy": f"Accuracy against time (base parameters, w/d 45, model version {records.MODEL_VERSION})",
              "brazilian_rate": "Brazilian test: accuracy against time (base parameters, w/d 45)",
              "biaxial_cost": "Confined compression: accuracy against time (base parameters, w/d "
                              f"{table['WD'].iloc[0]:g}, σ3 = {table['SIGMA3'].iloc[0] if 'SIGMA3' in table else '?'} MPa)"
@@ -588,7 +612,9 @@ def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, s
             within = (f"{TOLERANCE_PCT:g} %" if test != "biaxial" or not biaxial_tolerance else
                       "the tolerances below (" + ", ".join(f"{p} {v:.2f} %" for p, v in biaxial_tolerance.items()) + ")")
             lines.append(f"Chosen: **{name}**, the cheapest setting whose {int(r['seeds'])}-seed means stay within "
-                         f"{within} of the reference's ({knobs_text(r)}): {r['steps']:.0f} steps, "
+                         f"{within} of the reference's"
+                         + (" and that the rate trend puts within it too" if test == "ucs" and trend else "")
+                         + f" ({knobs_text(r)}): {r['steps']:.0f} steps, "
                          f"{r['wall_time_s']:.0f} s, {ref['steps'] / r['steps']:.1f} times fewer steps than the "
                          f"reference; worst deviation {r['worst_dev_pct']:.2f} %.")
             default = table.loc[f"{test}:default"] if f"{test}:default" in table.index else None
@@ -628,9 +654,15 @@ def report(table: pd.DataFrame, keeper: pd.DataFrame, chosen: dict, path: str, s
                 lines += trend_text(t)
         if test == "ucs":
             lines += trend_text(trend)
-            if excluded:
-                lines += [f"Ruled out of the choice: {', '.join(sorted(excluded))}, because "
-                          f"{next(iter(excluded.values()))}: a change of the physics, not of the loading rate, and a "
+            by_rate = {k: v for k, v in (excluded or {}).items() if v.startswith("the rate trend")}
+            by_inertia = sorted(set(excluded or {}) - set(by_rate))
+            if by_rate:
+                lines += [f"Ruled out of the choice by the rate trend (it resolves a setting's bias more finely than the "
+                          f"setting's own 3-seed mean): " + "; ".join(f"{k}, because {v}" for k, v in sorted(by_rate.items()))
+                          + ".", ""]
+            if by_inertia:
+                lines += [f"Ruled out of the choice: {', '.join(by_inertia)}, because "
+                          f"{excluded[by_inertia[0]]}: a change of the physics, not of the loading rate, and a "
                           "setting that passed the rule through it would pass by two errors cancelling.", ""]
     if sides is not None and not sides.empty:
         lines += ["## The two side boundaries", "",
@@ -680,7 +712,9 @@ def main(argv=None) -> int:
         first_stops = (first_peak_stops(runs, folder), int((confined["rehardened"] == True).sum()), len(confined))
     tests = [t for t in PROPERTIES if t in set(table["test"])]
     trend = rate_trend(runs) if "ucs" in tests else None
-    excluded = {"ucs": inertia_excluded(table, trend)} if trend else {}
+    # the rate trend's exclusions first: a setting that scales the inertia while the scaling moves
+    # the property by itself is ruled out for that, whatever the trend puts it at
+    excluded = {"ucs": {**rate_excluded(table, trend), **inertia_excluded(table, trend)}} if trend else {}
     biaxial_trends = [t for t in (rate_trend(runs, "biaxial", p) for p in ("sigma1_peak_MPa", "sigma1_first_peak_MPa"))
                       if t] if "biaxial" in tests else []
     if "brazilian" in tests:
