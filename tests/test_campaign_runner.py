@@ -378,14 +378,14 @@ def test_a_changed_loading_default_makes_stale_exactly_the_records_it_changes(tm
     ucs_rec = dict(parameters.defaults("ucs"), test="uniaxial_compression", model_version=records.MODEL_VERSION)
     dtt_rec = dict(parameters.defaults("dtt"), test="direct_tension", model_version=records.MODEL_VERSION)
     rows = {}
-    for name, rec, extra in (("ucs_default", ucs_rec, {}), ("ucs_explicit", ucs_rec, {"INERTIA_SCALING": "1"}),
+    for name, rec, extra in (("ucs_default", ucs_rec, {}), ("ucs_explicit", ucs_rec, {"INERTIA_SCALING": str(ucs_rec["INERTIA_SCALING"])}),
                              ("dtt_default", dtt_rec, {})):
         out = tmp_path / f"{name}.json"
         out.write_text(json.dumps(rec))
         rows[name] = {"description": name, "!SCRIPT": "x.py", "OUT": f"'{out}'", "WD": "45", **extra}
     assert all(cr.finished(r) for r in rows.values())
     changed = {t: dict(v) for t, v in parameters.TEST_DEFAULTS.items()}
-    changed["ucs"]["INERTIA_SCALING"] = 1.7
+    changed["ucs"]["INERTIA_SCALING"] = ucs_rec["INERTIA_SCALING"] + 0.5
     monkeypatch.setattr(parameters, "TEST_DEFAULTS", changed)
     assert not cr.finished(rows["ucs_default"])
     assert cr.stale_inputs(rows["ucs_default"], ucs_rec) == ["INERTIA_SCALING"]

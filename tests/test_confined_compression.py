@@ -12,7 +12,10 @@ BIAXIAL = "confined_compression"
 
 
 def test_sigma3_zero_is_the_ucs_scene_step_for_step(scene):
-    ucs, biaxial = scene(UCS), scene(BIAXIAL, SIGMA3=0)
+    from analysis.model import parameters
+    # the same loading: the UCS test scales the rotational inertia, the confined one does not (yet)
+    inertia = parameters.defaults("biaxial")["INERTIA_SCALING"]
+    ucs, biaxial = scene(UCS, INERTIA_SCALING=inertia), scene(BIAXIAL, SIGMA3=0)
     assert biaxial["E_GPa"] == pytest.approx(ucs["E_GPa"], rel=0.01)
     assert biaxial["nu"] == pytest.approx(ucs["nu"], rel=0.01)
     assert biaxial["sigma1_peak_MPa"] == pytest.approx(ucs["UCS_MPa"], rel=0.03)

@@ -101,3 +101,13 @@ def test_report_says_toward_or_away_with_numbers_and_hides_incomplete_studies():
     done = findings.report(old, extract(tree(72.0, 2.4, 52.0)), paper, "abc123")
     ucs_row = next(l for l in done.splitlines() if l.startswith("| UCS | 40 |"))
     assert ucs_row.split("|")[4].strip() != "" and "re-run, 21 of 21 runs" in done
+
+
+def test_a_campaign_being_re_run_has_no_findings_yet_and_does_not_stop_the_others():
+    """Its runs.csv is a header only (the older model's records removed for the re-run)."""
+    files = tree(72.0, 2.4, 52.0)
+    empty = {"results/sensitivity/runs.csv": "job,UCS_MPa,TS_MPa,E_GPa,nu,model_version\n"}
+    new = extract(lambda path: empty.get(path, files(path)))
+    assert "base" not in new and "model_version" not in new
+    assert new["studies"]["table5"]["runs"] == 0 and new["studies"]["table5"]["complete"] is False
+    assert "size_effect" in new

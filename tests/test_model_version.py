@@ -82,7 +82,7 @@ def test_a_result_made_with_other_loading_defaults_is_not_current(monkeypatch):
     assert records.current(made) and records.current({"model_version": records.MODEL_VERSION})
     assert not records.current(dict(made, model_version=records.MODEL_VERSION - 1))
     changed = {t: dict(v) for t, v in parameters.TEST_DEFAULTS.items()}
-    changed["ucs"]["INERTIA_SCALING"] = 1.7
+    changed["ucs"]["INERTIA_SCALING"] = parameters.defaults("ucs")["INERTIA_SCALING"] + 0.5
     monkeypatch.setattr(parameters, "TEST_DEFAULTS", changed)
     assert not records.current(made)
     assert records.current({"model_version": records.MODEL_VERSION, "loading_defaults": records.loading_defaults()})

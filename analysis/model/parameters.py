@@ -155,10 +155,12 @@ REAL_DENSITY = 2650.0  # kg/m3, a quartz-rich rock grain
 # Loading defaults of each lab test where they differ from the common ones above, chosen by the
 # accuracy/time study (``make cost-accuracy``, results/cost_accuracy/chosen.json), except the
 # stop fraction, which the stop-rule study sets (``make stop-rule``, results/stop_rule/chosen.json).
-# UCS (model version 2, seeds 1-3): the real density and platens at 0.02 m/s (setting "ds1": UCS
-# +0.4 % of real density at 0.01 m/s, trend of all seeds +0.7 %; E, ν within 0.1 %), 2.8 x the
-# steps of ten times the density, whose UCS is 4.8 % high (0.01 m/s with it: +1.8 %); scaling the
-# rotational inertia lowers UCS by itself (-1.2 ± 0.65 %) and is not used.  Stop once the
+# UCS (model version 3, seeds 1-3): the real density, platens at 0.02 m/s and the rotational inertia
+# scaled by 1.7 (setting "ds1_inertia1.7": UCS +0.24 % of real density at 0.01 m/s, rate trend of all
+# 27 runs +0.09 %; E, ν within 0.1 %), 22 % fewer steps than without the scaling ("ds1", +0.5 %, the
+# version-2 choice).  On version 3 the scaling does not move UCS by itself (-0.64 ± 0.76 % at a given
+# rate; version 2: -1.3 ± 0.6 %, when it was ruled out); ten times the density is +3.9 % by the trend.
+# Stop once the
 # stress has fallen to 80 % of the peak, at least 10 % of the peak strain past it
 # (analysis.lab.loading.PEAK_CONFIRM_STRAIN): the cheapest rule that found the peak of every test
 # followed down to half its peak, with a margin of one grid step.
@@ -166,14 +168,17 @@ REAL_DENSITY = 2650.0  # kg/m3, a quartz-rich rock grain
 # "inertia1.7": TS within 0.4 % of the slowest DTT, 22 % fewer steps than without the scaling);
 # at the paper's 0.02 m/s the DTT, which fails at ~30 times less strain, is dynamic and TS comes
 # out 10-18 % high.
-TEST_DEFAULTS = {"ucs": {"STOP_FRACTION": 0.8, "DENSITY_SCALING": 1.0},
+TEST_DEFAULTS = {"ucs": {"STOP_FRACTION": 0.8, "DENSITY_SCALING": 1.0, "INERTIA_SCALING": 1.7},
                  "dtt": {"DENSITY_SCALING": 1.0, "V_PLATEN": 0.0025, "INERTIA_SCALING": 1.7}}
 # Confined compression loads like the UCS test: at σ3 = 0 it is the UCS test, and its own accuracy/time
-# sweep at σ3 = 35 MPa (results/biaxial_cost/, w/d 20, 3 seeds) chose the same loading.  The faster
+# sweep at σ3 = 35 MPa (results/biaxial_cost/, w/d 20, 3 seeds) chose the same loading, at the real
+# rotational inertia (model version 2).  It keeps the real inertia: with the UCS test's scaling by
+# 1.7 the isotropic stage of a w/d-10 specimen did not reach σ3 = 5 MPa within 400,000 steps
+# (tests/test_confined_compression.py), and its own campaign has not tried the scaling.  The faster
 # settings it tried are 0.8-2.5 % off on σ1 there but the UCS study's rate trend rules them out at
 # σ3 = 0 (+2.0 to +4.7 %); the campaign resolves σ1 to about 2 % only (each run climbs its own saw teeth
 # after about 1.5 % strain).
-TEST_DEFAULTS["biaxial"] = dict(TEST_DEFAULTS["ucs"])
+TEST_DEFAULTS["biaxial"] = dict(TEST_DEFAULTS["ucs"], INERTIA_SCALING=1.0)
 # The envelopes' resolution (`make envelope`, `make envelope-sweep`): w/d 20, not the calibration's 45.
 # A 5-level envelope costs at most about 3 core-hours at w/d 20, 39 at w/d 45 (results/biaxial_cost/
 # chosen.json, envelope_cost).  At σ3 = 35 MPa w/d 30 gave σ1 +9.7 ± 7.8 % (Welch, 3 seeds each) and

@@ -725,6 +725,8 @@ def main(argv=None) -> int:
     tolerances = {}
     if "biaxial" in tests:
         tolerances["biaxial"], excluded["biaxial"] = confined_rule(table, biaxial_trends, ucs_rate_trend())
+        for t in biaxial_trends:     # the inertia scaling ruled out if it moves σ1 by itself
+            excluded["biaxial"].update(inertia_excluded(table, t, "biaxial"))
     chosen = {test: choose(table, test, tolerances.get(test, TOLERANCE_PCT), excluded=excluded.get(test, {}))
               for test in tests}
     text_table = table.copy()

@@ -131,7 +131,7 @@ def extract(read, eq20_at: dict) -> dict:
         out["table5_ranking"] = {p: list(t5[p].sort_values(ascending=False).index) for p in PROPS if p in t5}
         out["table5_cov_pct"] = {p: {k: float(v) for k, v in t5[p].items()} for p in PROPS if p in t5}
     runs = _csv(read, "results/sensitivity/runs.csv")
-    if runs is not None:
+    if runs is not None and len(runs):      # a campaign being re-run has a header-only runs.csv
         base = runs.set_index("job")
         out["model_version"] = int(_versions(runs).max())
         if "ucs_base" in base.index and "dtt_base" in base.index:
