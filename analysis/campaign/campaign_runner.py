@@ -282,8 +282,8 @@ def _prepare(table_path: str, collect_to: str | None, echo, check_first=lambda: 
         for leftover in (record_file(r) + ".tmp", records.curve_path(record_file(r)) + ".tmp"):
             if os.path.exists(leftover):
                 os.remove(leftover)
-        # a record of an older model version goes before its job runs again, so that the campaign's
-        # folder and runs.csv never mix model versions (the old one stays in git history)
+        # a stale record (an older model version, or other inputs) goes before its job runs again, so
+        # that the campaign's folder and runs.csv never mix them (the old one stays in git history)
         if os.path.exists(record_file(r)):
             stem = record_file(r)[:-len(".json")]
             for old in (record_file(r), records.curve_path(record_file(r)), stem + "_failure.png"):
@@ -294,7 +294,7 @@ def _prepare(table_path: str, collect_to: str | None, echo, check_first=lambda: 
         collect(rows, runs_csv)
     skipped = len(rows) - len(todo) - len(carried)
     echo(f"campaign {campaign_name(table_path)}: {len(rows)} jobs, {skipped} already done, {len(todo)} to run"
-         + (f" ({stale} of them replace records of an older model version)" if stale else "")
+         + (f" ({stale} of them replace stale records: an older model version or other inputs)" if stale else "")
          + (f"; {len(carried)} still running from before (" + ", ".join(
              f"{r['description']}, pid {carried[r['_line']]}" for r in rows if r["_line"] in carried)
             + "), not started again" if carried else ""))
