@@ -103,8 +103,9 @@ def test_elastic_only_probe_measures_E_and_nu_without_breaking_the_specimen(scen
 
 def test_rate_scaled_loading_keeps_a_stiff_weak_specimen_quasi_static(scene):
     """c 5 MPa, t 0.5 MPa, E* 80 GPa at the base's fixed 0.02 m/s fails after ~16 times fewer wave
-    transits than the base: its UCS comes out high.  The scaled speed (analysis.lab.loading) is as
-    accurate as a run four times slower.  (With broken flat joints kept, c 10 / E* 40 is no
+    transits than the base: its UCS comes out wrong (high at the real rotational inertia; low, 8.1
+    against 9.1 MPa, with the UCS test's default inertia x1.7).  The scaled speed
+    (analysis.lab.loading) is as accurate as a run four times slower.  (With broken flat joints kept, c 10 / E* 40 is no
     longer dynamic enough at the fixed speed to tell the two apart at w/d 10.)"""
     weak = dict(T_BOND=0.5, C_BOND=5.0, E_STAR=80.0)
     fixed = scene("uniaxial_compression", RATE_SCALED=0, **weak)["UCS_MPa"]
@@ -114,7 +115,7 @@ def test_rate_scaled_loading_keeps_a_stiff_weak_specimen_quasi_static(scene):
     assert scaled_run["platen_speed_m_s"] == pytest.approx(0.02 * (0.5 / 4) * (20 / 80) ** 0.5)
     assert abs(scaled - slow) / slow < 0.03
     assert abs(fixed - slow) > 2 * abs(scaled - slow)
-    assert fixed > slow          # the dynamic run overestimates the strength
+    assert abs(fixed - slow) / slow > 0.05      # the dynamic run is off by more than a seed's scatter
 
 
 def test_a_failed_specimen_is_pictured_and_vtk_is_written_on_request(tmp_path, cache_dir):
