@@ -182,3 +182,11 @@ def test_the_earlier_model_is_set_beside_ours_set_by_set_and_term_by_term():
     text = rg.comparison_markdown(rg.fit_all(now), rg.fit_all(before), 2, shift)
     assert "| UCS_MPa | 38 | -5.00 |" in text
     assert "## Against model version 2" in text and "| eq20_UCS | tan_phi_b |" in text
+
+
+def test_a_campaign_being_re_run_pairs_no_sets():
+    """A header-only runs.csv (its stale records removed for the re-run): no set, and the fit's
+    clear refusal rather than a traceback."""
+    import pandas as pd
+    from analysis.fits import regression as reg
+    assert len(reg.paired(pd.DataFrame(columns=["job", "test", "UCS_MPa", "TS_MPa", "model_version"]))) == 0

@@ -305,7 +305,10 @@ def _plots(table, coefficients, folder):
 
 
 def paired(runs: pd.DataFrame) -> pd.DataFrame:
-    """One row per parameter set: the UCS record's columns plus TS_MPa of its DTT."""
+    """One row per parameter set: the UCS record's columns plus TS_MPa of its DTT (none from a
+    header-only runs.csv, a campaign being re-run)."""
+    if runs.empty:
+        return pd.DataFrame(columns=list(runs.columns) + ["set"]).set_index("set")
     runs = runs.copy()
     runs["set"] = runs["job"].str.split("_", n=1).str[1]
     ucs = runs[runs["test"] == "uniaxial_compression"].set_index("set")
