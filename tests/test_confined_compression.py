@@ -43,6 +43,18 @@ def test_peak_stress_rises_with_confinement_and_the_confinement_is_held(scene):
         assert r["nu"] == pytest.approx(runs[0]["nu"], abs=0.02)
 
 
+def test_isotropic_stage_settles_with_the_rotational_inertia_scaled(scene):
+    """With INERTIA_SCALING 1.7 (a 1.24 times longer step) the isotropic stage's servo oscillated and
+    never reached σ3 = 5 MPa; it now halves its gain once and settles, while at the real inertia it
+    never needs to (those runs are the same, step for step, as before the guard)."""
+    scaled, real = scene(BIAXIAL, SIGMA3=5, INERTIA_SCALING=1.7), scene(BIAXIAL, SIGMA3=5)
+    assert scaled["isotropic_servo_halvings"] >= 1 and real["isotropic_servo_halvings"] == 0
+    assert scaled["isotropic_stage_steps"] < 5000
+    assert scaled["confinement_mean_MPa"] == pytest.approx(5, rel=0.02) and scaled["confinement_max_dev_pct"] <= 2.0
+    assert scaled["E_GPa"] == pytest.approx(real["E_GPa"], rel=0.01)
+    assert scaled["sigma1_peak_MPa"] == pytest.approx(real["sigma1_peak_MPa"], rel=0.1)   # a single run's scatter
+
+
 def test_confined_specimen_compacts_then_dilates_before_the_peak(scene):
     r = scene(BIAXIAL, SIGMA3=10)
     assert r["dilatancy_onset_MPa"] is not None

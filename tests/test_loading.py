@@ -131,3 +131,34 @@ def test_the_brazilian_split_is_the_first_four_percent_drop_even_if_the_cracked_
     assert brazilian_stop(stress, cracked, strain, post_peak=0.5)[0] is None
     # the same drops with no bond broken are elastic wobbles: no split, the test runs on
     assert brazilian_stop(stress, [0] * len(stress), strain)[0] is None
+
+
+def _servo_run(gain: float, start: float = 0.0, updates: int = 400):
+    """The isotropic servo on a plant whose stress gains gain · AXIAL_BAND σ3 per update at full
+    speed (the loop's gain), from ``start`` σ3: the errors (fractions of σ3) and the servo."""
+    sigma3, v_max = 5e6, 0.07
+    servo = loading.IsotropicServo(sigma3, v_max, tolerance=0.005)
+    k = gain * loading.AXIAL_BAND * sigma3 / v_max          # stress per update per m/s
+    sigma, errors = start * sigma3, []
+    for _ in range(updates):
+        sigma += k * servo.speed(sigma)
+        errors.append((sigma3 - sigma) / sigma3)
+    return errors, servo
+
+
+def test_isotropic_servo_below_unit_gain_approaches_from_one_side_untouched():
+    errors, servo = _servo_run(0.6)
+    assert servo.halvings == 0 and servo.v_max == 0.07
+    assert all(e >= 0 for e in errors)                      # never overshoots
+    assert abs(errors[-1]) < 1e-6
+
+
+@pytest.mark.parametrize("gain", [2.5, 4.0])
+def test_isotropic_servo_above_twice_unit_gain_backs_off_and_settles(gain):
+    """A gain above 2 diverges until the speed switches between ±v_max (the stress stuck off σ3, as
+    with the scaled rotational inertia); the servo halves its gain until the loop settles."""
+    errors, servo = _servo_run(gain, start=0.97)
+    assert max(abs(e) for e in errors[:5]) > 0.1            # it does diverge at first
+    assert servo.halvings >= 1
+    assert gain * servo.v_max / 0.07 < 2.0                   # a stable loop at the end
+    assert max(abs(e) for e in errors[-50:]) < 0.005         # within the stage's tolerance

@@ -71,6 +71,7 @@ def main():
     # stress wave ρ c v is a tenth of σ3 (confinement.isotropic_speed); axial stage: the walls
     # follow the specimen's dilation up to WALL_SPEED_FACTOR times the platen speed
     v_iso = confinement.isotropic_speed(sigma3, e_star, REAL_DENSITY * inputs["DENSITY_SCALING"], ISO_SPEED_FACTOR * v)
+    servo = loading.IsotropicServo(sigma3, v_iso, ISO_TOLERANCE) if sigma3 > 0 else None
     if sigma3 <= 0:
         sides = confinement.FreeSides()
     elif inputs["RIGID_SIDES"]:
@@ -115,7 +116,7 @@ def main():
         h, w = height(), sides.width()
         s_axial = platen_force() / (w * THICKNESS)
         sides.update(h)
-        platens.set_speed(confinement.axial_speed(s_axial, sigma3, v_iso))
+        platens.set_speed(servo.speed(s_axial))
         s_wall = sides.mean_stress(h)
         close = abs(s_axial - sigma3) <= ISO_TOLERANCE * sigma3 and abs(s_wall - sigma3) <= ISO_TOLERANCE * sigma3
         state["hold"] = state["hold"] + 1 if close else 0
@@ -187,6 +188,7 @@ def main():
         sigma3_MPa=inputs["SIGMA3"],
         dt_s=float(state.get("dt", O.dt)),
         isotropic_stage_steps=int(state["iso_steps"]),
+        isotropic_servo_halvings=servo.halvings if servo else 0,
         sigma1_peak_MPa=float(s["stress_Pa"][ipeak]) / 1e6 if full else None,
         q_peak_MPa=float(q[ipeak]) / 1e6 if full else None,
         # the intact specimen's failure where the largest stress came after a drop of > 10 %

@@ -343,14 +343,19 @@ def _biaxial_cost_baseline() -> dict:
 def _biaxial_cost_settings(baseline: dict) -> dict:
     """Half, twice and four times the default speed, and ten times its density (the UCS test's
     earlier loading: whether confinement tolerates it decides what an envelope costs).  The
-    reference runs at the real rotational inertia, and where the default scales it, a setting
-    without the scaling tells its effect under confinement apart from the speed's."""
+    reference runs at the real rotational inertia; where the default scales it, a setting without
+    the scaling tells its effect under confinement apart from the speed's, and where it does not,
+    a setting with the UCS test's scaling tries that saving (about a fifth of the steps)."""
+    from analysis.model import parameters
     v, ds = baseline["V_PLATEN"], baseline["DENSITY_SCALING"]
     settings = {"reference": dict(V_PLATEN=0.5 * v, INERTIA_SCALING=1.0), "default": dict(),
                 f"v{2 * v:g}": dict(V_PLATEN=2 * v), f"v{4 * v:g}": dict(V_PLATEN=4 * v),
                 f"ds{10 * ds:g}": dict(DENSITY_SCALING=10 * ds)}
+    ucs_inertia = parameters.defaults("ucs")["INERTIA_SCALING"]
     if baseline["INERTIA_SCALING"] != 1.0:
         settings["inertia1"] = dict(INERTIA_SCALING=1.0)
+    elif ucs_inertia != 1.0:
+        settings[f"inertia{ucs_inertia:g}"] = dict(INERTIA_SCALING=ucs_inertia)
     return settings
 
 

@@ -151,3 +151,44 @@ def plateau_confirmed(track: dict, stress: float, strain: float, any_broken: boo
     start = track.get("from", 0.0)
     return any_broken and start > 0 and strain - start >= span * start
 
+
+
+# The axial servo of a confined test's isotropic stage (yade_scripts.lab.confinement says why a band)
+AXIAL_BAND = 0.1          # the platens reach full speed at an error of a tenth of σ3
+OVERSHOOT_RUN = 8         # updates in a row whose error changes sign outside the tolerance: the loop oscillates
+
+
+class IsotropicServo:
+    """The platens' inward speed (m/s) that brings the axial stress to σ3 in a confined test's
+    isotropic stage: proportional to the error over a band,
+
+        v = v_max · clip((σ3 - σ_axial) / (AXIAL_BAND σ3), -1, 1),
+
+    halving v_max (the loop's gain) whenever the error has changed sign at OVERSHOOT_RUN updates in a
+    row while outside ``tolerance`` (a fraction of σ3).  Why: the stress gained per update at a given
+    speed grows with the time step, and with the rotational inertia scaled by 1.7 (a 1.24 times longer
+    step) the loop's gain went above 1: the error flipped sign at every update and grew until the
+    speed switched between ±v_max, holding the stress at 0.9 σ3 for 400,000 steps (w/d 10, σ3 = 5 MPa).
+    A gain below 1 approaches σ3 from one side and never changes sign (no flip at all in the runs
+    at the real inertia, σ3 = 5 and 10 MPa), so the halving leaves such runs as they were;
+    ``halvings`` counts them for the record."""
+
+    def __init__(self, sigma3: float, v_max: float, tolerance: float):
+        if sigma3 <= 0 or v_max <= 0 or tolerance <= 0:
+            raise ValueError("IsotropicServo needs sigma3, v_max and tolerance > 0")
+        self.sigma3, self.v_max, self.tolerance = float(sigma3), float(v_max), float(tolerance)
+        self.halvings = 0
+        self._run = 0
+        self._last = 0.0
+
+    def speed(self, sigma_axial: float) -> float:
+        x = (self.sigma3 - sigma_axial) / (AXIAL_BAND * self.sigma3)   # as before the guard, to the bit
+        outside = abs(x) * AXIAL_BAND > self.tolerance
+        self._run = self._run + 1 if outside and x * self._last < 0 else 0
+        if outside:
+            self._last = x
+        if self._run >= OVERSHOOT_RUN:
+            self.v_max *= 0.5
+            self.halvings += 1
+            self._run = 0
+        return self.v_max * max(-1.0, min(1.0, x))

@@ -172,9 +172,10 @@ TEST_DEFAULTS = {"ucs": {"STOP_FRACTION": 0.8, "DENSITY_SCALING": 1.0, "INERTIA_
                  "dtt": {"DENSITY_SCALING": 1.0, "V_PLATEN": 0.0025, "INERTIA_SCALING": 1.7}}
 # Confined compression loads like the UCS test: at σ3 = 0 it is the UCS test, and its own accuracy/time
 # sweep at σ3 = 35 MPa (results/biaxial_cost/, w/d 20, 3 seeds) chose the same loading, at the real
-# rotational inertia (model version 2).  It keeps the real inertia: with the UCS test's scaling by
-# 1.7 the isotropic stage of a w/d-10 specimen did not reach σ3 = 5 MPa within 400,000 steps
-# (tests/test_confined_compression.py), and its own campaign has not tried the scaling.  The faster
+# rotational inertia (model version 2).  It keeps the real inertia until its own campaign has tried
+# the UCS test's scaling by 1.7 (setting "inertia1.7" of `make biaxial-cost`).  With that scaling the
+# isotropic stage's servo used to oscillate (a w/d-10 specimen never reached σ3 = 5 MPa in 400,000
+# steps); it now halves its gain when it overshoots (analysis.lab.loading.IsotropicServo).  The faster
 # settings it tried are 0.8-2.5 % off on σ1 there but the UCS study's rate trend rules them out at
 # σ3 = 0 (+2.0 to +4.7 %); the campaign resolves σ1 to about 2 % only (each run climbs its own saw teeth
 # after about 1.5 % strain).

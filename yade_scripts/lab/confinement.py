@@ -28,12 +28,14 @@ followed without a standing error: PFC2D's proportional rule, v_c = 0, held σ3 
 the wall's stress (force over the current height H between the platens, unit thickness T),
 A = H T, K the summed normal stiffness of the wall's contacts, N the steps between two updates and
 α = SERVO_ALPHA < 1 the fraction of the error corrected per update; |v| is capped by ``v_max``.
-The platens are kinematic, so the axial servo of the isotropic stage (``axial_speed``) cannot
+The platens are kinematic, so the axial servo of the isotropic stage (analysis.lab.loading.IsotropicServo) cannot
 use a contact stiffness: a platen that changes speed by Δv sends a stress wave of ρ c Δv through
 the specimen (0.9 MPa for 0.04 m/s at ten times the real density), and a speed switched between
 ±v_max every update made the platen stress oscillate by ±4 % around σ3 for ever.  Its speed is
 instead proportional to the error over a band: v = v_max · clip((σ3 - σ_axial) / (AXIAL_BAND σ3)),
-an exponential approach with a time constant of a few hundred steps at the base.
+an exponential approach with a time constant of a few hundred steps at the base.  Its gain grows
+with the time step: the servo halves its speed limit if it overshoots at every update (the class says
+when), which a longer step (rotational inertia scaled) needs.
 """
 from __future__ import annotations
 
@@ -41,6 +43,7 @@ import yade
 from yade import utils
 from yade.minieigenHP import Vector3
 
+from analysis.lab.loading import AXIAL_BAND
 from analysis.model.flatjoint import THICKNESS
 
 O = yade.wrapper.Omega()
@@ -91,21 +94,11 @@ class SideWalls:
             O.bodies[wall].state.vel = Vector3(0, 0, 0)
 
 
-AXIAL_BAND = 0.1
-
-
 def isotropic_speed(sigma3: float, e_star: float, density: float, v_loading: float) -> float:
     """Largest platen and wall speed of the isotropic stage: the loading speed, or less where its
     stress wave ρ c v would exceed the axial servo's band AXIAL_BAND σ3 (c = sqrt(E*/ρ)); at
     σ3 = 0.1 MPa a servo at the loading speed never settled."""
     return min(v_loading, AXIAL_BAND * sigma3 / (density * (e_star / density) ** 0.5))
-
-
-def axial_speed(sigma_axial: float, sigma3: float, v_max: float) -> float:
-    """Inward speed of each platen (m/s) that brings the axial stress toward σ3 in the isotropic
-    stage (module doc)."""
-    x = (sigma3 - sigma_axial) / (AXIAL_BAND * sigma3)
-    return v_max * max(-1.0, min(1.0, x))
 
 
 class FlexibleSides:
