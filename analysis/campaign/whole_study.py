@@ -20,8 +20,12 @@ beside its last jobs, then its analysis) before anything else. If its chosen set
 and the study names each difference: change the defaults (the records and results that a changed
 default affects are stale and run again: ``records.stale_inputs``, ``records.current``), or pass
 ``KEEP_DEFAULTS=1`` to go on with them (for a difference inside the study's resolution, say).
+The confined test's loading is re-checked by its own campaign (``make biaxial-cost``, at
+σ3 = 35 MPa): every step that runs confined tests (the envelope sweep, the rocks' envelopes) waits
+for its chosen settings to be the confined defaults, as the others wait for the UCS and DTT ones;
+until then it fills the cores in the envelope sweep's place.
 Then the calibration path (its campaigns pooled, the w/d sweep and the envelope
-sweep filling the cores), then the calibrations and what is measured on the calibrated rocks, then
+sweep, or the confined re-check before it, filling the cores), then the calibrations and what is measured on the calibrated rocks, then
 the other campaigns, then the analyses of every complete campaign, ``make findings`` and README's
 results block. A rock with an m_i in ``campaigns/rocks.csv`` is calibrated on the four properties
 first (φb = 35°, as the paper) and again with its envelope once the m_i relationship is fitted;
@@ -57,6 +61,12 @@ DEADLINE_EXIT = command_line.DEADLINE_EXIT
 DEFAULTS_CAMPAIGN = "cost_accuracy"
 DEFAULTS_CHOSEN = os.path.join("results", "cost_accuracy", "chosen.json")
 DEFAULTS_TESTS = ("ucs", "dtt")
+# the confined test's own re-check (its loading at σ3 = 35 MPa): every confined record waits for it
+# (the envelope sweep, the rocks' envelopes), the other campaigns do not; it runs at the envelopes'
+# w/d, so its WD is not a default to compare
+CONFINED_CAMPAIGN = "biaxial_cost"
+CONFINED_CHOSEN = os.path.join("results", "biaxial_cost", "chosen.json")
+CONFINED_TESTS = ("biaxial",)
 # the paper's calibration path: the regression (and the sensitivity, which the paper runs first)
 FIRST = ("regression", "sensitivity", "sensitivity_fixed_speed")
 # the envelope calibrations' path (issue 18)
@@ -64,10 +74,10 @@ ENVELOPE_SWEEP = "envelope_sweep"
 # campaigns that fill the cores beside the first ones, near a stop or beside their last jobs
 FILL = (ENVELOPE_SWEEP, "wd_sweep")
 # everything else: the size effect and the studies behind the defaults and the model
-LAST = ("wd_sweep", "biaxial_cost", "brazilian_rate", "bts_ratio", "model_change",
+LAST = ("wd_sweep", "brazilian_rate", "bts_ratio", "model_change",
         "stop_rule", "g0_rule", "carving")
 # every campaign of the study
-CAMPAIGNS = tuple(sorted({DEFAULTS_CAMPAIGN, *FIRST, *FILL, *LAST}))
+CAMPAIGNS = tuple(sorted({DEFAULTS_CAMPAIGN, CONFINED_CAMPAIGN, *FIRST, *FILL, *LAST}))
 # the make target that analyses each campaign (sensitivity's two tables share one)
 ANALYSIS = {"sensitivity": ("sensitivity", "sensitivity_fixed_speed"), "regression": ("regression",),
             "envelope-sweep": (ENVELOPE_SWEEP,), "wd-sweep": ("wd_sweep",), "cost-accuracy": ("cost_accuracy",),
@@ -102,9 +112,13 @@ class State:
     # the loading defaults' re-check (defaults_check): None before it, else its differences ([]: none)
     defaults: list | None = field(default_factory=list)
     keep_defaults: bool = False         # KEEP_DEFAULTS=1: go on although the re-check differs
+    confined: list | None = field(default_factory=list)    # the confined test's re-check, as ``defaults``
 
     def defaults_confirmed(self) -> bool:
         return self.defaults is not None and (not self.defaults or self.keep_defaults)
+
+    def confined_confirmed(self) -> bool:
+        return self.confined is not None and (not self.confined or self.keep_defaults)
 
     def done(self, *campaigns) -> bool:
         return all(self.complete.get(c, False) for c in campaigns)
@@ -134,16 +148,19 @@ def waits_for(step: Step, state: State) -> str:
     return step.waits_for(state) if callable(step.waits_for) else step.waits_for
 
 
-def defaults_check(chosen: dict | None, defaults: Callable[[str], dict]) -> list | None:
-    """The loading defaults against what ``make cost-accuracy`` chose (its chosen.json, as a dict):
-    None if it has not chosen on the current model version with its campaign complete, else the
-    list of (test, knob, chosen, default) where they differ ([] : the defaults are confirmed)."""
+def defaults_check(chosen: dict | None, defaults: Callable[[str], dict], tests=DEFAULTS_TESTS,
+                   skip=()) -> list | None:
+    """The loading defaults against what ``make cost-accuracy`` (or ``make biaxial-cost``: tests
+    CONFINED_TESTS, skip ("WD",)) chose (its chosen.json, as a dict): None if it has not chosen on the
+    current model version with its campaign complete, else the list of (test, knob, chosen, default)
+    where they differ ([] : the defaults are confirmed)."""
     if not chosen or chosen.get("model_version") != records.MODEL_VERSION \
             or not (chosen.get("campaign") or {}).get("complete"):
         return None
     from analysis.studies.cost_accuracy import KNOBS
+    KNOBS = [k for k in KNOBS if k not in skip]
     out = []
-    for test in DEFAULTS_TESTS:
+    for test in tests:
         setting, default = chosen.get(test), defaults(test)
         if not setting:
             out.append((test, "setting", None, "no setting within the tolerance"))
@@ -153,14 +170,29 @@ def defaults_check(chosen: dict | None, defaults: Callable[[str], dict]) -> list
     return out
 
 
-def _defaults_wait(state: State) -> str:
-    if state.defaults is None:
-        return "the loading defaults re-checked on the current model (make cost-accuracy)"
-    return ("the loading defaults: make cost-accuracy chose "
-            + ", ".join(f"{t} {k}={c}" for t, k, c, _ in state.defaults)
-            + " where the scenes' defaults are " + ", ".join(f"{t} {k}={d}" for t, k, _, d in state.defaults)
+def _defaults_wait(state: State, confined: bool = False) -> str:
+    differs, target = (state.confined, "biaxial-cost") if confined else (state.defaults, "cost-accuracy")
+    if differs is None:
+        what = "the confined test's loading defaults" if confined else "the loading defaults"
+        return f"{what} re-checked on the current model (make {target})"
+    return (f"the loading defaults: make {target} chose "
+            + ", ".join(f"{t} {k}={c}" for t, k, c, _ in differs)
+            + " where the scenes' defaults are " + ", ".join(f"{t} {k}={d}" for t, k, _, d in differs)
             + " (change analysis/model/parameters.py: the records and results a changed default affects run"
             " again, the others stay; or run with KEEP_DEFAULTS=1)")
+
+
+def _confined_gated(ready: Callable[[State], bool], waits) -> tuple:
+    """A step that runs confined tests: it also waits for the confined test's defaults."""
+    return (lambda s: s.confined_confirmed() and ready(s),
+            lambda s: (waits(s) if callable(waits) else waits) if s.confined_confirmed() else _defaults_wait(s, True))
+
+
+def _fills(state: State) -> list:
+    """The calibration path's filling campaigns: the confined test's re-check before the envelope sweep."""
+    if state.confined_confirmed():
+        return _incomplete(state, FILL)
+    return _incomplete(state, [CONFINED_CAMPAIGN] + [c for c in FILL if c != ENVELOPE_SWEEP])
 
 
 def _gated(step: Step) -> Step:
@@ -189,8 +221,10 @@ def steps(rock_names: list, local: bool = True) -> list[Step]:
                   deadline=True),
              Step("analysis: cost-accuracy", lambda s: ["cost-accuracy"], lambda s: s.done(DEFAULTS_CAMPAIGN),
                   f"campaign(s) {DEFAULTS_CAMPAIGN} complete")]
-    out = [Step("campaigns: calibration path",
-                lambda s: _pool(_incomplete(s, FIRST), _incomplete(s, FILL), local),
+    out = [Step("analysis: biaxial-cost", lambda s: ["biaxial-cost"], lambda s: s.done(CONFINED_CAMPAIGN),
+                f"campaign(s) {CONFINED_CAMPAIGN} complete"),
+           Step("campaigns: calibration path",
+                lambda s: _pool(_incomplete(s, FIRST), _fills(s), local),
                 lambda s: bool(_incomplete(s, FIRST)), "nothing (runs while its campaigns are incomplete)",
                 deadline=True)]
     for target in ("sensitivity", "regression", "envelope-sweep"):
@@ -205,19 +239,23 @@ def steps(rock_names: list, local: bool = True) -> list[Step]:
                     "the regression campaign complete (and runs once)", deadline=True))
     for name in rock_names:
         out.append(Step(f"envelope of {name}", lambda s, n=name: ["envelope", f"ROCK={n}"],
-                        lambda s, n=name: s.final(_rock(s, n)),
-                        f"{name}'s final calibration (with its envelope where rocks.csv gives m_i)",
+                        *_confined_gated(lambda s, n=name: s.final(_rock(s, n)),
+                                         f"{name}'s final calibration (with its envelope where rocks.csv gives m_i)"),
                         key=lambda s, n=name: _rock(s, n).micro, deadline=True))
     out.append(Step("bts-rocks: Brazilian tests of the calibrated rocks", lambda s: ["bts-rocks"],
                     lambda s: bool(s.rocks) and all(s.final(r) for r in s.rocks), "every rock's final calibration",
                     key=lambda s: tuple(r.micro for r in s.rocks), deadline=True))
+    out.append(Step("campaigns: confined loading defaults",
+                    lambda s: _pool([CONFINED_CAMPAIGN], _incomplete(s, ["wd_sweep"]), local),
+                    lambda s: not s.done(CONFINED_CAMPAIGN), "nothing (runs while its campaign is incomplete)",
+                    deadline=True))
     out.append(Step("campaigns: envelope sweep", lambda s: _pool([ENVELOPE_SWEEP], _incomplete(s, ["wd_sweep"]), local),
-                    lambda s: not s.done(ENVELOPE_SWEEP), "nothing (runs while the sweep is incomplete)",
+                    *_confined_gated(lambda s: not s.done(ENVELOPE_SWEEP), "nothing (runs while the sweep is incomplete)"),
                     deadline=True))
     out.append(Step("campaigns: the others", lambda s: _pool(_incomplete(s, LAST), [], local),
                     lambda s: bool(_incomplete(s, LAST)), "nothing (runs while they are incomplete)", deadline=True))
     for target, campaigns in ANALYSIS.items():
-        if target not in ("sensitivity", "regression", "envelope-sweep", "cost-accuracy"):
+        if target not in ("sensitivity", "regression", "envelope-sweep", "cost-accuracy", "biaxial-cost"):
             out.append(Step(f"analysis: {target}", lambda s, t=target: [t], lambda s, c=campaigns: s.done(*c),
                             f"campaign(s) {', '.join(campaigns)} complete"))
     # the findings and README's block only read what is committed: they do not wait for the defaults
@@ -400,12 +438,14 @@ def read_state(root: str = REPO, keep_defaults: bool = False) -> State:
     names = CAMPAIGNS
     folder = os.path.join(root, "results", "calibration")
     brazilian = os.path.join(folder, f"{BRAZILIAN_ROCK}_brazilian.json")
-    chosen = os.path.join(root, DEFAULTS_CHOSEN)
+    chosen, confined = os.path.join(root, DEFAULTS_CHOSEN), os.path.join(root, CONFINED_CHOSEN)
     return State({n: campaign_complete(n) for n in names},
                  read_rocks(os.path.join(root, "campaigns", "rocks.csv"), folder),
                  os.path.exists(brazilian) and records.current(records.read(brazilian)),
                  defaults_check(records.read(chosen) if os.path.exists(chosen) else None, parameters.defaults),
-                 keep_defaults)
+                 keep_defaults,
+                 defaults_check(records.read(confined) if os.path.exists(confined) else None, parameters.defaults,
+                                CONFINED_TESTS, skip=("WD",)))
 
 
 def make_runner(repo: str, passed: list, env: dict, mark: str) -> Callable[[list], int]:
@@ -468,6 +508,9 @@ def main(argv=None) -> int:
     state = state_now()
     if status == 0 and state.defaults and not state.keep_defaults:
         print(f"error: the study waits for {_defaults_wait(state)}", file=sys.stderr)
+        return 1
+    if status == 0 and state.confined and not state.keep_defaults:
+        print(f"error: the study waits for {_defaults_wait(state, True)}", file=sys.stderr)
         return 1
     return status
 
