@@ -333,38 +333,25 @@ BIAXIAL_COST_WD = 20
 BIAXIAL_RESOLUTION_WD = 30
 
 
-def _biaxial_cost_baseline() -> dict:
-    from analysis.model import parameters
-    d = parameters.defaults("biaxial")
-    return dict({k: d[k] for k in ("DENSITY_SCALING", "V_PLATEN", "INERTIA_SCALING", "DT_SAFETY", "DAMPING",
-                                   "STOP_FRACTION")}, WD=BIAXIAL_COST_WD, MAX_STRAIN=0.08, PICTURE=0)
-
-
-def _biaxial_cost_settings(baseline: dict) -> dict:
-    """Half, twice and four times the default speed, and ten times its density (the UCS test's
-    earlier loading: whether confinement tolerates it decides what an envelope costs).  The
-    reference runs at the real rotational inertia; where the default scales it, a setting without
-    the scaling tells its effect under confinement apart from the speed's, and where it does not,
-    a setting with the UCS test's scaling tries that saving (about a fifth of the steps)."""
-    from analysis.model import parameters
-    v, ds = baseline["V_PLATEN"], baseline["DENSITY_SCALING"]
-    settings = {"reference": dict(V_PLATEN=0.5 * v, INERTIA_SCALING=1.0), "default": dict(),
-                f"v{2 * v:g}": dict(V_PLATEN=2 * v), f"v{4 * v:g}": dict(V_PLATEN=4 * v),
-                f"ds{10 * ds:g}": dict(DENSITY_SCALING=10 * ds)}
-    ucs_inertia = parameters.defaults("ucs")["INERTIA_SCALING"]
-    if baseline["INERTIA_SCALING"] != 1.0:
-        settings["inertia1"] = dict(INERTIA_SCALING=1.0)
-    elif ucs_inertia != 1.0:
-        settings[f"inertia{ucs_inertia:g}"] = dict(INERTIA_SCALING=ucs_inertia)
-    return settings
+# The baseline written out, as the cost/accuracy campaign's: the confined defaults this campaign was
+# started from (model version 3), so that its table, and its records, do not move when its choice
+# changes the defaults.  Half, twice and four times the default speed, ten times its density (the
+# UCS test's earlier loading: whether confinement tolerates it decides what an envelope costs), and
+# the UCS test's rotational inertia scaling (about a fifth fewer steps); the reference runs at the
+# real inertia.
+BIAXIAL_COST_BASELINE = dict(DENSITY_SCALING=1.0, V_PLATEN=0.02, INERTIA_SCALING=1.0, DT_SAFETY=0.4, DAMPING=0.5,
+                             STOP_FRACTION=0.8, WD=BIAXIAL_COST_WD, MAX_STRAIN=0.08, PICTURE=0)
+BIAXIAL_COST_SETTINGS = {"reference": dict(V_PLATEN=0.01, INERTIA_SCALING=1.0), "default": dict(),
+                         "v0.04": dict(V_PLATEN=0.04), "v0.08": dict(V_PLATEN=0.08),
+                         "ds10": dict(DENSITY_SCALING=10.0), "inertia1.7": dict(INERTIA_SCALING=1.7)}
 
 
 def biaxial_cost() -> list[dict]:
-    baseline = _biaxial_cost_baseline()
+    baseline = BIAXIAL_COST_BASELINE
     jobs = []
     for seed in BIAXIAL_COST_SEEDS:
         jobs += _settings_of_seed(BIAXIAL, "biaxial", "biaxial_cost", seed, baseline,
-                                  _biaxial_cost_settings(baseline), SIGMA3=BIAXIAL_COST_SIGMA3)
+                                  BIAXIAL_COST_SETTINGS, SIGMA3=BIAXIAL_COST_SIGMA3)
         for rigid in (0, 1):
             jobs.append(_job(BIAXIAL, "sides", f"{'walls' if rigid else 'pressure'}_s{seed}", "biaxial_cost",
                              **dict(baseline, SIGMA3=10.0, RIGID_SIDES=rigid, SEED=seed)))
