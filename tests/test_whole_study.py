@@ -15,14 +15,15 @@ class FakeStudy:
     """A repository's state that each make call moves on, as the real targets would."""
 
     def __init__(self, complete=(), fail=(), stop_at=None, chosen_differs=(), keep_defaults=False,
-                 confined_differs=()):
+                 check_differs=None):
         names = set(ws.CAMPAIGNS)
         self.complete = {n: n in complete for n in names}
         # the loading defaults' re-check: done (and agreeing) where its campaign is given as complete
         self.defaults = [] if ws.DEFAULTS_CAMPAIGN in complete else None
         self.chosen_differs, self.keep_defaults = list(chosen_differs), keep_defaults
-        self.confined = [] if ws.CONFINED_CAMPAIGN in complete else None
-        self.confined_differs = list(confined_differs)
+        # the scenes' re-checks (SCENE_CHECKS): done and agreeing where their campaign is given as complete
+        self.checks = {c: [] if c in complete else None for c in ws.SCENE_CHECKS}
+        self.check_differs = dict(check_differs or {})
         self.rocks = {name: ws.Rock(name, m_i, False, False) for name, m_i in ROCKS}
         self.brazilian = False
         self.calls = []
@@ -30,7 +31,7 @@ class FakeStudy:
 
     def state(self):
         return ws.State(dict(self.complete), [ws.Rock(**vars(r)) for r in self.rocks.values()], self.brazilian,
-                        self.defaults, self.keep_defaults, self.confined)
+                        self.defaults, self.keep_defaults, dict(self.checks))
 
     def execute(self, args):
         self.calls.append(args)
@@ -54,8 +55,9 @@ class FakeStudy:
             self.brazilian = True
         elif target == "cost-accuracy":
             self.defaults = list(self.chosen_differs)
-        elif target == "biaxial-cost":
-            self.confined = list(self.confined_differs)
+        elif target in [t for _, t in ws.SCENE_CHECKS.values()]:
+            check = next(c for c, (_, t) in ws.SCENE_CHECKS.items() if t == target)
+            self.checks[check] = list(self.check_differs.get(check, []))
         return 0
 
 
@@ -75,7 +77,8 @@ def test_from_nothing_every_step_runs_once_its_inputs_are_complete_and_in_depend
     # the loading defaults re-checked first (the calibration path filling beside its last jobs)
     assert calls[:3] == ["campaigns TABLES=cost_accuracy FILL=regression sensitivity sensitivity_fixed_speed",
                          "cost-accuracy",
-                         "campaigns TABLES=regression sensitivity sensitivity_fixed_speed FILL=biaxial_cost wd_sweep"]
+                         "campaigns TABLES=regression sensitivity sensitivity_fixed_speed "
+                         "FILL=biaxial_cost brazilian_rate wd_sweep"]
     assert calls.index("regression") < calls.index("validate")
     # the four-property calibrations first; the rock without m_i has its envelope measured at once
     first_validate = calls.index("validate")
@@ -159,7 +162,7 @@ def test_on_slurm_the_filling_campaigns_are_submitted_with_the_others():
     state = FakeStudy(complete=(ws.DEFAULTS_CAMPAIGN,)).state()
     step = ws.next_step(plan, state, {("analysis: cost-accuracy", None)})
     assert step.make(state) == ["campaigns", "TABLES=regression sensitivity sensitivity_fixed_speed "
-                                             "biaxial_cost wd_sweep"]
+                                             "biaxial_cost brazilian_rate wd_sweep"]
 
 
 def test_other_loading_defaults_chosen_hold_back_every_lab_test_until_changed_or_kept(capsys):
@@ -219,40 +222,52 @@ def test_every_committed_campaign_and_every_target_named_is_the_study_s():
 
 
 def test_plan_lists_what_is_ready_and_what_waits(capsys):
-    fake = FakeStudy(complete=ws.FIRST + (ws.DEFAULTS_CAMPAIGN, ws.CONFINED_CAMPAIGN))
+    fake = FakeStudy(complete=ws.FIRST + (ws.DEFAULTS_CAMPAIGN, *ws.SCENE_CHECKS))
     lines = ws.describe(ws.steps(["granite", "coal"]), fake.state())
     assert any(line.startswith("ready") and "validate" in line for line in lines)
     assert any(line.startswith("waits") and "envelope of granite" in line and "final calibration" in line
                for line in lines)
-    # before the confined test's re-check, its steps wait for that first
+    # before the scenes' re-checks, their steps wait for them first
     lines = ws.describe(ws.steps(["granite", "coal"]), FakeStudy(complete=ws.FIRST + (ws.DEFAULTS_CAMPAIGN,)).state())
     assert any(line.startswith("waits") and "envelope sweep" in line and "make biaxial-cost" in line for line in lines)
+    assert any(line.startswith("waits") and "to a Brazilian strength" in line and "make brazilian-rate" in line
+               for line in lines)
 
 
-def test_confined_records_wait_for_the_confined_tests_own_defaults_check():
-    """The envelope sweep and the rocks' envelopes run confined tests: none starts before
-    make biaxial-cost has confirmed the confined loading; the calibration path fills its cores with
-    that campaign instead; with other settings chosen, they wait (the rest goes on)."""
+def test_confined_and_brazilian_records_wait_for_their_scenes_own_defaults_check():
+    """The envelope sweep and the rocks' envelopes run confined tests, the BTS ratio, the Brazilian
+    calibration and the rocks' BTS Brazilian ones: none starts before make biaxial-cost (make
+    brazilian-rate) has confirmed that scene's loading; the calibration path fills its cores with
+    those campaigns instead; with other settings chosen, they wait (the rest goes on)."""
     fake = FakeStudy()
     run(fake)
     calls = targets(fake)
-    confined = calls.index("campaigns TABLES=biaxial_cost FILL=wd_sweep")
-    assert calls.index("biaxial-cost") > confined
+    checks = calls.index("campaigns TABLES=biaxial_cost brazilian_rate FILL=wd_sweep")
+    assert checks < calls.index("biaxial-cost") and checks < calls.index("brazilian-rate")
     for c in ("campaigns TABLES=envelope_sweep FILL=wd_sweep", "envelope ROCK=coal", "envelope ROCK=granite"):
         assert calls.index(c) > calls.index("biaxial-cost")
+    for c in ("calibrate ROCK=granite TS_TEST=brazilian ENVELOPE=0", "bts-rocks"):
+        assert calls.index(c) > calls.index("brazilian-rate")
     assert not any("FILL=envelope_sweep" in c for c in calls[:calls.index("biaxial-cost")])
-    differs = [("biaxial", "INERTIA_SCALING", 1.7, 1.0)]
+    # the confined loading differs: nothing confined runs, the Brazilian steps do
     lines = []
-    fake = FakeStudy(confined_differs=differs)
+    fake = FakeStudy(check_differs={ws.CONFINED_CAMPAIGN: [("biaxial", "INERTIA_SCALING", 1.7, 1.0)]})
     assert run_with_echo(fake, lines) == 0
     calls = targets(fake)
     assert "biaxial-cost" in calls and "validate" in calls and "calibrate ROCK=granite TS_TEST=brazilian ENVELOPE=0" in calls
     assert not any(c.startswith("envelope ROCK") or "envelope_sweep" in c for c in calls)
+    assert "campaigns TABLES=" + " ".join(ws.LAST) in calls
     said = "\n".join(lines)
     assert "biaxial INERTIA_SCALING=1.7" in said and "make biaxial-cost" in said
     fake.keep_defaults, fake.calls = True, []
     run(fake)
     assert "envelope ROCK=coal" in targets(fake)
+    # the Brazilian loading differs: the BTS ratio and the Brazilian calibration wait, the envelopes run
+    fake = FakeStudy(check_differs={ws.BRAZILIAN_CAMPAIGN: [("brazilian", "V_PLATEN", 0.005, 0.0025)]})
+    run(fake)
+    calls = targets(fake)
+    assert "envelope ROCK=coal" in calls and "brazilian-rate" in calls
+    assert not any("TS_TEST=brazilian" in c or c == "bts-rocks" or "bts_ratio" in c for c in calls)
 
 
 def test_the_confined_defaults_check_leaves_the_envelopes_resolution_alone():
@@ -262,9 +277,9 @@ def test_the_confined_defaults_check_leaves_the_envelopes_resolution_alone():
                                                               "KEEPER_STEPS", "DT_SAFETY", "DAMPING")}
     chosen = {"model_version": records.MODEL_VERSION, "campaign": {"complete": True},
               "biaxial": dict(loading, WD=20.0, setting="default")}
-    assert ws.defaults_check(chosen, parameters.defaults, ws.CONFINED_TESTS, skip=("WD",)) == []
+    assert ws.defaults_check(chosen, parameters.defaults, ("biaxial",), skip=("WD",)) == []
     other = {**chosen, "biaxial": dict(chosen["biaxial"], INERTIA_SCALING=1.7)}
-    assert ws.defaults_check(other, parameters.defaults, ws.CONFINED_TESTS, skip=("WD",)) == \
+    assert ws.defaults_check(other, parameters.defaults, ("biaxial",), skip=("WD",)) == \
         [("biaxial", "INERTIA_SCALING", 1.7, loading["INERTIA_SCALING"])]
 
 

@@ -401,6 +401,8 @@ BRAZILIAN_RATE_SETTINGS = {
     "ds1": dict(DENSITY_SCALING=1, V_PLATEN=0.0025),
     "v0.01": dict(V_PLATEN=0.01),
     "v0.0025": dict(V_PLATEN=0.0025),
+    # model version 3: the UCS test's rotational inertia scaling on the chosen loading (a fifth fewer steps)
+    "ds1_inertia1.7": dict(DENSITY_SCALING=1, V_PLATEN=0.0025, INERTIA_SCALING=1.7),
 }
 
 

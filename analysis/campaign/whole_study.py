@@ -20,12 +20,14 @@ beside its last jobs, then its analysis) before anything else. If its chosen set
 and the study names each difference: change the defaults (the records and results that a changed
 default affects are stale and run again: ``records.stale_inputs``, ``records.current``), or pass
 ``KEEP_DEFAULTS=1`` to go on with them (for a difference inside the study's resolution, say).
-The confined test's loading is re-checked by its own campaign (``make biaxial-cost``, at
-σ3 = 35 MPa): every step that runs confined tests (the envelope sweep, the rocks' envelopes) waits
-for its chosen settings to be the confined defaults, as the others wait for the UCS and DTT ones;
-until then it fills the cores in the envelope sweep's place.
+The confined and Brazilian tests' loadings are re-checked by campaigns of their own
+(``SCENE_CHECKS``: ``make biaxial-cost`` at σ3 = 35 MPa, ``make brazilian-rate``): every step that
+runs such tests (the envelope sweep and the rocks' envelopes; the BTS ratio, the Brazilian
+calibration and the rocks' Brazilian tests) waits for its scene's chosen settings to be that
+scene's defaults, as every lab test waits for the UCS and DTT ones; until then these campaigns
+fill the cores in the envelope sweep's place.
 Then the calibration path (its campaigns pooled, the w/d sweep and the envelope
-sweep, or the confined re-check before it, filling the cores), then the calibrations and what is measured on the calibrated rocks, then
+sweep, or the scenes' re-checks before it, filling the cores), then the calibrations and what is measured on the calibrated rocks, then
 the other campaigns, then the analyses of every complete campaign, ``make findings`` and README's
 results block. A rock with an m_i in ``campaigns/rocks.csv`` is calibrated on the four properties
 first (φb = 35°, as the paper) and again with its envelope once the m_i relationship is fitted;
@@ -61,12 +63,14 @@ DEADLINE_EXIT = command_line.DEADLINE_EXIT
 DEFAULTS_CAMPAIGN = "cost_accuracy"
 DEFAULTS_CHOSEN = os.path.join("results", "cost_accuracy", "chosen.json")
 DEFAULTS_TESTS = ("ucs", "dtt")
-# the confined test's own re-check (its loading at σ3 = 35 MPa): every confined record waits for it
-# (the envelope sweep, the rocks' envelopes), the other campaigns do not; it runs at the envelopes'
-# w/d, so its WD is not a default to compare
-CONFINED_CAMPAIGN = "biaxial_cost"
-CONFINED_CHOSEN = os.path.join("results", "biaxial_cost", "chosen.json")
-CONFINED_TESTS = ("biaxial",)
+# the confined and Brazilian tests' own re-checks of their loading (campaign: its test, its make
+# target): a record of such a test waits for its scene's check, the other records do not; the confined
+# check runs at the envelopes' w/d, so no check compares WD
+CONFINED_CAMPAIGN, BRAZILIAN_CAMPAIGN = "biaxial_cost", "brazilian_rate"
+SCENE_CHECKS = {CONFINED_CAMPAIGN: ("biaxial", "biaxial-cost"), BRAZILIAN_CAMPAIGN: ("brazilian", "brazilian-rate")}
+SCENE_NAMES = {"biaxial": "confined", "brazilian": "Brazilian"}
+# the campaigns that run a checked scene's tests
+NEEDS_CHECK = {"envelope_sweep": CONFINED_CAMPAIGN, "bts_ratio": BRAZILIAN_CAMPAIGN}
 # the paper's calibration path: the regression (and the sensitivity, which the paper runs first)
 FIRST = ("regression", "sensitivity", "sensitivity_fixed_speed")
 # the envelope calibrations' path (issue 18)
@@ -74,10 +78,10 @@ ENVELOPE_SWEEP = "envelope_sweep"
 # campaigns that fill the cores beside the first ones, near a stop or beside their last jobs
 FILL = (ENVELOPE_SWEEP, "wd_sweep")
 # everything else: the size effect and the studies behind the defaults and the model
-LAST = ("wd_sweep", "brazilian_rate", "bts_ratio", "model_change",
+LAST = ("wd_sweep", "bts_ratio", "model_change",
         "stop_rule", "g0_rule", "carving")
 # every campaign of the study
-CAMPAIGNS = tuple(sorted({DEFAULTS_CAMPAIGN, CONFINED_CAMPAIGN, *FIRST, *FILL, *LAST}))
+CAMPAIGNS = tuple(sorted({DEFAULTS_CAMPAIGN, *SCENE_CHECKS, *FIRST, *FILL, *LAST}))
 # the make target that analyses each campaign (sensitivity's two tables share one)
 ANALYSIS = {"sensitivity": ("sensitivity", "sensitivity_fixed_speed"), "regression": ("regression",),
             "envelope-sweep": (ENVELOPE_SWEEP,), "wd-sweep": ("wd_sweep",), "cost-accuracy": ("cost_accuracy",),
@@ -112,13 +116,16 @@ class State:
     # the loading defaults' re-check (defaults_check): None before it, else its differences ([]: none)
     defaults: list | None = field(default_factory=list)
     keep_defaults: bool = False         # KEEP_DEFAULTS=1: go on although the re-check differs
-    confined: list | None = field(default_factory=list)    # the confined test's re-check, as ``defaults``
+    # the scenes' re-checks (SCENE_CHECKS campaign -> as ``defaults``; a campaign left out is confirmed)
+    checks: dict = field(default_factory=dict)
 
     def defaults_confirmed(self) -> bool:
         return self.defaults is not None and (not self.defaults or self.keep_defaults)
 
-    def confined_confirmed(self) -> bool:
-        return self.confined is not None and (not self.confined or self.keep_defaults)
+    def checked(self, campaign: str) -> bool:
+        """The scene that ``campaign`` re-checks runs at its confirmed defaults."""
+        differs = self.checks.get(campaign, [])
+        return differs is not None and (not differs or self.keep_defaults)
 
     def done(self, *campaigns) -> bool:
         return all(self.complete.get(c, False) for c in campaigns)
@@ -150,8 +157,8 @@ def waits_for(step: Step, state: State) -> str:
 
 def defaults_check(chosen: dict | None, defaults: Callable[[str], dict], tests=DEFAULTS_TESTS,
                    skip=()) -> list | None:
-    """The loading defaults against what ``make cost-accuracy`` (or ``make biaxial-cost``: tests
-    CONFINED_TESTS, skip ("WD",)) chose (its chosen.json, as a dict): None if it has not chosen on the
+    """The loading defaults against what ``make cost-accuracy`` (or a scene's check, SCENE_CHECKS:
+    its test, skip ("WD",)) chose (its chosen.json, as a dict): None if it has not chosen on the
     current model version with its campaign complete, else the list of (test, knob, chosen, default)
     where they differ ([] : the defaults are confirmed)."""
     if not chosen or chosen.get("model_version") != records.MODEL_VERSION \
@@ -170,10 +177,14 @@ def defaults_check(chosen: dict | None, defaults: Callable[[str], dict], tests=D
     return out
 
 
-def _defaults_wait(state: State, confined: bool = False) -> str:
-    differs, target = (state.confined, "biaxial-cost") if confined else (state.defaults, "cost-accuracy")
+def _defaults_wait(state: State, check: str | None = None) -> str:
+    """What a step waits for: the loading defaults, or with ``check`` (a SCENE_CHECKS campaign) its scene's."""
+    if check:
+        test, target = SCENE_CHECKS[check]
+        differs, what = state.checks.get(check, []), f"the {SCENE_NAMES[test]} test's loading defaults"
+    else:
+        differs, target, what = state.defaults, "cost-accuracy", "the loading defaults"
     if differs is None:
-        what = "the confined test's loading defaults" if confined else "the loading defaults"
         return f"{what} re-checked on the current model (make {target})"
     return (f"the loading defaults: make {target} chose "
             + ", ".join(f"{t} {k}={c}" for t, k, c, _ in differs)
@@ -182,17 +193,21 @@ def _defaults_wait(state: State, confined: bool = False) -> str:
             " again, the others stay; or run with KEEP_DEFAULTS=1)")
 
 
-def _confined_gated(ready: Callable[[State], bool], waits) -> tuple:
-    """A step that runs confined tests: it also waits for the confined test's defaults."""
-    return (lambda s: s.confined_confirmed() and ready(s),
-            lambda s: (waits(s) if callable(waits) else waits) if s.confined_confirmed() else _defaults_wait(s, True))
+def _checked(check: str, ready: Callable[[State], bool], waits) -> tuple:
+    """(ready, waits_for) of a step that runs the tests of the scene ``check`` re-checks: it also
+    waits for that scene's defaults."""
+    return (lambda s: s.checked(check) and ready(s),
+            lambda s: (waits(s) if callable(waits) else waits) if s.checked(check) else _defaults_wait(s, check))
+
+
+def _runnable(state: State, names) -> list:
+    """The incomplete campaigns among ``names`` whose scene's check (NEEDS_CHECK) is confirmed."""
+    return [n for n in _incomplete(state, names) if state.checked(NEEDS_CHECK.get(n, ""))]
 
 
 def _fills(state: State) -> list:
-    """The calibration path's filling campaigns: the confined test's re-check before the envelope sweep."""
-    if state.confined_confirmed():
-        return _incomplete(state, FILL)
-    return _incomplete(state, [CONFINED_CAMPAIGN] + [c for c in FILL if c != ENVELOPE_SWEEP])
+    """The calibration path's filling campaigns: the scenes' re-checks before the envelope sweep."""
+    return _incomplete(state, [c for c in SCENE_CHECKS if not state.checked(c)]) + _runnable(state, FILL)
 
 
 def _gated(step: Step) -> Step:
@@ -221,9 +236,9 @@ def steps(rock_names: list, local: bool = True) -> list[Step]:
                   deadline=True),
              Step("analysis: cost-accuracy", lambda s: ["cost-accuracy"], lambda s: s.done(DEFAULTS_CAMPAIGN),
                   f"campaign(s) {DEFAULTS_CAMPAIGN} complete")]
-    out = [Step("analysis: biaxial-cost", lambda s: ["biaxial-cost"], lambda s: s.done(CONFINED_CAMPAIGN),
-                f"campaign(s) {CONFINED_CAMPAIGN} complete"),
-           Step("campaigns: calibration path",
+    out = [Step(f"analysis: {target}", lambda s, t=target: [t], lambda s, c=check: s.done(c), f"campaign(s) {check} complete")
+           for check, (_, target) in SCENE_CHECKS.items()]
+    out += [Step("campaigns: calibration path",
                 lambda s: _pool(_incomplete(s, FIRST), _fills(s), local),
                 lambda s: bool(_incomplete(s, FIRST)), "nothing (runs while its campaigns are incomplete)",
                 deadline=True)]
@@ -235,27 +250,33 @@ def steps(rock_names: list, local: bool = True) -> list[Step]:
                     key=lambda s: s.relationship(), deadline=True))
     out.append(Step(f"calibrate {BRAZILIAN_ROCK} to a Brazilian strength",
                     lambda s: ["calibrate", f"ROCK={BRAZILIAN_ROCK}", "TS_TEST=brazilian", "ENVELOPE=0"],
-                    lambda s: s.done("regression") and not s.brazilian,
-                    "the regression campaign complete (and runs once)", deadline=True))
+                    *_checked(BRAZILIAN_CAMPAIGN, lambda s: s.done("regression") and not s.brazilian,
+                              "the regression campaign complete (and runs once)"), deadline=True))
     for name in rock_names:
         out.append(Step(f"envelope of {name}", lambda s, n=name: ["envelope", f"ROCK={n}"],
-                        *_confined_gated(lambda s, n=name: s.final(_rock(s, n)),
-                                         f"{name}'s final calibration (with its envelope where rocks.csv gives m_i)"),
+                        *_checked(CONFINED_CAMPAIGN, lambda s, n=name: s.final(_rock(s, n)),
+                                  f"{name}'s final calibration (with its envelope where rocks.csv gives m_i)"),
                         key=lambda s, n=name: _rock(s, n).micro, deadline=True))
     out.append(Step("bts-rocks: Brazilian tests of the calibrated rocks", lambda s: ["bts-rocks"],
-                    lambda s: bool(s.rocks) and all(s.final(r) for r in s.rocks), "every rock's final calibration",
+                    *_checked(BRAZILIAN_CAMPAIGN, lambda s: bool(s.rocks) and all(s.final(r) for r in s.rocks),
+                              "every rock's final calibration"),
                     key=lambda s: tuple(r.micro for r in s.rocks), deadline=True))
-    out.append(Step("campaigns: confined loading defaults",
-                    lambda s: _pool([CONFINED_CAMPAIGN], _incomplete(s, ["wd_sweep"]), local),
-                    lambda s: not s.done(CONFINED_CAMPAIGN), "nothing (runs while its campaign is incomplete)",
+    out.append(Step("campaigns: the scenes' loading defaults",
+                    lambda s: _pool(_incomplete(s, SCENE_CHECKS), _incomplete(s, ["wd_sweep"]), local),
+                    lambda s: bool(_incomplete(s, SCENE_CHECKS)), "nothing (runs while its campaigns are incomplete)",
                     deadline=True))
     out.append(Step("campaigns: envelope sweep", lambda s: _pool([ENVELOPE_SWEEP], _incomplete(s, ["wd_sweep"]), local),
-                    *_confined_gated(lambda s: not s.done(ENVELOPE_SWEEP), "nothing (runs while the sweep is incomplete)"),
+                    *_checked(CONFINED_CAMPAIGN, lambda s: not s.done(ENVELOPE_SWEEP),
+                              "nothing (runs while the sweep is incomplete)"),
                     deadline=True))
-    out.append(Step("campaigns: the others", lambda s: _pool(_incomplete(s, LAST), [], local),
-                    lambda s: bool(_incomplete(s, LAST)), "nothing (runs while they are incomplete)", deadline=True))
+    out.append(Step("campaigns: the others", lambda s: _pool(_runnable(s, LAST), [], local),
+                    lambda s: bool(_runnable(s, LAST)),
+                    lambda s: "; ".join(f"{n}: {_defaults_wait(s, NEEDS_CHECK[n])}" for n in _incomplete(s, LAST)
+                                        if n in NEEDS_CHECK)
+                    or "nothing (runs while they are incomplete)", deadline=True))
     for target, campaigns in ANALYSIS.items():
-        if target not in ("sensitivity", "regression", "envelope-sweep", "cost-accuracy", "biaxial-cost"):
+        if target not in ("sensitivity", "regression", "envelope-sweep", "cost-accuracy") \
+                and target not in [t for _, t in SCENE_CHECKS.values()]:
             out.append(Step(f"analysis: {target}", lambda s, t=target: [t], lambda s, c=campaigns: s.done(*c),
                             f"campaign(s) {', '.join(campaigns)} complete"))
     # the findings and README's block only read what is committed: they do not wait for the defaults
@@ -438,14 +459,17 @@ def read_state(root: str = REPO, keep_defaults: bool = False) -> State:
     names = CAMPAIGNS
     folder = os.path.join(root, "results", "calibration")
     brazilian = os.path.join(folder, f"{BRAZILIAN_ROCK}_brazilian.json")
-    chosen, confined = os.path.join(root, DEFAULTS_CHOSEN), os.path.join(root, CONFINED_CHOSEN)
+    chosen = os.path.join(root, DEFAULTS_CHOSEN)
+
+    def check(campaign):
+        path = os.path.join(root, "results", campaign, "chosen.json")
+        return defaults_check(records.read(path) if os.path.exists(path) else None, parameters.defaults,
+                              (SCENE_CHECKS[campaign][0],), skip=("WD",))
     return State({n: campaign_complete(n) for n in names},
                  read_rocks(os.path.join(root, "campaigns", "rocks.csv"), folder),
                  os.path.exists(brazilian) and records.current(records.read(brazilian)),
                  defaults_check(records.read(chosen) if os.path.exists(chosen) else None, parameters.defaults),
-                 keep_defaults,
-                 defaults_check(records.read(confined) if os.path.exists(confined) else None, parameters.defaults,
-                                CONFINED_TESTS, skip=("WD",)))
+                 keep_defaults, {c: check(c) for c in SCENE_CHECKS})
 
 
 def make_runner(repo: str, passed: list, env: dict, mark: str) -> Callable[[list], int]:
@@ -509,8 +533,9 @@ def main(argv=None) -> int:
     if status == 0 and state.defaults and not state.keep_defaults:
         print(f"error: the study waits for {_defaults_wait(state)}", file=sys.stderr)
         return 1
-    if status == 0 and state.confined and not state.keep_defaults:
-        print(f"error: the study waits for {_defaults_wait(state, True)}", file=sys.stderr)
+    differ = [c for c, d in state.checks.items() if d] if not state.keep_defaults else []
+    if status == 0 and differ:
+        print("error: the study waits for " + "; ".join(_defaults_wait(state, c) for c in differ), file=sys.stderr)
         return 1
     return status
 
