@@ -165,14 +165,14 @@ def defaults_check(chosen: dict | None, defaults: Callable[[str], dict], tests=D
             or not (chosen.get("campaign") or {}).get("complete"):
         return None
     from analysis.studies.cost_accuracy import KNOBS
-    KNOBS = [k for k in KNOBS if k not in skip]
+    knobs = [k for k in KNOBS if k not in skip]
     out = []
     for test in tests:
         setting, default = chosen.get(test), defaults(test)
         if not setting:
             out.append((test, "setting", None, "no setting within the tolerance"))
             continue
-        out += [(test, k, setting[k], default[k]) for k in KNOBS
+        out += [(test, k, setting[k], default[k]) for k in knobs
                 if k in setting and abs(float(setting[k]) - float(default[k])) > 1e-9 * abs(float(default[k]))]
     return out
 
