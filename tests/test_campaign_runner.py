@@ -404,6 +404,33 @@ def test_a_core_that_frees_near_the_stop_takes_a_job_that_still_ends_before_it()
     assert cr.next_job(pending, 60, est)["description"] == "ucs"         # nothing fits: the longest
 
 
+def test_the_other_test_of_a_set_with_a_finished_test_goes_first():
+    # regression-like rows: set A's UCS test is done; its DTT (4 min) goes before set B's UCS (25 min)
+    ucs, dtt = "yade_scripts/uniaxial_compression.py", "yade_scripts/direct_tension.py"
+    inputs = {"A": dict(K_STAR="1.5", C_BOND="40"), "B": dict(K_STAR="3", C_BOND="80")}
+
+    def row(test, name):
+        return dict(description=f"{test}_{name}", OUT=f"'results/regression/records/{test}_{name}.json'",
+                    WD="45", _line=1, **inputs[name], **{"!SCRIPT": ucs if test == "ucs" else dtt})
+
+    rows = [row("ucs", "A"), row("dtt", "A"), row("ucs", "B"), row("dtt", "B")]
+    done = {"ucs_A"}
+    completes = cr.completes_a_set(rows, done=lambda r: r["description"] in done)
+    pending = [r for r in rows if r["description"] not in done]
+    minutes = {ucs: 25 * 60, dtt: 4 * 60}
+    est = lambda r: minutes[r["!SCRIPT"]]
+    assert [r["description"] for r in cr.longest_first(pending, est)] == ["ucs_B", "dtt_A", "dtt_B"]
+    assert [r["description"] for r in cr.longest_first(pending, est, completes)] == ["dtt_A", "ucs_B", "dtt_B"]
+    assert cr.next_job(pending, 1e9, est, completes=completes)["description"] == "dtt_A"
+    assert cr.next_pooled([pending], None, [est], completes=completes) == (0, rows[1])
+    # the same inputs in another campaign's folder are another set
+    other = dict(rows[1], OUT="'results/sensitivity/records/dtt_A.json'")
+    assert not completes(other) and not completes(rows[3])
+    # near a stop (one core, 20 min) the set's DTT first, then the longest that still ends before it
+    order, ending = cr.deadline_order(pending, 1, 20 * 60, est, margin=1.0, completes=completes)
+    assert [r["description"] for r in order] == ["dtt_A", "dtt_B", "ucs_B"] and ending == 2
+
+
 def test_a_core_that_frees_takes_the_next_campaign_s_job_when_none_of_the_first_fits():
     ucs, dtt = "yade_scripts/uniaxial_compression.py", "yade_scripts/direct_tension.py"
     first = [dict(description="ucs", WD="45", **{"!SCRIPT": ucs})]

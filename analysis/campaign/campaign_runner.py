@@ -38,6 +38,11 @@ run longer than a session carried over its stop) is neither started again nor ha
 cleared, and it holds one of the ``-j`` cores until it ends (``running_jobs``); its record is
 collected into runs.csv by the next runner or ``make`` target that collects.
 
+A job whose parameter set another test of its campaign has already finished (the DTT of a
+regression set whose UCS test is done) goes before the others (``completes_a_set``): the analyses
+need both tests of a set, so a campaign spread over many sessions has complete sets as early as it
+can (the regression's fit takes them from 12 on) instead of all its UCS tests first.
+
 A pool stopped with jobs in flight (SIGTERM, Ctrl-C: the end of a session) notes each job's time so
 far in ``results/<campaign>/interrupted.csv`` beside runs.csv, committed with the records. The next
 pool, on any machine, estimates that job at no less than INTERRUPTED_MARGIN times its longest
@@ -338,17 +343,18 @@ def _run_batch(table_path, todo, jobs, logs, total, skipped, echo, on_done=lambd
     proc.wait()
 
 
-def next_job(pending: list, seconds_left: float, estimate, margin: float | None = None) -> dict:
+def next_job(pending: list, seconds_left: float, estimate, margin: float | None = None,
+             completes=lambda row: False) -> dict:
     """The job a core that frees now takes: the longest that would end before the stop even at
     ``margin`` (DEADLINE_MARGIN) times its estimate, else the longest (deadline_order's choice,
-    made with what is known now)."""
+    made with what is known now); jobs that complete a set (``completes``) first."""
     margin = DEADLINE_MARGIN if margin is None else margin
-    by_cost = longest_first(pending, estimate)
+    by_cost = longest_first(pending, estimate, completes)
     return next((r for r in by_cost if margin * estimate(r) <= seconds_left), by_cost[0])
 
 
 def next_pooled(pendings: list, seconds_left: float | None, estimates: list, margin: float | None = None,
-                fills: int = 0, free_for: float | None = None):
+                fills: int = 0, free_for: float | None = None, completes=lambda row: False):
     """(campaign index, job) a core that frees takes from several campaigns' pending jobs (in the
     campaigns' order), or None to leave it free for now.
 
@@ -357,20 +363,21 @@ def next_pooled(pendings: list, seconds_left: float | None, estimates: list, mar
     runs again after the stop if it does not end). The last ``fills`` campaigns only fill: their jobs
     run when no job of the others ends before the stop, or, once the others have nothing left to
     start, when they end within ``free_for`` seconds (before the others' last running job is
-    estimated to end), so that they never hold up what comes after the pool."""
+    estimated to end), so that they never hold up what comes after the pool. In each campaign the
+    jobs that complete a set (``completes``, see completes_a_set) come first."""
     margin = DEADLINE_MARGIN if margin is None else margin
     main = [i for i in range(len(pendings) - fills) if pendings[i]]
     fill = [i for i in range(len(pendings) - fills, len(pendings)) if pendings[i]]
 
     def fitting(indices, limit):
         for i in indices:
-            pick = next_job(pendings[i], limit, estimates[i], margin)
+            pick = next_job(pendings[i], limit, estimates[i], margin, completes)
             if margin * estimates[i](pick) <= limit:
                 return i, pick
         return None
 
     if main:
-        longest = longest_first(pendings[main[0]], estimates[main[0]])[0]
+        longest = longest_first(pendings[main[0]], estimates[main[0]], completes)[0]
         if seconds_left is None:
             return main[0], longest
         return fitting(main, seconds_left) or fitting(fill, seconds_left) or (main[0], longest)
@@ -401,7 +408,8 @@ def _run_pool(campaigns: list, jobs: int, echo, finish_by: float | None, fills: 
         per_cost = scene_rates([r for c in campaigns for r in c["rows"] if finished(r)])
         every = [r for c in campaigns[:n_main] for r in c["todo"]]
         lower = {job: s for c in campaigns[:n_main] for job, s in c.get("interrupted", {}).items()}
-        _, ending = deadline_order(every, jobs, finish_by - time.time(), job_estimate(per_cost, lower))
+        _, ending = deadline_order(every, jobs, finish_by - time.time(), job_estimate(per_cost, lower),
+                                   completes=completes_a_set([r for c in campaigns for r in c["rows"]]))
         echo(f"finish by {time.strftime('%H:%M', time.localtime(finish_by))}: {ending} of the {len(every)} jobs "
              f"planned to end before it (the longest that fit, then the short ones), the rest after it; "
              "the next job is chosen again whenever a core frees"
@@ -537,8 +545,9 @@ def _pool_loop(campaigns, jobs, echo, finish_by, n_main, pendings, done, running
             now = time.time()
             main_running = [e[3] - now for e in running if e[1] < n_main]
             free_for = max(0.0, max(main_running)) if main_running and not any(pendings[:n_main]) else None
+            completes = completes_a_set([r for c in campaigns for r in c["rows"]])
             choice = next_pooled(pendings, None if finish_by is None else finish_by - now, estimates,
-                                 fills=fills, free_for=free_for)
+                                 fills=fills, free_for=free_for, completes=completes)
             if choice is None:
                 break
             i, row = choice
@@ -661,10 +670,28 @@ def run_order(todo: list) -> list:
     return sorted(todo, key=lambda r: -cost_weight(r))
 
 
-def longest_first(todo: list, estimate) -> list:
+def longest_first(todo: list, estimate, completes=lambda row: False) -> list:
     """run_order by estimated seconds (``estimate(row)``), which a job's interrupted attempts can
-    raise above its cost weight's share; ties keep run_order's order."""
-    return sorted(run_order(todo), key=lambda r: -estimate(r))
+    raise above its cost weight's share; ties keep run_order's order. The jobs that complete a set
+    (``completes(row)``, see completes_a_set) go before all others, longest first among them."""
+    return sorted(run_order(todo), key=lambda r: (not completes(r), -estimate(r)))
+
+
+def parameter_set(row: dict) -> tuple:
+    """What a job shares with the other tests of its parameter set: its campaign (the folder of its
+    record) and its inputs (every column but the job's name, scene and record)."""
+    folder = os.path.dirname(row["OUT"].strip("'\"")) if "OUT" in row else ""
+    return folder, tuple(sorted((k, str(v)) for k, v in row.items()
+                                if k not in SPECIAL and not k.startswith("_")))
+
+
+def completes_a_set(rows: list, done=None):
+    """A predicate: does this job run a parameter set (``parameter_set``) another test of which has
+    finished (``done(row)``, default ``finished``)? The regression's UCS and DTT tests of one set,
+    the w/d sweep's two tests of one size and seed."""
+    done = finished if done is None else done
+    sets = {parameter_set(r) for r in rows if done(r)}
+    return lambda row: parameter_set(row) in sets
 
 
 # a job stopped before its end needs more than the time it had: it is estimated at no less than this
@@ -772,7 +799,8 @@ def seconds_per_cost(done: list) -> float:
     return rates[mid] if len(rates) % 2 else 0.5 * (rates[mid - 1] + rates[mid])
 
 
-def deadline_order(todo: list, jobs: int, seconds_left: float, estimate, margin: float = DEADLINE_MARGIN):
+def deadline_order(todo: list, jobs: int, seconds_left: float, estimate, margin: float = DEADLINE_MARGIN,
+                   completes=lambda row: False):
     """The run order for a machine that stops in ``seconds_left`` (a session's end), and how many of
     the jobs are planned to end before it.
 
@@ -781,8 +809,10 @@ def deadline_order(todo: list, jobs: int, seconds_left: float, estimate, margin:
     slot frees, it takes the longest job that would still end before the stop with ``margin``
     times its estimate; when none would, the longest left (it runs again after the stop if it does
     not end). Without a stop in sight this is ``run_order``: the tail of a session runs the short
-    jobs the plain order leaves to the end of the campaign."""
-    pending = longest_first(todo, estimate)
+    jobs the plain order leaves to the end of the campaign. The jobs that complete a set
+    (``completes``) as things stand go first (the plan does not foresee the sets that the jobs it
+    runs will open: the pool decides again whenever a core frees)."""
+    pending = longest_first(todo, estimate, completes)
     slots = [0.0] * max(1, jobs)
     order, ending = [], 0
     while pending:
