@@ -318,20 +318,23 @@ def trend_deviation(trend: dict, row) -> float:
                                              if not np.isclose(float(row["INERTIA_SCALING"]), 1.0) else 0.0)
 
 
-def rate_excluded(table: pd.DataFrame, trend: dict, test: str = "ucs", tolerance: float = TOLERANCE_PCT) -> dict:
+def rate_excluded(table: pd.DataFrame, trend: dict, test: str = "ucs", tolerance: float = TOLERANCE_PCT,
+                  reference: str = REFERENCE, why=None) -> dict:
     """Settings that the rate trend puts more than the tolerance off the reference.  The trend is
     fitted on every seed of every setting at once, so it resolves a setting's bias more finely
     than the setting's own 3-seed mean (whose resolution, ``resolution``, is coarser than 1 % for
     UCS): a setting whose mean passes while the trend puts it beyond the tolerance passes by its
-    seeds' chance.  {} without a trend."""
+    seeds' chance.  ``why(dev)``: the reason written for a deviation (default: the trend's own
+    figures).  {} without a trend."""
     if not trend:
         return {}
+    why = why or (lambda dev: f"the rate trend puts {trend['property']} {dev:+.1f} % off at its V √DS "
+                              f"({trend['slope_pct_per_m_s']:+.0f} ± {trend['slope_se']:.0f} % per m/s)")
     out = {}
-    for _, r in table[(table["test"] == test) & (table["setting"] != REFERENCE)].iterrows():
+    for _, r in table[(table["test"] == test) & (table["setting"] != reference)].iterrows():
         dev = trend_deviation(trend, r)
         if abs(dev) > tolerance:
-            out[str(r["setting"])] = (f"the rate trend puts {trend['property']} {dev:+.1f} % off at its V √DS "
-                                      f"({trend['slope_pct_per_m_s']:+.0f} ± {trend['slope_se']:.0f} % per m/s)")
+            out[str(r["setting"])] = why(dev)
     return out
 
 
@@ -456,16 +459,11 @@ def confined_rule(table: pd.DataFrame, biaxial_trends: list, ucs_trend: dict = N
        a 3-seed mean cannot be held to the tolerance: it must stay within the resolution (not
        told apart from the reference), and the confined rate trend fitted on every setting and
        seed (``biaxial_trends``) must put the setting within the tolerance."""
-    sub = table[(table["test"] == "biaxial") & (table["setting"] != reference)]
     res = resolution(table, "biaxial", reference)
     tol = {p: max(tolerance, res[p]) for p in PROPERTIES["biaxial"]}
-    excluded = {}
-    if ucs_trend:
-        for _, r in sub.iterrows():
-            dev = trend_deviation(ucs_trend, r)
-            if abs(dev) > tolerance:
-                excluded[str(r["setting"])] = (f"the UCS study's rate trend puts the unconfined strength {dev:+.1f} % "
-                                               "off at its V √DS (σ3 = 0 is the UCS test)")
+    excluded = rate_excluded(table, ucs_trend, "biaxial", tolerance, reference,
+                             why=lambda dev: (f"the UCS study's rate trend puts the unconfined strength {dev:+.1f} % "
+                                              "off at its V √DS (σ3 = 0 is the UCS test)"))
     for t in biaxial_trends or []:
         if tol[t["property"]] <= tolerance:
             continue
