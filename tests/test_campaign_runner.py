@@ -413,6 +413,7 @@ def test_the_other_test_of_a_set_with_a_finished_test_goes_first():
         return dict(description=f"{test}_{name}", OUT=f"'results/regression/records/{test}_{name}.json'",
                     WD="45", _line=1, **inputs[name], **{"!SCRIPT": ucs if test == "ucs" else dtt})
 
+    inputs.update(C=dict(K_STAR="2", C_BOND="60"), D=dict(K_STAR="2", C_BOND="50"))
     rows = [row("ucs", "A"), row("dtt", "A"), row("ucs", "B"), row("dtt", "B")]
     done = {"ucs_A"}
     completes = cr.completes_a_set(rows, done=lambda r: r["description"] in done)
@@ -426,6 +427,13 @@ def test_the_other_test_of_a_set_with_a_finished_test_goes_first():
     # the same inputs in another campaign's folder are another set
     other = dict(rows[1], OUT="'results/sensitivity/records/dtt_A.json'")
     assert not completes(other) and not completes(rows[3])
+    # among the jobs that complete a set, the shortest first: set D's DTT is done, C's and A's UCS
+    more = rows + [row("ucs", "C"), row("dtt", "C"), row("ucs", "D"), row("dtt", "D")]
+    done |= {"ucs_C", "dtt_D"}
+    completes_more = cr.completes_a_set(more, done=lambda r: r["description"] in done)
+    left = [r for r in more if r["description"] not in done]
+    assert ([r["description"] for r in cr.longest_first(left, est, completes_more)]
+            == ["dtt_A", "dtt_C", "ucs_D", "ucs_B", "dtt_B"])
     # near a stop (one core, 20 min) the set's DTT first, then the longest that still ends before it
     order, ending = cr.deadline_order(pending, 1, 20 * 60, est, margin=1.0, completes=completes)
     assert [r["description"] for r in order] == ["dtt_A", "dtt_B", "ucs_B"] and ending == 2

@@ -673,8 +673,9 @@ def run_order(todo: list) -> list:
 def longest_first(todo: list, estimate, completes=lambda row: False) -> list:
     """run_order by estimated seconds (``estimate(row)``), which a job's interrupted attempts can
     raise above its cost weight's share; ties keep run_order's order. The jobs that complete a set
-    (``completes(row)``, see completes_a_set) go before all others, longest first among them."""
-    return sorted(run_order(todo), key=lambda r: (not completes(r), -estimate(r)))
+    (``completes(row)``, see completes_a_set) go before all others, the shortest first among them
+    (so that as many sets as can be are complete soonest)."""
+    return sorted(run_order(todo), key=lambda r: (False, estimate(r)) if completes(r) else (True, -estimate(r)))
 
 
 def parameter_set(row: dict) -> tuple:
