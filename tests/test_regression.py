@@ -184,6 +184,25 @@ def test_the_earlier_model_is_set_beside_ours_set_by_set_and_term_by_term():
     assert "## Against model version 2" in text and "| eq20_UCS | tan_phi_b |" in text
 
 
+def test_a_loading_default_changed_between_the_versions_is_named_beside_the_shift():
+    # v2 ran its UCS tests at the real rotational inertia, v3 at 1.7; the DTTs ran at 1.7 both times
+    def runs(ucs_inertia):
+        return pd.DataFrame({"job": ["ucs_set000", "dtt_set000", "ucs_set001", "dtt_set001"],
+                             "test": ["uniaxial_compression", "direct_tension"] * 2,
+                             "INERTIA_SCALING": [ucs_inertia, 1.7] * 2, "V_PLATEN": [0.02, 0.0025] * 2,
+                             "PICTURE": [1, 1, 0, 0]})
+    before, now = runs(1.0), runs(1.7)
+    assert rg.loading_changes(now, before) == [("uniaxial_compression", "INERTIA_SCALING", "1", "1.7")]
+    assert rg.loading_changes(before, before) == []
+    data = synthetic(n=20, with_k_in_ucs=False)
+    data.index = [f"set{i:03d}" for i in range(len(data))]
+    data["max_ke_over_work_prepeak"] = 1e-3
+    fits, shift = rg.fit_all(data), rg.model_shift(data, data)
+    text = rg.comparison_markdown(fits, fits, 2, shift, rg.loading_changes(now, before))
+    assert "except what a loading default changed between the versions (UCS tests: INERTIA_SCALING 1 (v2) → 1.7" in text
+    assert "specimen and loading (%" in rg.comparison_markdown(fits, fits, 2, shift)
+
+
 def test_a_campaign_being_re_run_pairs_no_sets():
     """A header-only runs.csv (its stale records removed for the re-run): no set, and the fit's
     clear refusal rather than a traceback."""

@@ -38,6 +38,7 @@ import pandas as pd
 import statsmodels.api as sm
 
 from analysis.campaign import records
+from analysis.model import parameters
 
 PAPER = {
     "eq15_nu": {"ln_k_star": 0.155, "const": 0.053, "R2": 0.995},
@@ -406,6 +407,26 @@ def model_shift(now: pd.DataFrame, before: pd.DataFrame) -> pd.DataFrame:
     return out.sort_index()
 
 
+# the tests as a report names them
+TEST_NAMES = {"uniaxial_compression": "UCS tests", "direct_tension": "DTTs"}
+
+
+def loading_changes(now_runs: pd.DataFrame, before_runs: pd.DataFrame) -> list:
+    """The loading inputs (parameters.LOADING, PICTURE and VTK aside) that differ between two
+    model versions' runs of the campaign, per test: [(test, input, value before, value now)].  A
+    loading default changed between the versions (the UCS test's rotational inertia from v2 to v3)
+    is part of what the paired shift measures, and the report says so."""
+    out = []
+    shown = [c for c in parameters.LOADING if c not in ("PICTURE", "VTK")]
+    for test in sorted(set(now_runs.get("test", ())) & set(before_runs.get("test", ()))):
+        a, b = before_runs[before_runs["test"] == test], now_runs[now_runs["test"] == test]
+        for column in [c for c in shown if c in a.columns and c in b.columns]:
+            was, is_ = sorted(set(a[column].dropna().astype(float))), sorted(set(b[column].dropna().astype(float)))
+            if was != is_:
+                out.append((test, column, "/".join(f"{v:g}" for v in was), "/".join(f"{v:g}" for v in is_)))
+    return out
+
+
 def shift_summary(shift: pd.DataFrame) -> pd.DataFrame:
     """Mean, sd, range of each property's paired change (%) over the sets."""
     rows = []
@@ -416,8 +437,10 @@ def shift_summary(shift: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows).set_index("property")
 
 
-def comparison_markdown(coefficients: dict, earlier: dict, version: int, shift: pd.DataFrame) -> str:
-    """The fits of both model versions term by term (with the paper's), and the paired shifts."""
+def comparison_markdown(coefficients: dict, earlier: dict, version: int, shift: pd.DataFrame,
+                        loading: list = ()) -> str:
+    """The fits of both model versions term by term (with the paper's), and the paired shifts
+    (``loading``: loading_changes between the two versions' runs)."""
     lines = [f"## Against model version {version}", "",
              f"The same campaign run with model version {version} (`model_v{version}/runs.csv`, kept when that "
              "version was replaced) and fitted by the same code. Coefficients:", "",
@@ -432,8 +455,15 @@ def comparison_markdown(coefficients: dict, earlier: dict, version: int, shift: 
                      f"{coefficients[name]['loo_error_pct']:.2f} % | {earlier[name]['R2']:.4f}, "
                      f"{earlier[name]['loo_error_pct']:.2f} % | {paper.get('R2', '')} |")
     summary = shift_summary(shift)
+    if loading:
+        changed = "; ".join(f"{TEST_NAMES.get(t, t)}: {c} {was} (v{version}) → {now} (v{records.MODEL_VERSION})"
+                            for t, c, was, now in loading)
+        same = (f"specimen and loading, except what a loading default changed between the versions ({changed}): "
+                "that change is part of the shift")
+    else:
+        same = "specimen and loading"
     lines += ["", f"Each property's change from v{version} to v{records.MODEL_VERSION} on the same parameter set, "
-              "specimen and loading (%; UCS only where both tests found a quasi-static peak; per set in "
+              f"{same} (%; UCS only where both tests found a quasi-static peak; per set in "
               "`model_shift.csv`):", "",
               "| property | sets | mean | sd | min | max |", "|---|---|---|---|---|---|"]
     for prop, r in summary.iterrows():
@@ -445,7 +475,8 @@ def comparison_markdown(coefficients: dict, earlier: dict, version: int, shift: 
 def main(argv=None) -> int:
     from analysis.campaign import campaign_tables
     folder = os.path.join(records.REPO, "results", "regression")
-    table = paired(records.read_runs(os.path.join(folder, "runs.csv")))
+    runs = records.read_runs(os.path.join(folder, "runs.csv"))
+    table = paired(runs)
     if len(table) < 12:
         print(f"error: {len(table)} complete parameter sets in results/regression/runs.csv; at least 12 are "
               "needed for the fits (run `make regression`)", file=sys.stderr)
@@ -458,10 +489,12 @@ def main(argv=None) -> int:
     earlier = earlier_model_runs(folder)
     if earlier:
         version, path = earlier
-        before = paired(records.read_runs(path))
+        before_runs = records.read_runs(path)
+        before = paired(before_runs)
         shift = model_shift(table, before)
         shift.to_csv(os.path.join(folder, "model_shift.csv"), float_format="%.6g")
-        text += "\n" + comparison_markdown(coefficients, fit_all(before), version, shift)
+        text += "\n" + comparison_markdown(coefficients, fit_all(before), version, shift,
+                                           loading_changes(runs, before_runs))
     records.write_text(os.path.join(folder, "report.md"), text)
     for name in RELATIONSHIPS:
         fit = coefficients[name]
