@@ -689,7 +689,7 @@ def parameter_set(row: dict) -> tuple:
 def completes_a_set(rows: list, done=None):
     """A predicate: does this job run a parameter set (``parameter_set``) another test of which has
     finished (``done(row)``, default ``finished``)? The regression's UCS and DTT tests of one set,
-    the w/d sweep's two tests of one size and seed."""
+    the sensitivity study's UCS and DTT of one variation."""
     done = finished if done is None else done
     sets = {parameter_set(r) for r in rows if done(r)}
     return lambda row: parameter_set(row) in sets
