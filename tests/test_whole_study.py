@@ -75,11 +75,13 @@ def test_from_nothing_every_step_runs_once_its_inputs_are_complete_and_in_depend
     assert run(fake) == 0
     calls = targets(fake)
     # the loading defaults re-checked first (the calibration path filling beside its last jobs)
-    assert calls[:3] == ["campaigns TABLES=cost_accuracy FILL=regression sensitivity sensitivity_fixed_speed",
+    assert calls[:3] == ["campaigns TABLES=cost_accuracy FILL=regression",
                          "cost-accuracy",
-                         "campaigns TABLES=regression sensitivity sensitivity_fixed_speed "
-                         "FILL=biaxial_cost brazilian_rate wd_sweep"]
+                         "campaigns TABLES=regression FILL=biaxial_cost brazilian_rate wd_sweep"]
     assert calls.index("regression") < calls.index("validate")
+    # nothing reads the sensitivity: it runs with the other campaigns, after what the rocks need
+    assert calls.index("campaigns TABLES=" + " ".join(ws.LAST)) > calls.index("validate")
+    assert calls.index("sensitivity") > calls.index("campaigns TABLES=" + " ".join(ws.LAST))
     # the four-property calibrations first; the rock without m_i has its envelope measured at once
     first_validate = calls.index("validate")
     assert calls.index("envelope ROCK=coal") > first_validate
@@ -124,10 +126,10 @@ def test_the_deadline_is_passed_on_and_no_step_starts_after_it():
     plan = ws.steps([n for n, _ in ROCKS])
     status = ws.run_study(plan, fake.state, execute, deadline=3400.0, echo=lambda s: None, clock=clock)
     assert status == ws.DEADLINE_EXIT
-    # started at 1000, 1600, 2200 and 2800; nothing at 3400
-    assert [a[0] for a in fake.calls] == ["cost-accuracy", "sensitivity", "regression", "validate"]
-    assert fake.calls[3] == ["validate", "FINISH_BY=3400"]
-    assert not any(a.startswith("FINISH_BY") for a in fake.calls[0] + fake.calls[1] + fake.calls[2])   # analyses need none
+    # started at 1000, 1600, 2200 and 2800 (the scenes' loading checks' pool); nothing at 3400
+    assert [a[0] for a in fake.calls] == ["cost-accuracy", "regression", "validate", "campaigns"]
+    assert fake.calls[2] == ["validate", "FINISH_BY=3400"] and fake.calls[3][-1] == "FINISH_BY=3400"
+    assert not any(a.startswith("FINISH_BY") for a in fake.calls[0] + fake.calls[1])   # analyses need none
 
 
 def test_a_step_stopped_for_the_deadline_lets_the_later_steps_use_the_time_left_and_the_next_call_resumes_it():
@@ -161,8 +163,7 @@ def test_on_slurm_the_filling_campaigns_are_submitted_with_the_others():
     assert step.make(state) == ["campaigns", "TABLES=cost_accuracy"]
     state = FakeStudy(complete=(ws.DEFAULTS_CAMPAIGN,)).state()
     step = ws.next_step(plan, state, {("analysis: cost-accuracy", None)})
-    assert step.make(state) == ["campaigns", "TABLES=regression sensitivity sensitivity_fixed_speed "
-                                             "biaxial_cost brazilian_rate wd_sweep"]
+    assert step.make(state) == ["campaigns", "TABLES=regression biaxial_cost brazilian_rate wd_sweep"]
 
 
 def test_other_loading_defaults_chosen_hold_back_every_lab_test_until_changed_or_kept(capsys):
@@ -171,8 +172,7 @@ def test_other_loading_defaults_chosen_hold_back_every_lab_test_until_changed_or
     lines = []
     assert run_with_echo(fake, lines) == 0
     calls = targets(fake)
-    assert calls[:2] == ["campaigns TABLES=cost_accuracy FILL=regression sensitivity sensitivity_fixed_speed",
-                         "cost-accuracy"]
+    assert calls[:2] == ["campaigns TABLES=cost_accuracy FILL=regression", "cost-accuracy"]
     # nothing that runs lab tests after it; the analyses of what is committed still run
     assert not any(c.startswith(("campaigns", "validate", "calibrate", "envelope ", "bts-rocks")) for c in calls[2:])
     assert calls[-2:] == ["findings", "results-summary"]

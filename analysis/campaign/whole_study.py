@@ -26,13 +26,13 @@ runs such tests (the envelope sweep and the rocks' envelopes; the BTS ratio, the
 calibration and the rocks' Brazilian tests) waits for its scene's chosen settings to be that
 scene's defaults, as every lab test waits for the UCS and DTT ones; until then these campaigns
 fill the cores in the envelope sweep's place.
-Then the calibration path (its campaigns pooled, the w/d sweep and the envelope
-sweep, or the scenes' re-checks before it, filling the cores), then the calibrations and what is measured on the calibrated rocks, then
-the other campaigns, then the analyses of every complete campaign, ``make findings`` and README's
-results block. A rock with an m_i in ``campaigns/rocks.csv`` is calibrated on the four properties
-first (φb = 35°, as the paper) and again with its envelope once the m_i relationship is fitted;
-its envelope and Brazilian tests wait for that second calibration, so they are measured once, on
-the micro-parameters that stay.
+Then the calibration path (the regression, the w/d sweep and the envelope sweep, or the scenes'
+re-checks before it, filling the cores), then the calibrations and what is measured on the calibrated
+rocks, then the other campaigns (the sensitivity among them), then the analyses of every complete
+campaign, ``make findings`` and README's results block. A rock with an m_i in
+``campaigns/rocks.csv`` is calibrated on the four properties first (φb = 35°, as the paper) and
+again with its envelope once the m_i relationship is fitted; its envelope and Brazilian tests wait
+for that second calibration, so they are measured once, on the micro-parameters that stay.
 
 FINISH_BY (HH:MM or epoch seconds): no step starts after it, and each step gets it (the pools
 order their jobs for it, calibrations start no run that would not end before it). A step stopped
@@ -71,15 +71,19 @@ SCENE_CHECKS = {CONFINED_CAMPAIGN: ("biaxial", "biaxial-cost"), BRAZILIAN_CAMPAI
 SCENE_NAMES = {"biaxial": "confined", "brazilian": "Brazilian"}
 # the campaigns that run a checked scene's tests
 NEEDS_CHECK = {"envelope_sweep": CONFINED_CAMPAIGN, "bts_ratio": BRAZILIAN_CAMPAIGN}
-# the paper's calibration path: the regression (and the sensitivity, which the paper runs first)
-FIRST = ("regression", "sensitivity", "sensitivity_fixed_speed")
+# the calibration path: the regression, whose fit every calibration starts from (the paper runs its
+# sensitivity study first, but nothing here reads it: it runs with the other campaigns, so that the
+# calibrated rocks, and all that is measured on them, come about 19 core-hours sooner)
+FIRST = ("regression",)
 # the envelope calibrations' path (issue 18)
 ENVELOPE_SWEEP = "envelope_sweep"
 # campaigns that fill the cores beside the first ones, near a stop or beside their last jobs
 FILL = (ENVELOPE_SWEEP, "wd_sweep")
-# everything else: the size effect and the studies behind the defaults and the model
-LAST = ("wd_sweep", "bts_ratio", "model_change",
-        "stop_rule", "g0_rule", "carving")
+# everything else, in the order a core takes their jobs: the two the Brazilian test and the outlines
+# need (issue 19), the sensitivity (Table 5, Fig 8), the size effect and the studies behind the
+# defaults and the model
+LAST = ("bts_ratio", "carving", "sensitivity", "sensitivity_fixed_speed", "wd_sweep", "model_change",
+        "stop_rule", "g0_rule")
 # every campaign of the study
 CAMPAIGNS = tuple(sorted({DEFAULTS_CAMPAIGN, *SCENE_CHECKS, *FIRST, *FILL, *LAST}))
 # the make target that analyses each campaign (sensitivity's two tables share one)
