@@ -116,15 +116,16 @@ wd-sweep: setup
 	$(RUNNER) campaigns/wd_sweep.table
 	$(PY) -m analysis.studies.wd_sweep
 
-## regression: the 74-set campaign (64 Sobol + 10 weak-rock; resumable), fits of Eqs 15/17/19/20, coefficients.json, report
+## regression: the 46-set campaign (32 Sobol, 4 more of the sequence, 10 weak-rock; resumable), fits of Eqs 15/17/19/20, coefficients.json, report
 ##   FIT_ONLY=1 fits the records already there without running more jobs (a partial campaign is
 ##   marked as such in coefficients.json and the report)
 regression: setup
 	if [ -z '$(FIT_ONLY)' ]; then $(RUNNER) campaigns/regression.table; fi
 	$(PY) -m analysis.fits.regression
 
-## regression-design: how many Sobol sets the fit needs: prefixes of a finished 100-set campaign refitted
-##   (default: model version 1's, from git history; RUNS=<runs.csv> MAIN=<its main sets> for another); results/regression_design/
+## regression-design: how many Sobol sets the fit needs: prefixes of a finished campaign refitted (default: model
+##   version 2's 74 sets, results/regression/model_v2/; OLD=<rev> the runs at a revision, e.g. version 1's
+##   OLD=b497748; RUNS=<runs.csv> MAIN=<its main sets> for another); results/regression_design/
 regression-design: setup
 	$(PY) -m analysis.studies.regression_design RUNS='$(RUNS)' MAIN='$(MAIN)' OLD='$(OLD)'
 

@@ -211,11 +211,16 @@ def wd_sweep(ratios=WD_SWEEP_RATIOS, seeds=WD_SWEEP_SEEDS, campaign: str = "wd_s
 REGRESSION_SEED = 2018
 REGRESSION_RANGES = {"K_STAR": (1.2, 8.0, "log"), "E_STAR": (5.0, 90.0, "lin"), "C_BOND": (15.0, 120.0, "lin"),
                      "T_OVER_C": (0.05, 0.5, "lin"), "PHI_B": (15.0, 55.0, "lin")}
-# 64 = 2^6 sets, a balanced Sobol design: on the 100 sets of model version 1, the first 64 and the
-# supplement keep every term and coefficient of the full fit inside its 95 % intervals, with
-# leave-one-out errors within 0.2 points (`make regression-design`, results/regression_design/);
-# the 26 sets saved are 3-4 hours on two cores
-MAIN_SETS = 64
+# 32 = 2^5 sets, a balanced Sobol design: on the last complete campaign (model version 2's 64 sets
+# and supplement, which version 3 matches in E, nu and TS and within 1 % in UCS), the first 32 and
+# the supplement keep every term of the full fit and every coefficient inside its 95 % intervals,
+# with leave-one-out errors within 0.5 points (UCS 3.98 % against 3.65 %; `make regression-design`,
+# results/regression_design/).  Model versions 1 and 2 ran 90 and 64 (version 1's 100 sets asked for
+# 64 by the same rule); the 32 sets saved are about 15 core-hours.
+MAIN_SETS = 32
+# Sobol sets past the first 32 that had run on model version 3 when the design was cut (the runner
+# takes the longest first): kept, since they cost nothing more and add points to the fit
+RUN_BEFORE_THE_CUT = (42, 45, 53, 57)
 # the supplement keeps the names it had in the 90-set design, so that records of the same
 # parameters compare set by set across model versions
 SUPPLEMENT_FIRST = 90
@@ -226,7 +231,7 @@ SUPPLEMENT_FIRST = 90
 SUPPLEMENT_SETS = 10
 SUPPLEMENT_SEED = 2019
 SUPPLEMENT_RANGES = dict(REGRESSION_RANGES, C_BOND=(5.0, 15.0, "lin"))
-REGRESSION_SETS = MAIN_SETS + SUPPLEMENT_SETS
+REGRESSION_SETS = MAIN_SETS + len(RUN_BEFORE_THE_CUT) + SUPPLEMENT_SETS
 
 
 def regression_sets(n=MAIN_SETS, seed=REGRESSION_SEED, ranges=REGRESSION_RANGES) -> list[dict]:
@@ -244,8 +249,11 @@ def regression_sets(n=MAIN_SETS, seed=REGRESSION_SEED, ranges=REGRESSION_RANGES)
 
 
 def regression(wd: float = 45) -> list[dict]:
-    """The main design (set000-set063), then the weak-rock supplement (set090-set099)."""
+    """The main design (set000-set031, and the sets RUN_BEFORE_THE_CUT), then the weak-rock
+    supplement (set090-set099)."""
     named = list(enumerate(regression_sets()))
+    longer = regression_sets(max(RUN_BEFORE_THE_CUT) + 1)
+    named += [(i, longer[i]) for i in RUN_BEFORE_THE_CUT]
     named += [(SUPPLEMENT_FIRST + i, micro) for i, micro in
               enumerate(regression_sets(SUPPLEMENT_SETS, SUPPLEMENT_SEED, SUPPLEMENT_RANGES))]
     jobs = []
@@ -455,8 +463,9 @@ CAMPAIGNS = {
     "sensitivity": (sensitivity, "One-at-a-time sensitivity around Table 4, w/d 45: a UCS test and a DTT per setting"),
     "sensitivity_fixed_speed": (sensitivity_fixed_speed, "The sensitivity sweeps whose loading speed the rate scaling "
                                 "changes, at the fixed base speed (RATE_SCALED=0), w/d 45"),
-    "regression": (regression, "Regression campaign: 64 scrambled-Sobol sets and a 10-set weak-rock "
-                   "supplement (c 5-15 MPa), a UCS test and a DTT each, w/d 45"),
+    "regression": (regression, "Regression campaign: 32 scrambled-Sobol sets (and sets 042, 045, 053, 057 of the "
+                   "sequence, run before the design was cut from 64), a 10-set weak-rock supplement (c 5-15 MPa), "
+                   "a UCS test and a DTT each, w/d 45"),
     "wd_sweep": (wd_sweep, "w/d sweep: 11 ratios from 5 to 60, 10 seeds each, UCS at the Table 4 base"),
     "stop_rule": (stop_rule, "Stop rule: w/d 10 tests by the default rule and followed to half their peak, "
                   "three w/d 45 UCS curves followed to half their peak"),

@@ -326,7 +326,8 @@ def report(coefficients: dict, n_sets: int) -> str:
     state = coefficients["campaign"]
     lines = ["# Regressions of macro-properties on micro-parameters (Section 4)", "",
              f"Made by `make regression` from `results/regression/runs.csv` ({n_sets} parameter sets, "
-             "a UCS test and a DTT each, w/d 45). Ours beside the paper's (PFC2D).", ""]
+             "a UCS test and a DTT each, w/d 45). Ours beside the paper's (PFC2D). How many sets the design "
+             "needs: [results/regression_design/report.md](../regression_design/report.md).", ""]
     if not state["complete"]:
         lines += [f"**Partial campaign: {state['sets_fitted']} of {state['sets_planned']} sets.** The "
                   "coefficients will move when the rest are in (`make regression` resumes).", ""]
