@@ -209,3 +209,22 @@ def test_a_campaign_being_re_run_pairs_no_sets():
     import pandas as pd
     from analysis.fits import regression as reg
     assert len(reg.paired(pd.DataFrame(columns=["job", "test", "UCS_MPa", "TS_MPa", "model_version"]))) == 0
+
+
+def test_the_cut_design_is_the_first_sobol_sets_and_keeps_the_sets_run_before_the_cut_unchanged():
+    """32 main sets (a balanced 2^5 prefix), the sets that had run before the cut with the very
+    parameters they had in the 64-set sequence, and the supplement under its own names."""
+    from analysis.campaign import campaign_tables as ct
+    jobs = ct.regression()
+    ucs = {j["description"][4:]: j for j in jobs if j["description"].startswith("ucs_")}
+    assert len(jobs) == 2 * ct.REGRESSION_SETS and len(ucs) == ct.REGRESSION_SETS
+    kept = [f"set{i:03d}" for i in ct.RUN_BEFORE_THE_CUT]
+    main = sorted(s for s in ucs if int(s[3:]) < ct.SUPPLEMENT_FIRST and s not in kept)
+    assert main == [f"set{i:03d}" for i in range(ct.MAIN_SETS)]
+    sequence = ct.regression_sets(64)
+    for name in main + kept:
+        expected = sequence[int(name[3:])]
+        assert {k: ucs[name][k] for k in expected} == expected
+    # each set's UCS test and DTT share its micro-parameters
+    dtt = {j["description"][4:]: j for j in jobs if j["description"].startswith("dtt_")}
+    assert all({k: dtt[s][k] for k in sequence[0]} == {k: ucs[s][k] for k in sequence[0]} for s in ucs)
