@@ -121,3 +121,11 @@ def test_a_fit_s_output_does_not_depend_on_the_last_bits_of_its_least_squares_so
     assert records.fit_json(ours) == records.fit_json(theirs)
     back = __import__("json").loads(records.fit_json(ours))
     assert back["value"] == 0.9923723699 and back["missing"] is None and back["n"] == 42
+
+
+def test_the_regression_design_study_regenerates_from_the_committed_runs_it_reads(copy):
+    """`make regression-design` reads the last complete regression campaign, committed beside the
+    current one (results/regression/model_v2/runs.csv): its table and report come out the same."""
+    subprocess.run([sys.executable, "-m", "analysis.studies.regression_design"], cwd=copy, check=True,
+                   capture_output=True)
+    assert_same_outputs(copy, "regression_design", "make regression-design")
