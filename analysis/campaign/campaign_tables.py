@@ -215,8 +215,9 @@ REGRESSION_RANGES = {"K_STAR": (1.2, 8.0, "log"), "E_STAR": (5.0, 90.0, "lin"), 
 # and supplement, which version 3 matches in E, nu and TS and within 1 % in UCS), the first 32 and
 # the supplement keep every term of the full fit and every coefficient inside its 95 % intervals,
 # with leave-one-out errors within 0.5 points (UCS 3.98 % against 3.65 %; `make regression-design`,
-# results/regression_design/).  Model versions 1 and 2 ran 90 and 64 (version 1's 100 sets asked for
-# 64 by the same rule); the 32 sets saved are about 15 core-hours.
+# results/regression_design/).  Model versions 1 and 2 ran 90 and 64 sets; on version 1's runs the
+# same rule asks for 56, held back by nu's very narrow intervals (`make regression-design OLD=b497748`;
+# docs/cost.md).  The 32 sets saved are about 15 core-hours.
 MAIN_SETS = 32
 # Sobol sets past the first 32 that had run on model version 3 when the design was cut (the runner
 # takes the longest first): kept, since they cost nothing more and add points to the fit
