@@ -125,9 +125,9 @@ regression: setup
 
 ## regression-design: how many Sobol sets the fit needs: prefixes of a finished campaign refitted (default: model
 ##   version 2's 74 sets, results/regression/model_v2/; OLD=<rev> the runs at a revision, e.g. version 1's
-##   OLD=b497748; RUNS=<runs.csv> MAIN=<its main sets> for another); results/regression_design/
+##   OLD=b497748; RUNS=<runs.csv> for another); results/regression_design/
 regression-design: setup
-	$(PY) -m analysis.studies.regression_design RUNS='$(RUNS)' MAIN='$(MAIN)' OLD='$(OLD)'
+	$(PY) -m analysis.studies.regression_design RUNS='$(RUNS)' OLD='$(OLD)'
 
 ## calibrate: micro-parameters for ROCK=<name in campaigns/rocks.csv>, or NAME= UCS= TS= E= NU=
 calibrate: setup

@@ -152,15 +152,19 @@ def test_design_study_finds_how_many_sets_reproduce_the_full_fit():
     from analysis.studies import regression_design as rd
     table = synthetic(n=100)
     table.index = [f"set{i:03d}" for i in range(100)]
-    detail = rd.compare(table, main_sets=90, prefixes=(16, 64))
+    detail = rd.compare(table, prefixes=(16, 64))
     summ = rd.summary(detail)
     assert list(summ.index) == [16, 64, 90] and list(summ["sets"]) == [26, 74, 100]
     assert summ.loc[90, "coefficients_inside"] == f"{len(detail[detail.main_sets == 90])}/{len(detail[detail.main_sets == 90])}"
     chosen = rd.smallest_sufficient(summ)
     assert chosen in (16, 64, 90)
     # the sets kept are the first of the Sobol order and the whole supplement
-    main, supplement = rd.split_sets(table, 90)
+    main, supplement = rd.split_sets(table)
     assert main[:2] == ["set000", "set001"] and supplement == [f"set{i:03d}" for i in range(90, 100)]
+    # a cut design: the sets kept beyond its size are main (Sobol) sets, not supplement
+    cut = table.loc[[f"set{i:03d}" for i in list(range(32)) + [42, 57] + list(range(90, 100))]]
+    main, supplement = rd.split_sets(cut)
+    assert main[-2:] == ["set042", "set057"] and len(main) == 34 and len(supplement) == 10
     assert "fewest main sets" in rd.report(summ, "synthetic", chosen)
 
 

@@ -3,7 +3,7 @@
 Reads a finished regression campaign's ``runs.csv`` (by default the last complete one, model
 version 2's 64 Sobol sets and supplement, kept in ``results/regression/model_v2/``; ``OLD=<rev>`` for
 the regression runs at a git revision, e.g. model version 1's 90-set run at ``findings.OLD_COMMIT``;
-``RUNS=<path> MAIN=<its main sets>`` for any other) and refits Eqs 15, 17, 19, 20
+``RUNS=<path>`` for any other) and refits Eqs 15, 17, 19, 20
 (``analysis.fits.regression.fit_all``) on the first n sets of the scrambled Sobol sequence
 (n = 16, 24, ... 56, all) plus the weak-rock supplement.  Every prefix
 of a Sobol sequence is space-filling, and the first 2^k points are a balanced design.  For each n:
@@ -28,20 +28,22 @@ from analysis.studies import findings
 
 FOLDER = os.path.join(records.REPO, "results", "regression_design")
 PREFIXES = (16, 24, 32, 40, 48, 56, 64)
-# the last complete regression campaign, and the main sets of its design
+# the last complete regression campaign
 LAST_COMPLETE_RUNS = os.path.join("results", "regression", "model_v2", "runs.csv")
-LAST_COMPLETE_MAIN = 64
 
 
-def split_sets(table: pd.DataFrame, main_sets: int) -> tuple[list, list]:
-    """Names of the main design's sets (set000 ... in Sobol order) and of the supplement's."""
-    main = sorted(s for s in table.index if int(s[3:]) < main_sets)
+def split_sets(table: pd.DataFrame) -> tuple[list, list]:
+    """Names of the main design's sets (in Sobol order) and of the weak-rock supplement's.
+
+    Split on the supplement's numbering (campaign_tables.SUPPLEMENT_FIRST), not on a design size:
+    a cut design keeps main sets beyond its size (RUN_BEFORE_THE_CUT), and they are Sobol points."""
+    main = sorted(s for s in table.index if int(s[3:]) < campaign_tables.SUPPLEMENT_FIRST)
     return main, [s for s in table.index if s not in main]
 
 
-def compare(table: pd.DataFrame, main_sets: int, prefixes=PREFIXES) -> pd.DataFrame:
+def compare(table: pd.DataFrame, prefixes=PREFIXES) -> pd.DataFrame:
     """One row per (prefix, relationship, term): the coefficient against the full fit's."""
-    main, supplement = split_sets(table, main_sets)
+    main, supplement = split_sets(table)
     full = rg.fit_all(table)
     d = rg.design(table)
     rows = []
@@ -126,15 +128,14 @@ def main(argv=None) -> int:
         if text is None:
             print(f"error: results/regression/runs.csv is not in commit {commit}", file=sys.stderr)
             return 2
-        runs, source, main_sets = pd.read_csv(io.StringIO(text)), f"the regression runs at commit {commit}", 90
+        runs, source = pd.read_csv(io.StringIO(text)), f"the regression runs at commit {commit}"
     else:
         path = opts.get("RUNS") or LAST_COMPLETE_RUNS
-        runs, main_sets = records.read_runs(os.path.join(records.REPO, path)), LAST_COMPLETE_MAIN
+        runs = records.read_runs(os.path.join(records.REPO, path))
         versions = sorted({int(v) for v in runs.get("model_version", pd.Series(dtype=float)).dropna()})
         source = f"`{path}`" + (f" (model version {', '.join(map(str, versions))}, {len(runs)} runs)" if versions else "")
     table = rg.paired(runs)
-    main_sets = int(opts.get("MAIN") or main_sets)      # the size of the design those runs were made with
-    detail = compare(table, main_sets)
+    detail = compare(table)
     summ = summary(detail)
     os.makedirs(FOLDER, exist_ok=True)
     detail.to_csv(os.path.join(FOLDER, "table.csv"), index=False, float_format="%.5g")
