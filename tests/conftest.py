@@ -12,6 +12,14 @@ sys.path.insert(0, REPO)
 TINY_WD = 10   # about 210 particles: a test runs in seconds
 
 
+@pytest.fixture(autouse=True)
+def no_committed_donors(tmp_path_factory, monkeypatch):
+    """A test's campaigns copy no committed record (a tiny job can be a real w/d 10 run of the w/d
+    sweep): the runner looks for the same runs in an empty results folder, and in the test's own."""
+    from analysis.campaign import record_reuse
+    monkeypatch.setattr(record_reuse, "RESULTS", str(tmp_path_factory.mktemp("no_results")))
+
+
 @pytest.fixture(scope="session")
 def cache_dir(tmp_path_factory):
     """One packing cache for the whole session (genesis runs once per seed and size)."""

@@ -43,6 +43,11 @@ regression set whose UCS test is done) goes before the others (``completes_a_set
 need both tests of a set, so a campaign spread over many sessions has complete sets as early as it
 can (the regression's fit takes them from 12 on) instead of all its UCS tests first.
 
+A job whose run another campaign has already made (the same scene and inputs at the current model
+version: the sensitivity's base DTT is a seed of the BTS/TS study's) is copied from that record,
+with ``copied_from``, instead of run again (``analysis.campaign.record_reuse``); in a pool, a job
+waits for an identical one that is running rather than run beside it.
+
 A pool stopped with jobs in flight (SIGTERM, Ctrl-C: the end of a session) notes each job's time so
 far in ``results/<campaign>/interrupted.csv`` beside runs.csv, committed with the records. The next
 pool, on any machine, estimates that job at no less than INTERRUPTED_MARGIN times its longest
@@ -64,7 +69,7 @@ import threading
 import time
 
 from analysis.model import parameters
-from analysis.campaign import records
+from analysis.campaign import record_reuse, records
 from analysis.campaign.executors import slurm as slurm_executor
 
 REPO = records.REPO
@@ -294,11 +299,17 @@ def _prepare(table_path: str, collect_to: str | None, echo, check_first=lambda: 
             for old in (record_file(r), records.curve_path(record_file(r)), stem + "_failure.png"):
                 if os.path.exists(old):
                     os.remove(old)
+    # a job another campaign has already run (same scene, inputs and model version) is copied
+    folders = sorted({os.path.dirname(record_file(r)) for r in rows})
+    copied = record_reuse.copy_identical(todo, record_file, record_reuse.candidates(folders), echo)
+    todo = [r for r in todo if r not in copied]
     runs_csv = collect_to or default_runs_csv(table_path)
-    if stale:
+    if stale or copied:
         collect(rows, runs_csv)
     skipped = len(rows) - len(todo) - len(carried)
-    echo(f"campaign {campaign_name(table_path)}: {len(rows)} jobs, {skipped} already done, {len(todo)} to run"
+    echo(f"campaign {campaign_name(table_path)}: {len(rows)} jobs, {skipped} already done"
+         + (f" ({len(copied)} copied from the same runs of other campaigns)" if copied else "")
+         + f", {len(todo)} to run"
          + (f" ({stale} of them replace stale records: an older model version or other inputs)" if stale else "")
          + (f"; {len(carried)} still running from before (" + ", ".join(
              f"{r['description']}, pid {carried[r['_line']]}" for r in rows if r["_line"] in carried)
@@ -395,6 +406,29 @@ def _drop_finished_elsewhere(campaigns: list, pendings: list, echo):
             c["todo"].remove(row)
             c["skipped"] += 1
             echo(f"{row['description']}: finished meanwhile by another process, not run again")
+
+
+def _copy_to_pending(campaigns: list, pendings: list, row: dict, echo):
+    """Copy the record a pool's job has just written onto the pending jobs (of any campaign) it
+    serves (record_reuse): they count as done before, not run."""
+    if not finished(row):
+        return
+    donors = [(os.path.abspath(record_file(row)), records.read(record_file(row)))]
+    for c, pending in zip(campaigns, pendings):
+        copied = record_reuse.copy_identical(pending, record_file, donors, echo)
+        for r in copied:
+            pending.remove(r)
+            c["todo"].remove(r)
+            c["skipped"] += 1
+        if copied:
+            collect(c["rows"], c["runs_csv"])
+
+
+def waiting_for_a_running_twin(pendings: list, running_rows: list) -> list:
+    """``pendings`` without the jobs that a running job will serve (record_reuse.same_run): they
+    wait for its record instead of running the same simulation on the other core."""
+    return [[r for r in pending if not any(record_reuse.same_run(r, other) for other in running_rows)]
+            for pending in pendings]
 
 
 def _run_pool(campaigns: list, jobs: int, echo, finish_by: float | None, fills: int = 0):
@@ -503,18 +537,26 @@ def process_age(pid: int, now: float | None = None, proc: str = "/proc") -> floa
     return (time.time() if now is None else now) - started
 
 
-def _count_carried_ends(campaigns: list, ended: list, echo=lambda s: None):
+def _count_carried_ends(campaigns: list, ended: list, echo=lambda s: None) -> list:
     """A job carried over from an earlier pool that ended with its record counts as done before
-    (skipped) in the progress lines, and goes into its campaign's runs.csv."""
+    (skipped) in the progress lines, and goes into its campaign's runs.csv; returns the rows that ended."""
+    ended_rows = []
     for c in campaigns:
         lines = [c.get("carried_rows", {}).pop(pid) for pid in ended if pid in c.get("carried_rows", {})]
         rows = [r for r in c["rows"] if r["_line"] in lines]
+        ended_rows += rows
         for r in rows:
             echo(f"{'done' if finished(r) else 'ended without its record'}: {r['description']} "
                  f"(carried over from an earlier pool)")
         if any(finished(r) for r in rows):
             c["skipped"] += sum(1 for r in rows if finished(r))
             collect(c["rows"], c["runs_csv"])
+    return ended_rows
+
+
+def carried_over(campaigns: list) -> list:
+    """The rows of the jobs carried over from an earlier pool that still run."""
+    return [r for c in campaigns for r in c["rows"] if r["_line"] in c.get("carried_rows", {}).values()]
 
 
 def pool_time_left(campaigns: list, pendings: list, running: list, n_main: int, jobs: int) -> float:
@@ -537,16 +579,18 @@ def _pool_loop(campaigns, jobs, echo, finish_by, n_main, pendings, done, running
     while any(pendings[:n_main]) or running:
         ended = [pid for pid in carried if not _alive(pid)]
         carried = [pid for pid in carried if pid not in ended]     # jobs of an earlier pool hold their cores
-        _count_carried_ends(campaigns, ended, echo)
+        for row in _count_carried_ends(campaigns, ended, echo):
+            _copy_to_pending(campaigns, pendings, row, echo)
         while len(running) + len(carried) < jobs:
             _drop_finished_elsewhere(campaigns, pendings, echo)
             estimates = [job_estimate(scene_rates([r for r in c["rows"] if finished(r)]), c.get("interrupted", {}))
                          for c in campaigns]
             now = time.time()
+            startable = waiting_for_a_running_twin(pendings, [e[2] for e in running] + carried_over(campaigns))
             main_running = [e[3] - now for e in running if e[1] < n_main]
-            free_for = max(0.0, max(main_running)) if main_running and not any(pendings[:n_main]) else None
+            free_for = max(0.0, max(main_running)) if main_running and not any(startable[:n_main]) else None
             completes = completes_a_set([r for c in campaigns for r in c["rows"]])
-            choice = next_pooled(pendings, None if finish_by is None else finish_by - now, estimates,
+            choice = next_pooled(startable, None if finish_by is None else finish_by - now, estimates,
                                  fills=fills, free_for=free_for, completes=completes)
             if choice is None:
                 break
@@ -571,6 +615,7 @@ def _pool_loop(campaigns, jobs, echo, finish_by, n_main, pendings, done, running
                  f"{c['skipped'] + len(done[i])}/{len(c['rows'])} jobs done, about {_duration(left)} left"
                  + ("" if len(campaigns) == 1 else " (all campaigns)"))
             collect(c["rows"], c["runs_csv"])
+            _copy_to_pending(campaigns, pendings, row, echo)
 
 
 def finished_job(line: str, names) -> str | None:
@@ -837,11 +882,14 @@ def estimate(table_path: str, jobs: int = 2) -> dict:
     rows = read_table(table_path)
     check(rows, table_path)
     done = [r for r in rows if finished(r)]
-    todo = [r for r in rows if not finished(r)]
+    donors = record_reuse.candidates(sorted({os.path.dirname(record_file(r)) for r in rows}))
+    # a job another campaign's record serves will be copied, at no cost
+    todo = [r for r in rows if not finished(r) and record_reuse.donor_for(r, record_file(r), donors) is None]
     job_s = job_estimate(scene_rates(done), interrupted_seconds(interrupted_csv(default_runs_csv(table_path))))
     core_s = sum(job_s(r) for r in todo)
     longest = max((job_s(r) for r in todo), default=0.0)
     return {"campaign": campaign_name(table_path), "jobs": len(rows), "done": len(done), "to_run": len(todo),
+            "to_copy": len(rows) - len(done) - len(todo),
             "measured": bool(done), "core_hours": core_s / 3600.0,
             # the pool ends no earlier than its longest job
             "wall_hours": max(core_s / max(1, jobs), longest) / 3600.0}
@@ -994,7 +1042,9 @@ def main(argv=None) -> int:
         try:
             for table in args.table:
                 e = estimate(table, args.jobs)
-                print(f"{e['campaign']}: {e['done']} of {e['jobs']} jobs done, {e['to_run']} to run: about "
+                print(f"{e['campaign']}: {e['done']} of {e['jobs']} jobs done, {e['to_run']} to run"
+                      + (f" ({e['to_copy']} more to copy from the same runs of other campaigns)" if e["to_copy"] else "")
+                      + ": about "
                       f"{e['core_hours']:.1f} core-hours, {e['wall_hours']:.1f} h on {args.jobs} cores"
                       + ("" if e["measured"] or not e["to_run"] else f" (no record yet: a w/d 45 UCS test taken as {FALLBACK_MINUTES_PER_WD45_UCS} min)"))
         except CampaignError as err:

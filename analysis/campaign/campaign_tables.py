@@ -136,10 +136,18 @@ def sensitivity_settings(levels_of: dict = None) -> dict:
     return settings
 
 
+# The sensitivity, its fixed-speed twin and the w/d sweep's seeds 2-10 draw no failure picture: no
+# analysis reads them (the w/d sweep's seed 1 keeps one, a row of failure modes across the ratios),
+# and a job without one is served by a record of the same run with or without one
+# (analysis.campaign.record_reuse: the sensitivity's base and the sweep's w/d 45 seeds 2 and 3 are
+# cost_accuracy's runs).  The sweep's first 20 records were made with pictures and keep them.
+STUDY_PICTURE = 0
+
+
 def sensitivity(wd: float = 45, levels_of: dict = None, campaign: str = "sensitivity") -> list[dict]:
     jobs = []
     for name, micro in sensitivity_settings(levels_of).items():
-        jobs += _both(name, campaign, WD=wd, **micro)
+        jobs += _both(name, campaign, WD=wd, **micro, PICTURE=STUDY_PICTURE)
     return jobs
 
 
@@ -166,11 +174,12 @@ def sensitivity_fixed_speed(wd: float = 45, levels_of: dict = None,
                     continue
                 job = f"{tag}_{name}={level:g}"
                 jobs.append({"description": job, "!SCRIPT": scene, "OUT": f"results/{campaign}/records/{job}.json",
-                             "WD": wd, **micro, "RATE_SCALED": 0})
+                             "WD": wd, **micro, "RATE_SCALED": 0, "PICTURE": STUDY_PICTURE})
     slow = 0.5 * parameters.defaults("ucs")["V_PLATEN"]      # half the base speed, fixed
     for job, change in RATE_REFERENCES.items():
         jobs.append({"description": job, "!SCRIPT": UCS, "OUT": f"results/{campaign}/records/{job}.json",
-                     "WD": wd, **dict(SENSITIVITY_BASE, **change), "RATE_SCALED": 0, "V_PLATEN": slow})
+                     "WD": wd, **dict(SENSITIVITY_BASE, **change), "RATE_SCALED": 0, "V_PLATEN": slow,
+                     "PICTURE": STUDY_PICTURE})
     return jobs
 
 
@@ -192,12 +201,12 @@ def wd_sweep(ratios=WD_SWEEP_RATIOS, seeds=WD_SWEEP_SEEDS, campaign: str = "wd_s
         for seed in seeds:
             job = f"ucs_wd{wd:g}_seed{seed}"
             jobs.append({"description": job, "!SCRIPT": UCS, "OUT": f"results/{campaign}/records/{job}.json",
-                         "WD": wd, "SEED": seed})
+                         "WD": wd, "SEED": seed, "PICTURE": 1 if seed == 1 else STUDY_PICTURE})
     for wd in fixed_ratios:
         for seed in fixed_seeds:
             job = f"ucs_wd{wd:g}_seed{seed}_fixedg0"
             jobs.append({"description": job, "!SCRIPT": UCS, "OUT": f"results/{campaign}/records/{job}.json",
-                         "WD": wd, "SEED": seed, "G0_RATIO": 0, "G0": 1e-4})
+                         "WD": wd, "SEED": seed, "G0_RATIO": 0, "G0": 1e-4, "PICTURE": STUDY_PICTURE})
     return jobs
 
 

@@ -103,13 +103,29 @@ def stale_inputs(record: dict, inputs: dict, missing_differs: bool = False) -> l
     """The inputs a scene given only ``inputs`` runs with today (``inputs`` over the current defaults
     of the record's test) that ``record`` ran with differently.  A record keeps every input it ran
     with, so a changed loading default makes stale exactly the records it changes, without a new
-    model version: the model is the same, and records of explicit settings stay current.
+    model version: the model is the same, and records of explicit settings stay current.  A record with a failure
+    picture (OUTPUT_ONLY) is not stale for a job that asks for none.
     ``missing_differs`` as in ``differing_inputs``, for ``inputs`` only (a default the record does
     not keep is an input its scene did not have then)."""
     from analysis.model import parameters
     test = SCENE_TESTS.get(record.get("test"))
     defaults = {k: v for k, v in parameters.defaults(test).items() if k not in inputs} if test else {}
-    return differing_inputs(record, inputs, missing_differs) + differing_inputs(record, defaults)
+    wanted = {**defaults, **inputs}
+    return [k for k in differing_inputs(record, inputs, missing_differs) + differing_inputs(record, defaults)
+            if not (k in OUTPUT_ONLY and k in record and at_least(record[k], wanted[k]))]
+
+
+# inputs that change what a run writes beside its record, not what it simulates (the failure picture
+# is drawn after the test has ended): a record made with more of them serves a job asking for less
+OUTPUT_ONLY = ("PICTURE",)
+
+
+def at_least(have, wanted) -> bool:
+    """Whether an OUTPUT_ONLY input ``have`` gives at least what ``wanted`` asks (1 ≥ 0)."""
+    try:
+        return float(have) >= float(wanted)
+    except (TypeError, ValueError):
+        return False
 
 
 def loading_defaults() -> dict:

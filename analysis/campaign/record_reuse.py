@@ -1,0 +1,145 @@
+"""A job whose simulation another campaign has already run is copied, not run again.
+
+Several studies share runs: the sensitivity's base DTT is a seed of the BTS/TS study's base, the
+g0 study's w/d 20 and 30 runs are the w/d sweep's, the stop-rule study's w/d 10 runs too.  A run is
+determined by its scene, its inputs (every default filled in) and the model version: the specimen
+is made from its seed and one yade thread runs the same steps (two records of one DTT made at
+different commits, with and without a picture, have the same steps and strength to the last digit).
+So a record of the current model version whose scene and inputs equal a job's is that job's record;
+the runner copies it (record, curve and picture) with ``copied_from`` naming the run it came from,
+instead of spending the core-time again.
+
+Only the failure picture may differ (``records.OUTPUT_ONLY``): it is drawn after the test ends, so a
+record with a picture serves a job that asks for none, and not the other way round.
+"""
+from __future__ import annotations
+
+import glob
+import json
+import math
+import os
+import shutil
+
+from analysis.campaign import records
+from analysis.lab import failure_picture
+from analysis.model import parameters
+
+RESULTS = os.path.join(records.REPO, "results")
+# the lab-test scenes whose records can stand for each other (a scene's record names it in ``test``)
+LAB_SCENES = tuple(f"{scene}.py" for scene in records.SCENE_TESTS)
+
+
+def scene_of(script: str) -> str | None:
+    """A table's !SCRIPT as the scene name its records carry in ``test``, None if not a lab test."""
+    base = os.path.basename(script.strip("'\""))
+    return base[:-len(".py")] if base in LAB_SCENES else None
+
+
+def job_inputs(row: dict) -> dict:
+    """Every input a table row runs with: its own over its test's current defaults."""
+    scene = scene_of(row["!SCRIPT"])
+    own = {k: v for k, v in row.items() if k not in ("description", "!SCRIPT", "OUT") and not k.startswith("_")}
+    return {**parameters.defaults(records.SCENE_TESTS[scene]), **own}
+
+
+def _same(a, b) -> bool:
+    try:
+        return math.isclose(float(a), float(b), rel_tol=1e-9, abs_tol=1e-12)
+    except (TypeError, ValueError):
+        return str(a).strip("'\"") == str(b).strip("'\"")
+
+
+def serves(record: dict, row: dict) -> bool:
+    """Whether ``record`` is the run ``row`` asks for: a lab test of the row's scene at the current
+    model version that ran every one of the row's inputs (defaults filled in) with the same value,
+    a picture where the row asks for one."""
+    scene = scene_of(row["!SCRIPT"])
+    if scene is None or record.get("test") != scene or records.model_version(record) != records.MODEL_VERSION:
+        return False
+    for key, wanted in job_inputs(row).items():
+        if key not in record:
+            return False
+        if key in records.OUTPUT_ONLY:
+            if not records.at_least(record[key], wanted):
+                return False
+        elif not _same(record[key], wanted):
+            return False
+    return True
+
+
+def same_run(row: dict, other: dict) -> bool:
+    """Whether the job ``other`` (running, say) will write a record that serves ``row``."""
+    if scene_of(row["!SCRIPT"]) is None or scene_of(row["!SCRIPT"]) != scene_of(other["!SCRIPT"]):
+        return False
+    mine, theirs = job_inputs(row), job_inputs(other)
+    return set(mine) == set(theirs) and all(
+        records.at_least(theirs[k], v) if k in records.OUTPUT_ONLY else _same(theirs[k], v) for k, v in mine.items())
+
+
+def candidates(folders: list) -> list:
+    """(path, record) of every record of the current model version in ``folders`` (and in the
+    campaigns' record folders under RESULTS)."""
+    paths = set(glob.glob(os.path.join(RESULTS, "*", "records", "*.json")))
+    for folder in folders:
+        paths.update(glob.glob(os.path.join(folder, "*.json")))
+    found = []
+    for path in sorted(paths):
+        try:
+            rec = records.read(path)
+        except (OSError, ValueError):       # being written by a job right now (it renames when done)
+            continue
+        if isinstance(rec, dict) and records.model_version(rec) == records.MODEL_VERSION \
+                and rec.get("test") in records.SCENE_TESTS:
+            found.append((os.path.abspath(path), rec))
+    return found
+
+
+def donor_for(row: dict, target: str, donors: list):
+    """The first (path, record) of ``donors`` that serves ``row``, other than its own record."""
+    return next(((p, r) for p, r in donors if p != os.path.abspath(target) and serves(r, row)), None)
+
+
+def _copy_file(source: str, target: str):
+    tmp = target + ".tmp"
+    shutil.copyfile(source, tmp)
+    os.replace(tmp, target)
+
+
+def copy(donor_path: str, donor: dict, target: str) -> dict:
+    """Copy a record to ``target`` with its curve and picture (each atomically, the record last, so
+    that a record that exists is complete); the copy names its origin in ``copied_from`` (the first
+    run, relative to the repository when it lies in it)."""
+    folder = os.path.dirname(os.path.abspath(donor_path))
+    os.makedirs(os.path.dirname(os.path.abspath(target)), exist_ok=True)
+    copied = dict(donor)
+    if donor.get("curve_csv"):
+        _copy_file(os.path.join(folder, donor["curve_csv"]), records.curve_path(target))
+        copied["curve_csv"] = os.path.basename(records.curve_path(target))
+    if donor.get("picture_png"):
+        _copy_file(os.path.join(folder, donor["picture_png"]), failure_picture.picture_path(target))
+        copied["picture_png"] = os.path.basename(failure_picture.picture_path(target))
+    origin = os.path.abspath(donor_path)
+    copied["copied_from"] = donor.get("copied_from") or (
+        os.path.relpath(origin, records.REPO) if origin.startswith(records.REPO + os.sep) else origin)
+    tmp = target + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(copied, f, indent=1, sort_keys=False)
+        f.write("\n")
+    os.replace(tmp, target)
+    return copied
+
+
+def copy_identical(rows: list, target_of, donors: list, echo=print) -> list:
+    """Copy onto each of ``rows`` (jobs still to run) a donor that serves it; returns the rows copied.
+    A copy joins the donors, so two identical jobs waiting in two campaigns both take the first run."""
+    done = []
+    for row in rows:
+        found = donor_for(row, target_of(row), donors)
+        if found is None:
+            continue
+        copied = copy(*found, target_of(row))
+        donors.append((os.path.abspath(target_of(row)), copied))
+        done.append(row)
+        echo(f"{row['description']}: the same run as {copied['copied_from']} (model version "
+             f"{records.MODEL_VERSION}, same scene and inputs): copied, not run again")
+    return done
