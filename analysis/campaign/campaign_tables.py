@@ -136,11 +136,12 @@ def sensitivity_settings(levels_of: dict = None) -> dict:
     return settings
 
 
-# The sensitivity, its fixed-speed twin and the w/d sweep's seeds 2-10 draw no failure picture: no
-# analysis reads them (the w/d sweep's seed 1 keeps one, a row of failure modes across the ratios),
-# and a job without one is served by a record of the same run with or without one
-# (analysis.campaign.record_reuse: the sensitivity's base and the sweep's w/d 45 seeds 2 and 3 are
-# cost_accuracy's runs).  The sweep's first 20 records were made with pictures and keep them.
+# The sensitivity, its fixed-speed twin, the w/d sweep's seeds 2-10 and the BTS/TS study's DTTs and
+# Brazilian seeds 2-3 draw no failure picture: no analysis reads them (the sweep's seed 1 keeps one, a
+# row of failure modes across the ratios; the BTS/TS study's seed 1 one split disc per point), and a
+# job without one is served by a record of the same run with or without one (analysis.campaign.
+# record_reuse: the sensitivity's base and the sweep's w/d 45 seeds 2 and 3 are cost_accuracy's runs).
+# The sweep's first 20 records were made with pictures and keep them.
 STUDY_PICTURE = 0
 
 
@@ -443,8 +444,12 @@ def bts_ratio() -> list[dict]:
     jobs = []
     for point, micro in BTS_RATIO_POINTS.items():
         for seed in BTS_RATIO_SEEDS:
-            jobs.append(_job(BRAZILIAN, "brazilian", f"{point}_seed{seed}", "bts_ratio", **micro, SEED=seed, WD=45))
-            jobs.append(_job(DTT, "dtt", f"{point}_seed{seed}", "bts_ratio", **micro, SEED=seed, WD=45))
+            # a picture of each point's split disc (seed 1); none of the DTTs (nothing reads them), so
+            # that they and the others share runs with the sensitivity and cost_accuracy (record_reuse)
+            jobs.append(_job(BRAZILIAN, "brazilian", f"{point}_seed{seed}", "bts_ratio", **micro, SEED=seed, WD=45,
+                             PICTURE=1 if seed == 1 else STUDY_PICTURE))
+            jobs.append(_job(DTT, "dtt", f"{point}_seed{seed}", "bts_ratio", **micro, SEED=seed, WD=45,
+                             PICTURE=STUDY_PICTURE))
     return jobs
 
 
