@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import glob
 import json
-import math
 import os
 import shutil
 
@@ -42,11 +41,10 @@ def job_inputs(row: dict) -> dict:
     return {**parameters.defaults(records.SCENE_TESTS[scene]), **own}
 
 
-def _same(a, b) -> bool:
-    try:
-        return math.isclose(float(a), float(b), rel_tol=1e-9, abs_tol=1e-12)
-    except (TypeError, ValueError):
-        return str(a).strip("'\"") == str(b).strip("'\"")
+def _differing(have: dict, wanted: dict) -> list:
+    """The inputs of ``wanted`` that ``have`` lacks or holds otherwise, but for an OUTPUT_ONLY one
+    that ``have`` gives at least."""
+    return records.not_given(have, wanted, records.differing_inputs(have, wanted, missing_differs=True))
 
 
 def serves(record: dict, row: dict) -> bool:
@@ -56,15 +54,7 @@ def serves(record: dict, row: dict) -> bool:
     scene = scene_of(row["!SCRIPT"])
     if scene is None or record.get("test") != scene or records.model_version(record) != records.MODEL_VERSION:
         return False
-    for key, wanted in job_inputs(row).items():
-        if key not in record:
-            return False
-        if key in records.OUTPUT_ONLY:
-            if not records.at_least(record[key], wanted):
-                return False
-        elif not _same(record[key], wanted):
-            return False
-    return True
+    return not _differing(record, job_inputs(row))
 
 
 def same_run(row: dict, other: dict) -> bool:
@@ -72,8 +62,7 @@ def same_run(row: dict, other: dict) -> bool:
     if scene_of(row["!SCRIPT"]) is None or scene_of(row["!SCRIPT"]) != scene_of(other["!SCRIPT"]):
         return False
     mine, theirs = job_inputs(row), job_inputs(other)
-    return set(mine) == set(theirs) and all(
-        records.at_least(theirs[k], v) if k in records.OUTPUT_ONLY else _same(theirs[k], v) for k, v in mine.items())
+    return set(mine) == set(theirs) and not _differing(theirs, mine)
 
 
 def candidates(folders: list) -> list:

@@ -111,13 +111,19 @@ def stale_inputs(record: dict, inputs: dict, missing_differs: bool = False) -> l
     test = SCENE_TESTS.get(record.get("test"))
     defaults = {k: v for k, v in parameters.defaults(test).items() if k not in inputs} if test else {}
     wanted = {**defaults, **inputs}
-    return [k for k in differing_inputs(record, inputs, missing_differs) + differing_inputs(record, defaults)
-            if not (k in OUTPUT_ONLY and k in record and at_least(record[k], wanted[k]))]
+    return not_given(record, wanted, differing_inputs(record, inputs, missing_differs)
+                     + differing_inputs(record, defaults))
 
 
 # inputs that change what a run writes beside its record, not what it simulates (the failure picture
 # is drawn after the test has ended): a record made with more of them serves a job asking for less
 OUTPUT_ONLY = ("PICTURE",)
+
+
+def not_given(record: dict, wanted: dict, keys: list) -> list:
+    """Those of ``keys`` (inputs ``record`` ran otherwise than ``wanted``) that it does not make up
+    for: all but an OUTPUT_ONLY input it gives at least."""
+    return [k for k in keys if not (k in OUTPUT_ONLY and k in record and at_least(record[k], wanted[k]))]
 
 
 def at_least(have, wanted) -> bool:
