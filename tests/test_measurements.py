@@ -106,3 +106,13 @@ def test_brazilian_elastic_tension_is_flat_over_the_middle_and_compressive_by_th
     assert lm.first_cracks_stress_ratio([(0.0, 0.9), (0.0, -0.95)], a) < 0
     assert lm.first_cracks_stress_ratio([(0.6, 0.0)], a) == 0.0
     assert np.isnan(lm.first_cracks_stress_ratio([], a))
+
+
+def test_progress_line_gives_the_last_sample_and_the_peak_so_far():
+    from analysis.lab.lab_measurements import progress_line
+    curve = [{"axial_strain": 0.001, "stress_Pa": 5e6, "cracked_fraction": 0.01},
+             {"axial_strain": 0.002, "stress_Pa": 4e6, "cracked_fraction": 0.02}]
+    line = progress_line(curve, 1000, 125.0)
+    assert line.startswith("progress: step 1000, 2.1 min")
+    assert "stress 4.000 MPa (peak 5.000 MPa at 0.1000 %)" in line and "cracked 2.00 %" in line
+    assert "no curve sample yet" in progress_line([], 5, 1.0)

@@ -152,7 +152,7 @@ def main():
         return (loading.split_confirmed(split, stress, strain, any_broken, fraction=inputs["POST_PEAK"])
                 or strain > inputs["MAX_STRAIN"])
 
-    scene_io.run_sampled(control, CONTROL_STEPS)
+    scene_io.run_sampled(control, CONTROL_STEPS, curve)
     s = scene_io.columns(curve)
     ipeak = lab_measurements.first_peak_index(s["stress_Pa"], s["cracked_fraction"], loading.SPLIT_DROP)
     first = spec["keeper"].crack_positions(first=FIRST_CRACKS)

@@ -165,7 +165,7 @@ def main():
                     and len(curve) > lab_measurements.MIN_SAMPLES) or strain > inputs["MAX_STRAIN"]
         return stop
 
-    scene_io.run_sampled(lambda: axial() if state["axial"] else isotropic(), CONTROL_STEPS)
+    scene_io.run_sampled(lambda: axial() if state["axial"] else isotropic(), CONTROL_STEPS, curve)
     sides.stop()
     if not curve:
         scene_io.refuse(f"the isotropic stage did not reach SIGMA3={inputs['SIGMA3']:g} MPa "

@@ -83,7 +83,7 @@ def main():
                                          counts["intact_bonds"] < n_bonds, fraction) \
             or strain > inputs["MAX_STRAIN"]
 
-    scene_io.run_sampled(sample, CONTROL_STEPS)
+    scene_io.run_sampled(sample, CONTROL_STEPS, curve)
     s = scene_io.columns(curve)
     ipeak = int(np.argmax(s["stress_Pa"]))
     crack_y = [y for _, y, _ in spec["keeper"].crack_positions()]

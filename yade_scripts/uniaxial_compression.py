@@ -156,7 +156,7 @@ def main():
             return True
         return False
 
-    scene_io.run_sampled(control, CONTROL_STEPS)
+    scene_io.run_sampled(control, CONTROL_STEPS, curve)
     s = scene_io.columns(curve)
     elastic = lab_measurements.elastic_constants(s["axial_strain"], s["stress_Pa"], s["local_strain_yy"],
                                                  s["local_strain_xx"], s["cracked_fraction"],

@@ -259,3 +259,18 @@ def first_cracks_in_tension_fraction(xy, half_arc_rad: float, threshold: float =
     xy = np.asarray(xy, float)
     ratio = brazilian_tensile_ratio(xy[:, 1], half_arc_rad)
     return float(np.mean((np.abs(xy[:, 0]) <= band) & (ratio >= threshold)))
+
+
+def progress_line(curve: list, step: int, wall_s: float) -> str:
+    """One line of a running test's progress for its log (the scenes print it every
+    scene_io.PROGRESS_SECONDS of wall time): the step, the last curve sample's strain, stress and
+    cracked fraction, and the peak so far.  A test can run for hours (weak-rock sets of the
+    regression: over two), and its record is written only at the end."""
+    head = f"progress: step {step}, {wall_s / 60:.1f} min"
+    if not curve:
+        return head + ", no curve sample yet (the specimen is being prepared or confined)"
+    last = curve[-1]
+    peak = max(curve, key=lambda c: c["stress_Pa"])
+    return (head + f", strain {100 * last['axial_strain']:.4f} %, stress {last['stress_Pa'] / 1e6:.3f} MPa"
+            f" (peak {peak['stress_Pa'] / 1e6:.3f} MPa at {100 * peak['axial_strain']:.4f} %),"
+            f" cracked {100 * last.get('cracked_fraction', 0.0):.2f} % of the bonds")

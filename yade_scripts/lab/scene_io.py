@@ -16,7 +16,7 @@ import time
 import yade
 from yade import utils
 
-from analysis.lab import failure_picture, loading
+from analysis.lab import failure_picture, lab_measurements, loading
 from analysis.model import parameters
 from analysis.campaign import records
 
@@ -91,16 +91,27 @@ def engines_run() -> list[str]:
     return names
 
 
-def run_sampled(sample, iter_period: int):
+# a running test prints a progress line to its log this often (wall time, seconds)
+PROGRESS_SECONDS = 60.0
+
+
+def run_sampled(sample, iter_period: int, curve: list | None = None):
     """Run the scene, calling ``sample()`` every ``iter_period`` steps, until it returns True (its
-    stop criterion)."""
+    stop criterion).  With ``curve`` (the samples the scene appends to), it prints a progress line
+    (lab_measurements.progress_line) every PROGRESS_SECONDS; that reads the curve and changes
+    nothing in the run."""
     import __main__
     from yade.wrapper import PyRunner
     omega = yade.wrapper.Omega()
+    started = time.time()
+    shown = {"at": started}
 
     def guarded():
         if sample():
             omega.pause()
+        elif curve is not None and time.time() - shown["at"] >= PROGRESS_SECONDS:
+            shown["at"] = time.time()
+            print(lab_measurements.progress_line(curve, omega.iter, shown["at"] - started), flush=True)
     __main__._fjm_sample = guarded              # PyRunner commands run in __main__'s namespace
     omega.engines = omega.engines + [PyRunner(iterPeriod=iter_period, command="_fjm_sample()",
                                               label="sampler")]
