@@ -342,10 +342,39 @@ def test_the_deadline_estimate_uses_the_calibration_s_own_runs_then_any_calibrat
     (own / "ucs_seed1.json").write_text(json.dumps({"WD": 10.0, "wall_time_s": 50.0, "model_version": v}))
     assert cr.seconds_per_cost(str(own), str(tmp_path / "others")) == pytest.approx(50.0 / weight)
     # no calibration has run: the regression campaign's UCS tests, else the runner's fallback
-    monkeypatch.setattr(cr, "campaign_rate", lambda: 0.05)
+    monkeypatch.setattr(cr, "campaign_rate", lambda *scene: 0.05)
     assert cr.seconds_per_cost(str(tmp_path / "none")) == 0.05
-    monkeypatch.setattr(cr, "campaign_rate", lambda: None)
+    monkeypatch.setattr(cr, "campaign_rate", lambda *scene: None)
     assert cr.seconds_per_cost(str(tmp_path / "none")) == campaign_runner.FALLBACK_SECONDS_PER_COST
+
+
+def test_a_run_s_deadline_estimate_comes_from_runs_of_its_own_kind_first(tmp_path, monkeypatch):
+    """The cost weights of different kinds of run are rough against each other: a UCS test is
+    estimated from UCS tests (the calibration's, then the regression's), an elastic probe from
+    probes, and only a kind that has not run anywhere from the other kinds."""
+    from analysis.calibration import calibrate_rock as cr
+    from analysis.campaign import campaign_runner, records
+    import json
+    v = records.MODEL_VERSION
+    own = tmp_path / "own" / "elastic0"
+    own.mkdir(parents=True)
+    weight = {kind: campaign_runner.cost_weight(dict(cr.SCENES[kind][1], WD=10.0, **{"!SCRIPT": cr.SCENES[kind][0]}))
+              for kind in ("ucs", "dtt", "elastic")}
+    for seed in (1, 2, 3):   # probes that run 3 times longer per unit of weight than UCS tests do
+        (own / f"elastic_seed{seed}.json").write_text(
+            json.dumps({"WD": 10.0, "ELASTIC_ONLY": 1, "wall_time_s": 3.0 * weight["elastic"], "model_version": v}))
+    scenes = []
+    monkeypatch.setattr(cr, "campaign_rate", lambda scene=cr.SCENES["ucs"][0]: scenes.append(scene) or 1.0)
+    folder = str(tmp_path / "own")
+    assert cr.seconds_per_cost(folder, kind="elastic") == pytest.approx(3.0)
+    assert cr.seconds_per_cost(folder, kind="ucs") == 1.0 and scenes == [cr.SCENES["ucs"][0]]
+    assert cr.seconds_per_cost(folder, kind="dtt") == 1.0 and scenes[-1] == cr.SCENES["dtt"][0]
+    assert cr.seconds_per_cost(folder) == pytest.approx(3.0)            # no kind: every run of the folder
+    (own / "dtt_seed1.json").write_text(json.dumps({"WD": 10.0, "wall_time_s": 0.5 * weight["dtt"], "model_version": v}))
+    assert cr.seconds_per_cost(folder, kind="dtt") == pytest.approx(0.5)
+    # a confined test of any σ3 serves the others, and no campaign has them: else the other kinds'
+    assert cr.kind_group(cr.confined_kind(10.0)) == cr.kind_group(cr.confined_kind(0.0)) == "confined"
+    assert cr.seconds_per_cost(folder, kind=cr.confined_kind(10.0)) == pytest.approx(3.0)
 
 
 def test_a_first_calibration_takes_its_estimate_from_the_regression_s_ucs_tests():

@@ -147,7 +147,7 @@ def main(argv=None) -> int:
     alone = set()
     rocks = [row["name"] for row in rows]
     if side_by_side > 1:
-        per_cost = calibrate_rock.seconds_per_cost(os.path.join(REPO, "results", "calibration", "verification"))
+        per_cost = calibrate_rock.seconds_per_cost(os.path.join(REPO, "results", "calibration", "verification"), kind="ucs")
         rocks, alone = plan({row["name"]: ucs_seconds(row, per_cost) for row in rows},
                             None if finish_by is None else finish_by - time.time())
         print(f"order: {', '.join(rocks)}" + (f"; alone with {jobs} workers: {', '.join(r for r in rocks if r in alone)}"

@@ -333,26 +333,49 @@ class DeadlineReached(RuntimeError):
     the calibration resumes from its finished runs when called again."""
 
 
-def seconds_per_cost(*folders: str) -> float:
+def kind_group(kind: str) -> str:
+    """The kind of run a deadline estimate takes its rate from: the confined tests of every σ3
+    together, each other kind alone."""
+    return "confined" if sigma3_of(kind) is not None else kind
+
+
+def seconds_per_cost(*folders: str, kind: str | None = None) -> float:
     """Median wall time per unit of cost weight of the finished runs under the first of ``folders``
     that has any (a calibration's own folder, every iteration; then every calibration's, since a
     rock's micro-parameters move its UCS test between 12 and 108 min at w/d 45); with none yet, the
-    regression campaign's UCS tests' (campaign_rate), else the campaign runner's fallback."""
+    regression campaign's UCS tests' (campaign_rate), else the campaign runner's fallback.
+
+    With ``kind``, runs of that kind (kind_group) come first: in each folder, then the regression
+    campaign's runs of its scene; the rule above only where none has run.  The cost weights of
+    different kinds are rough against each other (hawkesbury at w/d 67.5: an elastic probe took
+    0.033 s per unit, its DTTs 0.016, the regression's UCS tests 0.019), and a UCS test estimated
+    from probes at 142 min, with the 1.5 margin, would never start in a session."""
     import glob
+    found = {folder: glob.glob(os.path.join(folder, "**", "*_seed*.json"), recursive=True) for folder in folders}
+    if kind is not None:
+        group = kind_group(kind)
+        for folder in folders:
+            rates = _rates(p for p in found[folder] if kind_group(os.path.basename(p).rsplit("_seed", 1)[0]) == group)
+            if rates:
+                return float(np.median(rates))
+        scene = SCENES.get(kind, (None,))[0]
+        rate = campaign_rate(scene) if scene and not SCENES[kind][1] else None
+        if rate:
+            return rate
     for folder in folders:
-        rates = _rates(glob.glob(os.path.join(folder, "**", "*_seed*.json"), recursive=True))
+        rates = _rates(found[folder])
         if rates:
             return float(np.median(rates))
     return campaign_rate() or campaign_runner.FALLBACK_SECONDS_PER_COST
 
 
-def campaign_rate() -> float | None:
-    """Seconds per unit of cost of the regression campaign's finished UCS tests (the calibration's
-    own scene and loading, on this model version), or None if it has fewer than three.  A first
-    calibration on a new machine starts from it: the runner's fixed fallback (a 20 min UCS test at
-    w/d 45) is 0.63 times what the regression's 62 UCS tests took, so with the 1.5 margin a run
-    started near the stop would not end before it."""
-    return campaign_runner.scene_rate(os.path.join(REPO, "campaigns", "regression.table"), SCENES["ucs"][0])
+def campaign_rate(scene: str = SCENES["ucs"][0]) -> float | None:
+    """Seconds per unit of cost of the regression campaign's finished tests of ``scene`` (its UCS
+    tests by default: the calibration's own scene and loading, on this model version), or None if it
+    has fewer than three.  A first calibration on a new machine starts from it: the runner's fixed
+    fallback (a 20 min UCS test at w/d 45) is 0.63 times what the regression's 62 UCS tests took, so
+    with the 1.5 margin a run started near the stop would not end before it."""
+    return campaign_runner.scene_rate(os.path.join(REPO, "campaigns", "regression.table"), scene)
 
 
 def _rates(paths) -> list:
@@ -410,7 +433,8 @@ def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initi
            finish_by=None, per_cost=None) -> tuple[dict, list]:
     """Run ``kinds`` on every seed (on SLURM as one job array when ``slurm`` options are given);
     mean, sd and values of each property they measure.  Each run is announced to ``echo`` as it
-    finishes (what it measured, how long it took)."""
+    finishes (what it measured, how long it took).  With ``finish_by``, ``per_cost`` (kind -> seconds
+    per unit of cost weight) estimates each run, and one that would not end before it is not started."""
     os.makedirs(folder, exist_ok=True)
     # the costliest runs first (stable, so each kind keeps the seeds' order): with two workers, three
     # UCS tests and three DTTs then end together (2 UCS times) instead of one core idling while the
@@ -425,7 +449,7 @@ def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initi
         start = time.time()
         out = os.path.join(folder, f"{kind}_seed{seed}.json")
         if finish_by is not None and not reusable(out, scene_inputs(kind, micro, wd, seed)[1]):
-            check_deadline(cost(task), per_cost, finish_by, f"{kind} seed {seed}")
+            check_deadline(cost(task), per_cost(kind), finish_by, f"{kind} seed {seed}")
         rec = run_scene(kind, micro, wd, seed, folder)
         if echo:
             shown = ", ".join(f"{k} {measured(rec, k, modulus):.4g}" for k in measures(kind))
@@ -482,8 +506,8 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
     cache = os.path.join(REPO, "results", "calibration", "verification")     # every calibration's runs
     work = work or os.path.join(cache, target.name)
 
-    def deadline_rate():       # seconds per unit of cost, for FINISH_BY only
-        return None if finish_by is None else seconds_per_cost(work, cache)
+    def deadline_rate():       # kind -> seconds per unit of cost, for FINISH_BY only
+        return None if finish_by is None else (lambda kind: seconds_per_cost(work, cache, kind=kind))
     micro = first = cal.first_guess(target, coefficients, phi_b)
     kinds = ("ucs", TS_TESTS[ts_test])
     if ts_test != "direct":
