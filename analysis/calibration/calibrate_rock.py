@@ -358,8 +358,8 @@ def seconds_per_cost(*folders: str, kind: str | None = None) -> float:
             rates = _rates(p for p in found[folder] if kind_group(os.path.basename(p).rsplit("_seed", 1)[0]) == group)
             if rates:
                 return float(np.median(rates))
-        scene = SCENES.get(kind, (None,))[0]
-        rate = campaign_rate(scene) if scene and not SCENES[kind][1] else None
+        scene, extra = SCENES.get(kind, (None, None))
+        rate = campaign_rate(scene) if scene and not extra else None    # the regression runs no probes
         if rate:
             return rate
     for folder in folders:
