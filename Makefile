@@ -218,8 +218,8 @@ study: setup
 	    PARTITION='$(PARTITION)' ACCOUNT='$(ACCOUNT)' TIME='$(TIME)' CPUS_PER_TASK='$(CPUS_PER_TASK)' \
 	    SBATCH_ARGS='$(SBATCH_ARGS)'
 
-## validate: calibrate every rock of the table (keeping results already there; locally JOBS rocks at a time, one
-##   worker each, logs in cache/logs/validate/), then Tables 6-7, R2, AAREP, Fig 12
+## validate: calibrate every rock of the table (keeping results already there; locally all at once, sharing JOBS
+##   cores longest UCS test first, logs in cache/logs/validate/), then Tables 6-7, R2, AAREP, Fig 12
 validate: setup
 	$(PY) -m analysis.calibration.calibrate_all JOBS='$(JOBS)' FINISH_BY='$(FINISH_BY)' EXECUTOR='$(EXECUTOR)' \
 	    PARTITION='$(PARTITION)' ACCOUNT='$(ACCOUNT)' TIME='$(TIME)' CPUS_PER_TASK='$(CPUS_PER_TASK)' \

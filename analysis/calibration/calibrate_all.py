@@ -1,34 +1,35 @@
-"""Calibrate every rock of ``campaigns/rocks.csv`` (``make validate``'s first step), keeping the
-results already there (REUSE=1).
+"""``make validate``'s first step: calibrate every rock of ``campaigns/rocks.csv``.
 
     /usr/bin/python3 -m analysis.calibration.calibrate_all [JOBS=2] [EXECUTOR=local|slurm] [SLURM options]
 
-Locally, the rocks run JOBS at a time, each calibration with one worker (the last one with JOBS),
-instead of one rock at a time with JOBS workers; they start longest UCS test first, and with
-FINISH_BY a rock whose UCS tests are too long for one worker to run two before it runs alone with
-JOBS workers first (``plan``). A calibration's iteration is three UCS tests and three shorter tensile tests
-(its elastic stage, three probes), which two workers finish in the time of two UCS tests (two
-probes) while one of them idles for part of it: about 13 % (25 %) of the machine. Two rocks side by
-side keep both cores busy. Each calibration's output goes to ``cache/logs/validate/<rock>.log``,
-and its summary line is echoed when it ends. With EXECUTOR=slurm the rocks go one after
-the other, each submitting its iterations as job arrays (the cluster does the packing).
+Locally, every rock's calibration starts at once, each with JOBS workers, and their lab tests share
+JOBS cores (``analysis.campaign.core_slots``): a free core goes to the first rock in the order that
+has a run waiting, the rocks ordered longest UCS test first (so that the longest runs take the
+start of a session, as the campaign runner's pools do). A calibration's iteration is three UCS tests
+and three shorter tensile tests (its elastic stage, three probes); on a fixed share of the cores one
+of them would idle while the rock's last UCS test runs, but here the next rock's runs take it.
+Each calibration's output goes to ``cache/logs/validate/<rock>.log``, and its summary line is echoed
+when it ends. With EXECUTOR=slurm the rocks go one after the other, each submitting its iterations
+as job arrays (the cluster does the packing).
 
 FINISH_BY=HH:MM (or epoch seconds; local only): no calibration starts a run that would not end
-before it (calibrate_rock's FINISH_BY), no rock starts after it, and the command ends with status 3
-once the runs in flight have ended, naming the rocks left; the same command resumes them.
+before it (calibrate_rock's FINISH_BY, checked when the run gets its core), and the command ends
+with status 3 once the runs in flight have ended, naming the rocks left; the same command resumes them.
 """
 from __future__ import annotations
 
 import csv
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 
 from analysis import command_line
 from analysis.calibration import calibrate_rock
 from analysis.calibration.calibrate_rock import DEADLINE_EXIT
-from analysis.campaign import campaign_runner, records
+from analysis.campaign import campaign_runner, core_slots, records
 
 REPO = records.REPO
 ROCKS_CSV = os.path.join(REPO, "campaigns", "rocks.csv")
@@ -37,6 +38,17 @@ PASSED = ("EXECUTOR", "PARTITION", "ACCOUNT", "TIME", "CPUS_PER_TASK", "SBATCH_A
 
 class CalibrateAllError(ValueError):
     """Bad input (refused before any simulation)."""
+
+
+def _cores_parent() -> str:
+    """cache/core_slots/, without the folders of commands that are no longer running (killed ones)."""
+    path = os.path.join(REPO, "cache", "core_slots")
+    os.makedirs(path, exist_ok=True)
+    for name in os.listdir(path):
+        pid = name.split("_")[0]
+        if pid.isdigit() and not core_slots.process_alive(int(pid)):
+            shutil.rmtree(os.path.join(path, name), ignore_errors=True)
+    return path
 
 
 def rock_rows(path: str = ROCKS_CSV) -> list[dict]:
@@ -54,51 +66,44 @@ def command(rock: str, workers: int, opts: dict) -> list[str]:
             "REUSE=1"] + passed
 
 
-def ucs_seconds(rock: dict, per_cost: float) -> float:
-    """A rock's UCS test's estimated seconds: its cost weight (w/d, and the micro-parameters of its
-    last calibration, of any model version, where there is one) times the seconds per unit of cost."""
+def ucs_cost(rock: dict) -> float:
+    """A rock's UCS test's cost weight: its w/d, and the micro-parameters of its last calibration (of
+    any model version) where there is one."""
     path = os.path.join(REPO, "results", "calibration", f"{rock['name']}.json")
     micro = records.read(path).get("micro_parameters", {}) if os.path.exists(path) else {}
     row = {"!SCRIPT": calibrate_rock.SCENES["ucs"][0], "WD": rock.get("WD") or 45, **micro}
-    return campaign_runner.cost_weight(row) * per_cost
+    return campaign_runner.cost_weight(row)
 
 
-def plan(seconds: dict, seconds_left: float | None) -> tuple[list[str], set]:
-    """The rocks in the order they start (their UCS tests longest first, so that the longest runs
-    take the start of a session, as the campaign runner's pools do) and those that run alone with
-    every worker: where a stop is set and one worker could not run two of the rock's UCS tests one
-    after the other before it (at the runner's margin). Side by side on one worker each, such a rock
-    would run one UCS test a session; alone, its JOBS first ones start together (Hawkesbury's, at w/d
-    67.5, take about 90 min), and the other rocks take the cores once it has stopped or ended."""
-    order = sorted(seconds, key=lambda r: -seconds[r])          # stable: table order among equals
-    if seconds_left is None:
-        return order, set()
-    return order, {r for r in order if 2 * campaign_runner.DEADLINE_MARGIN * seconds[r] > seconds_left}
+def order(costs: dict) -> list[str]:
+    """The rocks in the order the cores go to them: their UCS tests longest first (stable: table
+    order among equals), so that Hawkesbury's 90 min tests at w/d 67.5 start at the start of a session."""
+    return sorted(costs, key=lambda r: -costs[r])
 
 
 def run_all(rocks: list[str], jobs: int, make_command, log_dir: str, echo=print, poll_s: float = 2.0,
-            finish_by: float | None = None, alone=frozenset()) -> tuple[list[str], list[str]]:
-    """Run ``make_command(rock, workers)`` for every rock, ``jobs`` at a time (in the order given)
-    with one worker each, except the last rock, which takes all ``jobs`` workers (with five rocks it
-    would otherwise run alone on one core), and the rocks in ``alone``, which start once nothing
-    else runs, take every worker, and hold back the others until they end; each rock's output in
-    ``log_dir/<rock>.log``. The rocks whose calibration failed, and those stopped for ``finish_by``
-    (epoch seconds; none starts after it)."""
+            finish_by: float | None = None, cores_dir: str | None = None) -> tuple[list[str], list[str]]:
+    """Run ``make_command(rock, jobs)`` for every rock, each rock's output in ``log_dir/<rock>.log``.
+    With ``cores_dir`` (local), all of them at once, their runs sharing ``jobs`` cores there in the
+    order given (core_slots, the rock's place as its rank); without it (SLURM), one after the other.
+    The rocks whose calibration failed, and those stopped for ``finish_by`` (epoch seconds; none
+    starts after it)."""
     os.makedirs(log_dir, exist_ok=True)
+    at_once = len(rocks) if cores_dir else 1
     pending, running, failed, stopped = list(rocks), {}, [], []
     while pending or running:
         if pending and finish_by is not None and time.time() >= finish_by:
             stopped += pending
             pending = []
-        while pending and len(running) < jobs and not (set(running) & set(alone)) \
-                and not (pending[0] in alone and running):
+        while pending and len(running) < at_once:
             rock = pending.pop(0)
-            workers = jobs if rock in alone or not pending else 1
             log = os.path.join(log_dir, f"{rock}.log")
             handle = open(log, "w")
             # a rock's own stop is told by its exit status here, not by the mark of the whole command
             env = {k: v for k, v in os.environ.items() if k != command_line.DEADLINE_MARK}
-            running[rock] = (subprocess.Popen(make_command(rock, workers), cwd=REPO, stdout=handle, env=env,
+            if cores_dir:
+                env.update(core_slots.environment(jobs, cores_dir, rocks.index(rock)))
+            running[rock] = (subprocess.Popen(make_command(rock, jobs), cwd=REPO, stdout=handle, env=env,
                                               stderr=subprocess.STDOUT), handle, log)
             echo(f"{rock}: calibrating (log {os.path.relpath(log, REPO)})")
         time.sleep(poll_s)
@@ -142,20 +147,20 @@ def main(argv=None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     rows = rock_rows()
-    # on SLURM one rock at a time: its iterations are job arrays, and the cluster packs them
-    side_by_side = 1 if opts.get("EXECUTOR", "local") == "slurm" else jobs
-    alone = set()
     rocks = [row["name"] for row in rows]
-    if side_by_side > 1:
-        per_cost = calibrate_rock.seconds_per_cost(os.path.join(REPO, "results", "calibration", "verification"), kind="ucs")
-        rocks, alone = plan({row["name"]: ucs_seconds(row, per_cost) for row in rows},
-                            None if finish_by is None else finish_by - time.time())
-        print(f"order: {', '.join(rocks)}" + (f"; alone with {jobs} workers: {', '.join(r for r in rocks if r in alone)}"
-                                               if alone else ""), flush=True)
-    failed, stopped = run_all(rocks, side_by_side,
-                              lambda rock, workers: command(rock, jobs if side_by_side == 1 else workers, opts),
-                              os.path.join(REPO, "cache", "logs", "validate"), echo=lambda s: print(s, flush=True),
-                              finish_by=finish_by, alone=alone)
+    local = opts.get("EXECUTOR", "local") != "slurm"     # on SLURM the cluster packs the job arrays
+    cores_dir = None
+    if local:
+        rocks = order({row["name"]: ucs_cost(row) for row in rows})
+        cores_dir = tempfile.mkdtemp(prefix=f"{os.getpid()}_", dir=_cores_parent())
+        print(f"order: {', '.join(rocks)}; all at once, sharing {jobs} cores in this order", flush=True)
+    try:
+        failed, stopped = run_all(rocks, jobs, lambda rock, workers: command(rock, workers, opts),
+                                  os.path.join(REPO, "cache", "logs", "validate"), echo=lambda s: print(s, flush=True),
+                                  finish_by=finish_by, cores_dir=cores_dir)
+    finally:
+        if cores_dir:
+            shutil.rmtree(cores_dir, ignore_errors=True)
     if failed:
         print(f"error: calibration failed for {', '.join(failed)}", file=sys.stderr)
         return 1

@@ -59,6 +59,7 @@ interrupted on one machine resumes from them on another.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
@@ -73,7 +74,7 @@ import numpy as np
 from analysis import command_line
 from analysis.calibration import envelope_target as et
 from analysis.calibration import inversion as cal
-from analysis.campaign import campaign_runner, records
+from analysis.campaign import campaign_runner, core_slots, records
 from analysis.model import parameters
 from analysis.campaign.executors import slurm as slurm_executor
 
@@ -446,11 +447,15 @@ def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initi
 
     def one(task):
         kind, seed = task
-        start = time.time()
         out = os.path.join(folder, f"{kind}_seed{seed}.json")
-        if finish_by is not None and not reusable(out, scene_inputs(kind, micro, wd, seed)[1]):
-            check_deadline(cost(task), per_cost(kind), finish_by, f"{kind} seed {seed}")
-        rec = run_scene(kind, micro, wd, seed, folder)
+        runs = not reusable(out, scene_inputs(kind, micro, wd, seed)[1])     # else read back, no core needed
+        # one of the cores shared with the other rocks (make validate); the deadline is checked once
+        # the run has its core
+        with core_slots.claimed() if runs else contextlib.nullcontext():
+            start = time.time()
+            if runs and finish_by is not None:
+                check_deadline(cost(task), per_cost(kind), finish_by, f"{kind} seed {seed}")
+            rec = run_scene(kind, micro, wd, seed, folder)
         if echo:
             shown = ", ".join(f"{k} {measured(rec, k, modulus):.4g}" for k in measures(kind))
             warning = ("" if records.peak_found(rec.get("stopped_by"))

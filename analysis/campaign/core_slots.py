@@ -1,0 +1,118 @@
+"""Cores shared by several processes: at most N lab tests run at once, the highest-priority waiter first.
+
+``make validate`` runs every rock's calibration at once, each with JOBS workers, and lets them share
+JOBS cores through this module instead of giving each rock a fixed share: a rock whose iteration has
+fewer runs left than cores (its third UCS test, say) no longer leaves a core idle while the other
+rocks wait for it to end, because their runs take the free core.
+
+A core is a lock file ``<folder>/core<i>`` held with ``flock`` for the length of one run (the kernel
+releases it if the holder dies, so a killed calibration frees its cores). Waiters queue as ticket
+files ``<folder>/waiting/<rank>_<time>_<pid>_<thread>``: only the first ticket in order (lowest rank,
+then earliest) may take a free core, so the order of the rocks (longest UCS test first) is the order
+in which the cores go to them, iteration after iteration. A ticket whose process is gone is removed
+by the next waiter that sees it.
+
+The calibrating processes learn the cores from the environment (``SHARED_CORES`` and ``CORE_RANK``,
+set by ``calibrate_all``); without it ``claimed()`` holds nothing and every run starts at once, as a
+single ``make calibrate`` always did.
+"""
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import threading
+import time
+
+SHARED_CORES = "FJM_SHARED_CORES"   # "<count>:<folder>"
+CORE_RANK = "FJM_CORE_RANK"         # the claiming process's priority, 0 first
+POLL_S = 0.5                        # a lab test runs minutes to hours: half a second's wait is nothing
+
+
+def environment(count: int, folder: str, rank: int) -> dict:
+    """The variables that make a child process claim one of ``count`` cores in ``folder``."""
+    return {SHARED_CORES: f"{count}:{folder}", CORE_RANK: str(rank)}
+
+
+def process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:       # another user's live process
+        pass
+    return True
+
+
+def _ticket_alive(name: str) -> bool:
+    pid = name.split("_")[2] if name.count("_") >= 3 else ""
+    return pid.isdigit() and process_alive(int(pid))
+
+
+def _first_in_line(waiting: str, ticket: str) -> bool:
+    for name in sorted(os.listdir(waiting)):
+        if name == ticket:
+            return True
+        if _ticket_alive(name):
+            return False
+        with contextlib.suppress(FileNotFoundError):   # a dead process's ticket
+            os.remove(os.path.join(waiting, name))
+    return False     # our own ticket is gone (removed by hand): wait, and queue again
+
+
+def _try_cores(folder: str, count: int):
+    for i in range(count):
+        fd = os.open(os.path.join(folder, f"core{i}"), os.O_CREAT | os.O_RDWR, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return fd
+        except BlockingIOError:
+            os.close(fd)
+    return None
+
+
+@contextlib.contextmanager
+def held(folder: str, count: int, rank: int, poll_s: float | None = None):
+    """Wait for one of ``count`` cores in ``folder`` (behind every waiter of a lower rank, and those of
+    the same rank that came first), hold it for the ``with`` block, then free it."""
+    if count < 1:
+        raise ValueError(f"count={count}: must be at least 1")
+    waiting = os.path.join(folder, "waiting")
+    os.makedirs(waiting, exist_ok=True)
+    ticket = f"{rank:04d}_{time.time_ns():020d}_{os.getpid()}_{threading.get_ident()}"
+    path = os.path.join(waiting, ticket)
+    fd = None
+    try:
+        open(path, "w").close()
+        while fd is None:
+            if not os.path.exists(path):
+                open(path, "w").close()
+            if _first_in_line(waiting, ticket):
+                fd = _try_cores(folder, count)
+            if fd is None:
+                time.sleep(POLL_S if poll_s is None else poll_s)
+        os.remove(path)
+        yield
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.remove(path)
+        if fd is not None:
+            os.close(fd)          # closing the descriptor releases its flock
+
+
+def claimed(environ=None):
+    """A core of the shared pool this process was given (``environment``), or nothing to hold when
+    it was given none. Bad values are an error naming the variable."""
+    environ = os.environ if environ is None else environ
+    spec = environ.get(SHARED_CORES, "")
+    if not spec:
+        return contextlib.nullcontext()
+    count, _, folder = spec.partition(":")
+    try:
+        count, rank = int(count), int(environ.get(CORE_RANK, "0"))
+    except ValueError:
+        raise ValueError(f"{SHARED_CORES}={spec!r} / {CORE_RANK}={environ.get(CORE_RANK)!r}: "
+                         "must be '<count>:<folder>' and an integer rank") from None
+    if count < 1 or not folder:
+        raise ValueError(f"{SHARED_CORES}={spec!r}: must be '<count>:<folder>' with count at least 1")
+    return held(folder, count, rank)

@@ -1,0 +1,110 @@
+"""Cores shared by several calibrations (analysis.campaign.core_slots): never more runs than cores,
+the first rock in the order first, a killed holder or waiter blocks nobody (no YADE)."""
+import os
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from analysis.campaign import core_slots
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _holder(folder, count, rank, seconds, stamp):
+    """A separate process that holds a core for ``seconds`` and stamps when it had it."""
+    code = (f"import time; from analysis.campaign import core_slots as c\n"
+            f"with c.held(r'{folder}', {count}, {rank}, poll_s=0.02):\n"
+            f"    t = time.time(); time.sleep({seconds}); open(r'{stamp}', 'w').write(f'{{t}} {{time.time()}}')\n")
+    return subprocess.Popen([sys.executable, "-c", code], cwd=REPO)
+
+
+def test_processes_never_hold_more_cores_than_there_are(tmp_path):
+    procs = [_holder(tmp_path / "cores", 2, 0, 0.4, tmp_path / f"run{i}") for i in range(5)]
+    for p in procs:
+        assert p.wait(timeout=30) == 0
+    spans = [tuple(map(float, (tmp_path / f"run{i}").read_text().split())) for i in range(5)]
+    for t, _ in spans:   # at any start, at most two runs (this one included) hold a core
+        assert sum(1 for a, b in spans if a <= t < b) <= 2
+    assert max(b for _, b in spans) - min(a for a, _ in spans) >= 3 * 0.4 - 0.05     # 5 runs of 0.4 s on 2 cores
+
+
+def test_a_free_core_goes_to_the_lowest_rank_waiting_not_to_the_first_come(tmp_path):
+    folder, got = str(tmp_path / "cores"), []
+
+    def wait(rank):
+        with core_slots.held(folder, 1, rank, poll_s=0.02):
+            got.append(rank)
+            time.sleep(0.05)
+    with core_slots.held(folder, 1, 0, poll_s=0.02):       # the only core is busy
+        later = threading.Thread(target=wait, args=(5,))
+        later.start()
+        time.sleep(0.2)
+        first = threading.Thread(target=wait, args=(1,))     # comes after rank 5, is served before it
+        first.start()
+        time.sleep(0.2)
+        assert got == []
+    later.join(10)
+    first.join(10)
+    assert got == [1, 5]
+    assert os.listdir(os.path.join(folder, "waiting")) == []          # no ticket left behind
+
+
+def test_a_killed_holder_frees_its_core_and_a_dead_waiter_s_ticket_is_skipped(tmp_path):
+    folder = tmp_path / "cores"
+    holder = _holder(folder, 1, 0, 60, tmp_path / "never")
+    time.sleep(1.0)
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (folder / "waiting").mkdir(exist_ok=True)
+    (folder / "waiting" / f"0000_{1:020d}_{dead.pid}_1").touch()     # a waiter of rank 0 that died
+    holder.kill()                                                      # kill -9: no finally runs
+    holder.wait()
+    start = time.time()
+    with core_slots.held(str(folder), 1, 3, poll_s=0.02):
+        assert time.time() - start < 5
+    assert os.listdir(folder / "waiting") == []
+
+
+def test_without_shared_cores_a_run_holds_nothing_and_bad_values_name_the_variable(tmp_path):
+    with core_slots.claimed({}):          # a single `make calibrate`: every run starts at once
+        pass
+    env = core_slots.environment(2, str(tmp_path), 4)
+    assert env == {core_slots.SHARED_CORES: f"2:{tmp_path}", core_slots.CORE_RANK: "4"}
+    with core_slots.claimed(env):
+        assert len(os.listdir(tmp_path / "waiting")) == 0      # holding: its ticket is gone
+    for bad in ({core_slots.SHARED_CORES: "two:/x"}, {core_slots.SHARED_CORES: "0:/x"},
+                {core_slots.SHARED_CORES: "2:/x", core_slots.CORE_RANK: "first"}):
+        with pytest.raises(ValueError, match=core_slots.SHARED_CORES):
+            core_slots.claimed(bad)
+
+
+def test_two_calibrations_sharing_two_cores_leave_none_idle_while_either_has_a_run_waiting(tmp_path, monkeypatch):
+    """Rock a's iteration is three UCS tests: alone on two cores its third would run while the
+    other core idles. Beside it, rock b's runs take that core, and never more than two run at once."""
+    from analysis.calibration import calibrate_rock as cr
+    spans, lock = [], threading.Lock()
+
+    def fake(kind, micro, wd, seed, folder):
+        t = time.time()
+        time.sleep(0.3)
+        with lock:
+            spans.append((os.path.basename(folder), t, time.time()))
+        return {"UCS_MPa": 100.0, "E_GPa": 50.0, "nu": 0.2, "stopped_by": "post_peak_drop"}
+    monkeypatch.setattr(cr, "run_scene", fake)
+    monkeypatch.setattr(core_slots, "POLL_S", 0.02)
+    monkeypatch.setenv(core_slots.SHARED_CORES, f"2:{tmp_path / 'cores'}")
+    micro = dict(E_STAR=20.0, K_STAR=2.0, T_BOND=4.0, C_BOND=40.0, PHI_B=35.0)
+    rocks = [threading.Thread(target=cr.verify, args=(micro, 10, (1, 2, 3), str(tmp_path / rock), 2),
+                              kwargs={"kinds": ("ucs",)}) for rock in ("a", "b")]
+    for r in rocks:
+        r.start()
+    for r in rocks:
+        r.join(30)
+    assert len(spans) == 6
+    for _, t, _ in spans:
+        assert sum(1 for _, a, b in spans if a <= t < b) <= 2
+    # six runs of 0.3 s on two cores: three rounds, not the four of one rock after the other (2 + 2)
+    assert max(b for _, _, b in spans) - min(a for _, a, _ in spans) < 3 * 0.3 + 0.25
