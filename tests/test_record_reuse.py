@@ -131,3 +131,14 @@ def test_a_pool_copies_a_run_its_other_campaign_makes_and_a_rerun_is_identical(t
     assert open(tmp_path / "c" / "records" / again["curve_csv"]).read() == \
         open(tmp_path / "a" / "records" / first["curve_csv"]).read()
     assert again["TS_MPa"] == first["TS_MPa"] and again["steps"] == first["steps"]
+
+
+def test_the_single_base_test_make_ucs_leaves_serves_the_same_campaign_job(tmp_path, monkeypatch):
+    results = tmp_path / "results"
+    monkeypatch.setattr(record_reuse, "RESULTS", str(results))
+    single = write_run(str(results / "ucs"), "ucs_wd45_seed1", ucs_record(PICTURE=1))       # `make ucs`
+    sweep = row_for(str(results / "wd_sweep" / "records" / "ucs_wd45_seed1.json"), WD="45", SEED="1", PICTURE="1")
+    found = record_reuse.donor_for(sweep, cr.record_file(sweep), record_reuse.candidates([]))
+    assert found is not None and found[0] == single
+    other_seed = dict(sweep, SEED="2")
+    assert record_reuse.donor_for(other_seed, cr.record_file(other_seed), record_reuse.candidates([])) is None

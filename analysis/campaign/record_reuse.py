@@ -65,10 +65,17 @@ def same_run(row: dict, other: dict) -> bool:
     return set(mine) == set(theirs) and not _differing(theirs, mine)
 
 
+# the single tests ``make ucs`` and ``make dtt`` leave at their default OUT (the Table 4 base, w/d 45,
+# seed 1, with a picture): the w/d sweep's ucs_wd45_seed1 is the same run
+SINGLE_TEST_FOLDERS = ("ucs", "dtt")
+
+
 def candidates(folders: list) -> list:
     """(path, record) of every record of the current model version in ``folders`` (and in the
-    campaigns' record folders under RESULTS)."""
+    campaigns' record folders under RESULTS, and the single tests' folders)."""
     paths = set(glob.glob(os.path.join(RESULTS, "*", "records", "*.json")))
+    for folder in SINGLE_TEST_FOLDERS:
+        paths.update(glob.glob(os.path.join(RESULTS, folder, "*.json")))
     for folder in folders:
         paths.update(glob.glob(os.path.join(folder, "*.json")))
     found = []
