@@ -1,5 +1,6 @@
 """Cores shared by several calibrations (analysis.campaign.core_slots): never more runs than cores,
 the first rock in the order first, a killed holder or waiter blocks nobody (no YADE)."""
+import fcntl
 import os
 import subprocess
 import sys
@@ -21,6 +22,19 @@ def _holder(folder, count, rank, seconds, stamp):
     return subprocess.Popen([sys.executable, "-c", code], cwd=REPO)
 
 
+def _locked(path) -> bool:
+    if not path.exists():
+        return False
+    fd = os.open(path, os.O_RDWR)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        return False
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)
+
+
 def test_processes_never_hold_more_cores_than_there_are(tmp_path):
     procs = [_holder(tmp_path / "cores", 2, 0, 0.4, tmp_path / f"run{i}") for i in range(5)]
     for p in procs:
@@ -38,13 +52,17 @@ def test_a_free_core_goes_to_the_lowest_rank_waiting_not_to_the_first_come(tmp_p
         with core_slots.held(folder, 1, rank, poll_s=0.02):
             got.append(rank)
             time.sleep(0.05)
+    def queued(n):     # until n tickets wait (a thread may be slow to start on a loaded machine)
+        deadline = time.time() + 10
+        while len(os.listdir(os.path.join(folder, "waiting"))) < n and time.time() < deadline:
+            time.sleep(0.01)
     with core_slots.held(folder, 1, 0, poll_s=0.02):       # the only core is busy
         later = threading.Thread(target=wait, args=(5,))
         later.start()
-        time.sleep(0.2)
+        queued(1)
         first = threading.Thread(target=wait, args=(1,))     # comes after rank 5, is served before it
         first.start()
-        time.sleep(0.2)
+        queued(2)
         assert got == []
     later.join(10)
     first.join(10)
@@ -55,7 +73,10 @@ def test_a_free_core_goes_to_the_lowest_rank_waiting_not_to_the_first_come(tmp_p
 def test_a_killed_holder_frees_its_core_and_a_dead_waiter_s_ticket_is_skipped(tmp_path):
     folder = tmp_path / "cores"
     holder = _holder(folder, 1, 0, 60, tmp_path / "never")
-    time.sleep(1.0)
+    deadline = time.time() + 20
+    while not _locked(folder / "core0") and time.time() < deadline:     # until it holds the core
+        time.sleep(0.05)
+    assert _locked(folder / "core0")
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
     (folder / "waiting").mkdir(exist_ok=True)
@@ -89,7 +110,7 @@ def test_two_calibrations_sharing_two_cores_leave_none_idle_while_either_has_a_r
 
     def fake(kind, micro, wd, seed, folder):
         t = time.time()
-        time.sleep(0.3)
+        time.sleep(0.5)
         with lock:
             spans.append((os.path.basename(folder), t, time.time()))
         return {"UCS_MPa": 100.0, "E_GPa": 50.0, "nu": 0.2, "stopped_by": "post_peak_drop"}
@@ -106,5 +127,5 @@ def test_two_calibrations_sharing_two_cores_leave_none_idle_while_either_has_a_r
     assert len(spans) == 6
     for _, t, _ in spans:
         assert sum(1 for _, a, b in spans if a <= t < b) <= 2
-    # six runs of 0.3 s on two cores: three rounds, not the four of one rock after the other (2 + 2)
-    assert max(b for _, _, b in spans) - min(a for _, a, _ in spans) < 3 * 0.3 + 0.25
+    # six runs of 0.5 s on two cores: three rounds, not the four of one rock after the other (2 + 2)
+    assert max(b for _, _, b in spans) - min(a for _, a, _ in spans) < 3 * 0.5 + 0.35
