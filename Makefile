@@ -18,7 +18,7 @@ PARAM_ENV = $(foreach p,$(PARAM_NAMES),FJM_$(p)='$($(p))') FJM_OUT='$(OUT)'
 # yade's banner lines go to stdout; keep the scene's own output
 QUIET_YADE := grep -v -E "^(Welcome to Yade|Using python version|TCP python prompt|XMLRPC info provider|Running script)" || true
 
-.PHONY: setup ucs biaxial brazilian dtt envelope biaxial-cost envelope-sweep brazilian-rate bts-ratio bts-rocks findings test clean-cache cost-accuracy benchmark sensitivity wd-sweep regression calibrate validate \
+.PHONY: setup ucs biaxial brazilian dtt envelope biaxial-cost envelope-sweep brazilian-rate bts-ratio bts-rocks findings test clean-cache cost-accuracy benchmark benchmark-body-order sensitivity wd-sweep regression calibrate validate \
         model-change stop-rule g0-rule slurm-local benchmark-executors regression-design study carving results-summary \
         campaign-costs campaigns
 JOBS ?= 2
@@ -86,6 +86,11 @@ clean-cache:
 cost-accuracy: setup
 	$(RUNNER) campaigns/cost_accuracy.table
 	$(PY) -m analysis.studies.cost_accuracy
+
+## benchmark-body-order: a step's cost with the particles in the packing's random order and numbered row by row
+##   (what a renumbered specimen, a new model version, would save), timed in one run (WD=45 default)
+benchmark-body-order: setup
+	FJM_WD='$(or $(WD),45)' $(YADE) yade_scripts/benchmarks/body_order.py 2>&1 | grep '^body_order:'
 
 ## benchmark: defaults vs a naive scene and vs every effect on, timed in one run (WD=45 default)
 benchmark: setup
