@@ -49,6 +49,8 @@ def test_rocks_start_at_once_on_shared_cores_in_their_order_and_a_failure_is_nam
     assert "granite: granite: converged after 1 full iteration(s)" in said
     assert any(s.startswith("coal: FAILED (exit 1)") for s in said)
     assert (tmp_path / "logs" / "granite.log").read_text().count("\n") == 3
+    # each rock's place in line was held from before any started until it ended (these ask for no core)
+    assert os.listdir(tmp_path / "cores" / "waiting") == []
 
 
 def test_a_deadline_stops_rocks_without_failing_them_and_starts_none_after_it(tmp_path):

@@ -129,3 +129,55 @@ def test_two_calibrations_sharing_two_cores_leave_none_idle_while_either_has_a_r
         assert sum(1 for _, a, b in spans if a <= t < b) <= 2
     # six runs of 0.5 s on two cores: three rounds, not the four of one rock after the other (2 + 2)
     assert max(b for _, _, b in spans) - min(a for _, a, _ in spans) < 3 * 0.5 + 0.35
+
+
+def _rock(folder, rank, runs, gap, stamp):
+    """A separate process like one rock's calibration: ``runs`` lab tests of the given seconds, one after
+    the other, ``gap`` seconds of its own work between them, each stamped when it had its core."""
+    code = (f"import time; from analysis.campaign import core_slots as c\n"
+            f"c.POLL_S = 0.02\n"
+            f"env = c.environment(1, r'{folder}', {rank})\n"
+            f"for i, s in enumerate({list(runs)}):\n"
+            f"    if i: time.sleep({gap})\n"
+            f"    with c.claimed(env):\n"
+            f"        t = time.time(); time.sleep(s)\n"
+            f"        open(r'{stamp}' + str(i), 'w').write(f'{{t}} {{time.time()}}')\n")
+    return subprocess.Popen([sys.executable, "-c", code], cwd=REPO)
+
+
+def _span(path):
+    return tuple(map(float, path.read_text().split()))
+
+
+def test_a_rock_that_has_not_asked_yet_keeps_its_place_until_it_asks_or_ends(tmp_path):
+    """At the start of make validate a rock later in the order may be ready first (it had less to read
+    back): it must not take the core ahead of the rocks before it."""
+    folder = tmp_path / "cores"
+    core_slots.expect(str(folder), range(3))
+    later = _rock(folder, 2, [0.2], 0, tmp_path / "later")
+    time.sleep(0.6)
+    assert not (tmp_path / "later0").exists()          # rank 0 has not asked yet: its place holds
+    first = _rock(folder, 0, [0.3], 0, tmp_path / "first")
+    assert first.wait(timeout=30) == 0
+    time.sleep(0.3)
+    assert not (tmp_path / "later0").exists()          # rank 1's place too, until it ends...
+    core_slots.arrived(str(folder), 1)                 # ...without a claim (calibrate_all says so)
+    assert later.wait(timeout=30) == 0
+    assert _span(tmp_path / "later0")[0] >= _span(tmp_path / "first0")[1] - 0.01
+
+
+def test_a_rock_between_two_of_its_runs_keeps_its_place_and_frees_it_when_it_ends(tmp_path):
+    """A rock reading back its runs or working out its next iteration holds no core for a moment:
+    the rock after it in the order must not take the core in that moment."""
+    folder = tmp_path / "cores"
+    first = _rock(folder, 0, [0.4, 0.2], 0.5, tmp_path / "first")
+    deadline = time.time() + 20
+    while not _locked(folder / "core0") and time.time() < deadline:
+        time.sleep(0.02)
+    later = _rock(folder, 1, [0.1], 0, tmp_path / "later")
+    assert first.wait(timeout=30) == 0
+    assert later.wait(timeout=30) == 0     # rank 0's idle marker died with it
+    run1, run2, other = _span(tmp_path / "first0"), _span(tmp_path / "first1"), _span(tmp_path / "later0")
+    assert run2[0] - run1[1] >= 0.45                  # the gap was there...
+    assert other[0] >= run2[1] - 0.01                 # ...and rank 1 did not take the core in it
+    assert [n for n in os.listdir(folder / "waiting") if not n.endswith("_idle")] == []

@@ -5,7 +5,8 @@
 Locally, every rock's calibration starts at once, each with JOBS workers, and their lab tests share
 JOBS cores (``analysis.campaign.core_slots``): a free core goes to the first rock in the order that
 has a run waiting, the rocks ordered longest UCS test first (so that the longest runs take the
-start of a session, as the campaign runner's pools do). A calibration's iteration is three UCS tests
+start of a session, as the campaign runner's pools do; each rock's place in line holds from before
+any rock starts, and between its runs, not only while a run of it waits). A calibration's iteration is three UCS tests
 and three shorter tensile tests (its elastic stage, three probes); on a fixed share of the cores one
 of them would idle while the rock's last UCS test runs, but here the next rock's runs take it.
 Each calibration's output goes to ``cache/logs/validate/<rock>.log``, and its summary line is echoed
@@ -91,10 +92,14 @@ def run_all(rocks: list[str], jobs: int, make_command, log_dir: str, echo=print,
     os.makedirs(log_dir, exist_ok=True)
     at_once = len(rocks) if cores_dir else 1
     pending, running, failed, stopped = list(rocks), {}, [], []
+    if cores_dir:      # every rock's place in line, before any of them can ask for a core
+        core_slots.expect(cores_dir, range(len(rocks)))
     while pending or running:
         if pending and finish_by is not None and time.time() >= finish_by:
             stopped += pending
             pending = []
+            for rock in stopped if cores_dir else ():
+                core_slots.arrived(cores_dir, rocks.index(rock))
         while pending and len(running) < at_once:
             rock = pending.pop(0)
             log = os.path.join(log_dir, f"{rock}.log")
@@ -112,6 +117,8 @@ def run_all(rocks: list[str], jobs: int, make_command, log_dir: str, echo=print,
                 continue
             handle.close()
             del running[rock]
+            if cores_dir:      # it ended without asking for a core: the rocks after it need not wait
+                core_slots.arrived(cores_dir, rocks.index(rock))
             with open(log) as f:
                 lines = [line.rstrip() for line in f if line.strip()]
             # the calibration's own summary ("granite: converged after ...", "already calibrated", an error)

@@ -12,6 +12,20 @@ then earliest) may take a free core, so the order of the rocks (longest UCS test
 in which the cores go to them, iteration after iteration. A ticket whose process is gone is removed
 by the next waiter that sees it.
 
+A rock between two of its runs is still in line. A ticket exists only while a run waits, so without
+more the cores would go, at the start of ``make validate`` and whenever a rock reads back its runs or
+works out its next iteration, to whichever rock asked first (session 37: sandstone's two 27 min UCS
+tests took both cores ahead of Hawkesbury's 104 min one, because Hawkesbury took longer to read back
+its records). So two kinds of marker, sorted before every ticket of their rank, hold a rock's place:
+
+- ``<rank>_0…0_<parent pid>_starting``: written by ``calibrate_all`` (``expect``) for every rock before
+  it launches any of them, removed by the rock at its first claim (or by ``calibrate_all`` when the
+  rock ends without one);
+- ``<rank>_0…0_<pid>_idle``: written by a rock's process when its last core is freed (before the lock
+  is released, so there is no gap) and removed when it next takes a core.
+
+A marker of a dead process, like a dead waiter's ticket, is skipped and removed.
+
 The calibrating processes learn the cores from the environment (``SHARED_CORES`` and ``CORE_RANK``,
 set by ``calibrate_all``); without it ``claimed()`` holds nothing and every run starts at once, as a
 single ``make calibrate`` always did.
@@ -49,10 +63,20 @@ def _ticket_alive(name: str) -> bool:
     return pid.isdigit() and process_alive(int(pid))
 
 
+MARKERS = ("starting", "idle")     # the last field of a marker's name (a ticket's is a thread id)
+
+
+def _marker(rank: int, pid: int, kind: str) -> str:
+    return f"{rank:04d}_{0:020d}_{pid}_{kind}"
+
+
 def _first_in_line(waiting: str, ticket: str) -> bool:
+    rank = ticket.split("_")[0]
     for name in sorted(os.listdir(waiting)):
         if name == ticket:
             return True
+        if name.split("_")[0] == rank and name.rsplit("_", 1)[-1] in MARKERS:
+            continue           # our own rock's place, which our ticket now holds
         if _ticket_alive(name):
             return False
         with contextlib.suppress(FileNotFoundError):   # a dead process's ticket
@@ -71,10 +95,49 @@ def _try_cores(folder: str, count: int):
     return None
 
 
+def expect(folder: str, ranks) -> None:
+    """Hold the place of every rank in ``ranks`` until its process first claims a core (``calibrate_all``,
+    before it launches the rocks): a rock that reads back its runs faster than the ones before it in
+    the order cannot take the cores ahead of them."""
+    waiting = os.path.join(folder, "waiting")
+    os.makedirs(waiting, exist_ok=True)
+    for rank in ranks:
+        open(os.path.join(waiting, _marker(rank, os.getpid(), "starting")), "w").close()
+
+
+def arrived(folder: str, rank: int) -> None:
+    """Give up ``rank``'s starting place (its first claim does it; ``calibrate_all`` when it ended without one)."""
+    waiting = os.path.join(folder, "waiting")
+    for name in os.listdir(waiting) if os.path.isdir(waiting) else ():
+        if name.startswith(f"{rank:04d}_{0:020d}_") and name.endswith("_starting"):
+            with contextlib.suppress(FileNotFoundError):
+                os.remove(os.path.join(waiting, name))
+
+
+_holding = {"count": 0}           # cores this process holds through held(..., keep_place=True)
+_holding_lock = threading.Lock()
+
+
+def _took(waiting: str, rank: int) -> None:
+    with _holding_lock:
+        _holding["count"] += 1
+        with contextlib.suppress(FileNotFoundError):
+            os.remove(os.path.join(waiting, _marker(rank, os.getpid(), "idle")))
+
+
+def _freeing(waiting: str, rank: int) -> None:
+    with _holding_lock:
+        _holding["count"] -= 1
+        if _holding["count"] == 0:     # before the lock goes: no instant with neither core nor place
+            open(os.path.join(waiting, _marker(rank, os.getpid(), "idle")), "w").close()
+
+
 @contextlib.contextmanager
-def held(folder: str, count: int, rank: int, poll_s: float | None = None):
-    """Wait for one of ``count`` cores in ``folder`` (behind every waiter of a lower rank, and those of
-    the same rank that came first), hold it for the ``with`` block, then free it."""
+def held(folder: str, count: int, rank: int, poll_s: float | None = None, keep_place: bool = False):
+    """Wait for one of ``count`` cores in ``folder`` (behind every waiter and marker of a lower rank,
+    and the waiters of the same rank that came first), hold it for the ``with`` block, then free it.
+    With ``keep_place`` (one rank per process, as ``claimed``), the process keeps its place in line
+    while it holds no core (its idle marker)."""
     if count < 1:
         raise ValueError(f"count={count}: must be at least 1")
     waiting = os.path.join(folder, "waiting")
@@ -84,6 +147,8 @@ def held(folder: str, count: int, rank: int, poll_s: float | None = None):
     fd = None
     try:
         open(path, "w").close()
+        if keep_place:
+            arrived(folder, rank)      # the ticket holds the place now
         while fd is None:
             if not os.path.exists(path):
                 open(path, "w").close()
@@ -91,12 +156,16 @@ def held(folder: str, count: int, rank: int, poll_s: float | None = None):
                 fd = _try_cores(folder, count)
             if fd is None:
                 time.sleep(POLL_S if poll_s is None else poll_s)
+        if keep_place:
+            _took(waiting, rank)
         os.remove(path)
         yield
     finally:
         with contextlib.suppress(FileNotFoundError):
             os.remove(path)
         if fd is not None:
+            if keep_place:
+                _freeing(waiting, rank)
             os.close(fd)          # closing the descriptor releases its flock
 
 
@@ -115,4 +184,4 @@ def claimed(environ=None):
                          "must be '<count>:<folder>' and an integer rank") from None
     if count < 1 or not folder:
         raise ValueError(f"{SHARED_CORES}={spec!r}: must be '<count>:<folder>' with count at least 1")
-    return held(folder, count, rank)
+    return held(folder, count, rank, keep_place=True)
