@@ -97,12 +97,28 @@ def test_the_longest_rock_goes_first():
 def test_validate_shares_its_cores_through_a_folder_of_its_own_removed_at_the_end(monkeypatch, capsys):
     seen = {}
 
-    def fake_run_all(rocks, jobs, make_command, log_dir, echo, finish_by, cores_dir):
+    def fake_run_all(rocks, jobs, make_command, log_dir, echo, finish_by, cores_dir, first_rank=0):
         seen.update(rocks=rocks, jobs=jobs, cores_dir=cores_dir, exists=os.path.isdir(cores_dir),
-                    command=make_command(rocks[0], jobs))
+                    command=make_command(rocks[0], jobs), first_rank=first_rank)
         return [], []
     monkeypatch.setattr(ca, "run_all", fake_run_all)
+    monkeypatch.delenv(core_slots.SHARED_CORES, raising=False)
     assert ca.main(["JOBS=2"]) == 0
     assert seen["rocks"][0] == "hawkesbury" and sorted(seen["rocks"]) == sorted(ca.rock_names())
-    assert seen["exists"] and not os.path.exists(seen["cores_dir"])
+    assert seen["exists"] and not os.path.exists(seen["cores_dir"]) and seen["first_rank"] == 0
     assert "JOBS=2" in seen["command"] and "sharing 2 cores" in capsys.readouterr().out
+
+
+def test_inside_make_study_validate_shares_the_study_s_cores_and_leaves_them(monkeypatch, tmp_path):
+    """make study gives its cores (shared with the campaigns beside): validate's rocks use them, from
+    the rank given, and the folder stays for the study."""
+    seen = {}
+
+    def fake_run_all(rocks, jobs, make_command, log_dir, echo, finish_by, cores_dir, first_rank=0):
+        seen.update(jobs=jobs, cores_dir=cores_dir, first_rank=first_rank)
+        return [], []
+    monkeypatch.setattr(ca, "run_all", fake_run_all)
+    monkeypatch.setenv(core_slots.SHARED_CORES, f"2:{tmp_path}")
+    monkeypatch.setenv(core_slots.CORE_RANK, "7")
+    assert ca.main(["JOBS=2"]) == 0
+    assert seen == {"jobs": 2, "cores_dir": str(tmp_path), "first_rank": 7} and tmp_path.is_dir()

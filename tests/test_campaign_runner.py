@@ -637,3 +637,77 @@ def test_a_scene_with_records_of_its_own_is_estimated_on_them(tmp_path):
     dtt_row = dict(description="d", WD="45", **{"!SCRIPT": dtt})
     assert est(dtt_row) == pytest.approx(rates[None] * cr.cost_weight(dtt_row))
     assert cr.job_estimate(rates[None], {})(dtt_row) == est(dtt_row)       # a plain rate still works
+
+
+def test_a_pool_given_shared_cores_takes_only_those_the_calibrations_leave(tmp_path, monkeypatch):
+    """make study runs a campaign pool beside the calibrations on the same cores (core_slots): a rock's
+    run holds one of the two, so the pool runs one job at a time beside it; a rock's run that asks
+    while the pool holds both gets the first core that frees, before the pool's next job."""
+    import threading
+    from analysis.campaign import core_slots
+    jobs = smoke_jobs(tmp_path, levels=(4, 8, 12, 16))
+    table = tmp_path / "shared.table"
+    cr.write_table(str(table), jobs)
+    (tmp_path / "records").mkdir()
+    folder = str(tmp_path / "cores")
+    monkeypatch.setenv(core_slots.SHARED_CORES, f"2:{folder}")
+    monkeypatch.setenv(core_slots.CORE_RANK, "100")
+    monkeypatch.setattr(core_slots, "POLL_S", 0.02)
+    events, lock = [], threading.Lock()        # (time, what, +1 / -1 cores)
+
+    def note(what, step):
+        with lock:
+            events.append((time.time(), what, step))
+
+    class Job:                                 # a yade-batch call of 0.8 s
+        def __init__(self, cmd, **_):
+            self.end = time.time() + 0.8
+            self.name = cmd[-3]
+            note("pool", +1)
+
+        def poll(self):
+            if time.time() < self.end:
+                return None
+            if self.end is not None and not getattr(self, "noted", False):
+                self.noted = True
+                note("pool", -1)
+            return 0
+
+    def rock(hold_s, delay_s):
+        time.sleep(delay_s)
+        asked = time.time()
+        with core_slots.held(folder, 2, 0, poll_s=0.02):
+            note("rock", +1)
+            got = time.time()
+            time.sleep(hold_s)
+            note("rock", -1)
+        with lock:
+            events.append((asked, "asked", 0))
+            events.append((got, "got", 0))
+
+    monkeypatch.setattr(cr.subprocess, "Popen", Job)
+    first = threading.Thread(target=rock, args=(1.9, 0.0))      # holds a core from the start
+    first.start()
+    time.sleep(0.2)
+    campaign = cr._prepare(str(table), str(tmp_path / "runs.csv"), lambda _: None)
+    second = threading.Thread(target=rock, args=(0.5, 2.2))     # asks while the pool holds both
+    second.start()
+    cr._run_pool([campaign], 2, lambda _: None, finish_by=None)
+    first.join(10)
+    second.join(10)
+    events.sort()
+    held, pool, most_pool_beside_rock = 0, 0, 0
+    for _, what, step in events:
+        held += step if what in ("pool", "rock") else 0
+        pool += step if what == "pool" else 0
+        assert held <= 2                                        # never more runs than cores
+    starts = [t for t, what, step in events if what == "pool" and step == 1]
+    assert len(starts) == 8
+    rock_span = [t for t, what, step in events if what == "rock"][:2]
+    assert sum(1 for t in starts if rock_span[0] <= t < rock_span[1]) >= 1      # it used the free core
+    asked = [t for t, what, _ in events if what == "asked"][1]
+    got = [t for t, what, _ in events if what == "got"][1]
+    assert got - asked > 0.05                                   # it had to wait (the pool held both)...
+    assert not any(asked < t < got for t in starts)             # ...and went first
+    assert not os.listdir(os.path.join(folder, "waiting")) or all(
+        n.endswith(("_idle", "_starting")) for n in os.listdir(os.path.join(folder, "waiting")))

@@ -361,3 +361,98 @@ def test_a_step_stopped_for_the_deadline_is_told_from_a_failure_through_make(tmp
     assert execute(["fail"]) == 2               # a plain exit 3 is a failure, as make says
     assert execute(["ok"]) == 0
     assert not (tmp_path / "cache" / "mark").exists()
+
+
+class FakeLanes:
+    """make_starter's stand-in: each step runs for ``ticks`` polls of the lane loop, its effect on the
+    repository (FakeStudy.execute) landing when it ends; notes when each step ran."""
+
+    def __init__(self, fake, ticks=3, clock=None, longer=None):
+        self.fake, self.ticks, self.now, self.spans, self.clock = fake, ticks, 0, [], clock
+        self.longer = dict(longer or {})     # make target -> its ticks
+
+    def sleep(self, _seconds):
+        self.now += 1
+        if self.clock is not None:
+            self.clock[0] += 600              # every poll, ten minutes
+
+    def start(self, args, lane):
+        lanes, entry = self, {"args": args, "lane": lane, "start": self.now, "end": None}
+        self.spans.append(entry)
+
+        class Handle:
+            def poll(self):
+                if entry["end"] is None and lanes.now - entry["start"] >= lanes.longer.get(args[0], lanes.ticks):
+                    entry["end"], entry["status"] = lanes.now, lanes.fake.execute(args)
+                return entry.get("status")
+        return Handle()
+
+    def named(self, text):
+        return [e for e in self.spans if " ".join(a for a in e["args"] if not a.startswith("FINISH_BY=")) == text]
+
+
+def test_locally_the_campaigns_run_beside_the_rocks_steps_and_the_findings_come_last():
+    """make study's two lanes: while the rocks are calibrated (a rock's last UCS test alone on a
+    core), the campaigns' jobs take the cores the rocks leave; each lane one step at a time, and a
+    rock's step still waits for what it needs."""
+    fake = FakeStudy(complete=ws.FIRST + (ws.DEFAULTS_CAMPAIGN,))
+    lanes = FakeLanes(fake, longer={"validate": 10})
+    plan = ws.steps([n for n, _ in ROCKS])
+    assert ws.run_lanes(plan, fake.state, lanes.start, echo=lambda s: None, sleep=lanes.sleep) == 0
+    validate = lanes.named("validate")[0]
+    beside = [e for e in lanes.spans if e["lane"] == "campaigns" and e["args"][0] == "campaigns"
+              and e["start"] < validate["end"] and e["end"] > validate["start"]]
+    assert beside, "no campaign ran beside the calibrations"
+    for name in ws.LANES:                    # one step at a time in each lane
+        mine = sorted((e["start"], e["end"]) for e in lanes.spans if e["lane"] == name)
+        assert all(a[1] <= b[0] for a, b in zip(mine, mine[1:]))
+    assert {e["lane"] for e in lanes.spans if e["args"][0] in ("validate", "envelope", "bts-rocks", "calibrate")} == {"rocks"}
+    # the rocks with m_i are calibrated again once the envelope sweep is complete, and measured after
+    sweep = lanes.named("campaigns TABLES=envelope_sweep FILL=wd_sweep")[0]
+    second = [e for e in lanes.named("validate") if e["start"] >= sweep["end"]]
+    assert second and lanes.named("envelope ROCK=granite")[0]["start"] >= second[0]["end"]
+    assert lanes.named("envelope ROCK=coal")[0]["start"] >= validate["end"]
+    last = max(e["end"] for e in lanes.spans if e["lane"] != "final")
+    assert [" ".join(e["args"]) for e in lanes.spans if e["lane"] == "final"] == ["findings", "results-summary"]
+    assert all(e["start"] >= last for e in lanes.spans if e["lane"] == "final")
+    assert all(fake.complete.values()) and all(fake.state().final(r) for r in fake.state().rocks)
+    for target in ws.ANALYSIS:
+        assert len(lanes.named(target)) == 1, target
+
+
+def test_locally_no_step_starts_after_the_deadline_and_the_running_ones_end():
+    fake = FakeStudy(complete=ws.FIRST + (ws.DEFAULTS_CAMPAIGN,))
+    clock = [1000.0]
+    lanes = FakeLanes(fake, ticks=2, clock=clock)
+    plan = ws.steps([n for n, _ in ROCKS])
+    status = ws.run_lanes(plan, fake.state, lanes.start, deadline=4000.0, echo=lambda s: None,
+                          clock=lambda: clock[0], sleep=lanes.sleep)
+    assert status == ws.DEADLINE_EXIT
+    assert all(e["end"] is not None for e in lanes.spans)        # what ran at the deadline ended
+    # every start before 4000: polls at 1000, 1600, ..., 3400 (the sixth poll, 4600, is past it)
+    assert lanes.spans and max(e["start"] for e in lanes.spans) <= 5
+    assert not any(e["lane"] == "final" for e in lanes.spans)
+    validate = lanes.named("validate")[0]
+    assert validate["args"][-1] == "FINISH_BY=4000"
+
+
+def test_the_lanes_get_their_share_of_the_cores_and_a_deadline_mark_each(tmp_path):
+    from analysis.campaign import core_slots
+    stop = ("from analysis import command_line; import sys; "
+            "sys.exit(command_line.stopped_for_deadline())")
+    (tmp_path / "Makefile").write_text(
+        f"env:\n\techo $${core_slots.SHARED_CORES} $${core_slots.CORE_RANK} > $(OUT)\n"
+        f"stop:\n\t/usr/bin/python3 -c '{stop}'\n")
+    env = dict(os.environ, PYTHONPATH=ws.REPO)
+    start = ws.make_starter(str(tmp_path), [], env, str(tmp_path / "cache" / "mark"), "/cores", 2)
+    for lane_name in ws.LANES:
+        out = tmp_path / f"{lane_name}.txt"
+        handle = start(["env", f"OUT={out}"], lane_name)
+        while handle.poll() is None:
+            pass
+        assert handle.poll() == 0
+        assert out.read_text().split() == ["2:/cores", str(ws.LANE_RANKS[lane_name])]
+    rocks, campaigns = start(["stop"], "rocks"), start(["env", f"OUT={tmp_path / 'x'}"], "campaigns")
+    while rocks.poll() is None or campaigns.poll() is None:
+        pass
+    assert rocks.poll() == ws.DEADLINE_EXIT and campaigns.poll() == 0     # each lane's stop is its own

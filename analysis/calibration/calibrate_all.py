@@ -24,7 +24,6 @@ import os
 import shutil
 import subprocess
 import sys
-import tempfile
 import time
 
 from analysis import command_line
@@ -39,17 +38,6 @@ PASSED = ("EXECUTOR", "PARTITION", "ACCOUNT", "TIME", "CPUS_PER_TASK", "SBATCH_A
 
 class CalibrateAllError(ValueError):
     """Bad input (refused before any simulation)."""
-
-
-def _cores_parent() -> str:
-    """cache/core_slots/, without the folders of commands that are no longer running (killed ones)."""
-    path = os.path.join(REPO, "cache", "core_slots")
-    os.makedirs(path, exist_ok=True)
-    for name in os.listdir(path):
-        pid = name.split("_")[0]
-        if pid.isdigit() and not core_slots.process_alive(int(pid)):
-            shutil.rmtree(os.path.join(path, name), ignore_errors=True)
-    return path
 
 
 def rock_rows(path: str = ROCKS_CSV) -> list[dict]:
@@ -83,23 +71,25 @@ def order(costs: dict) -> list[str]:
 
 
 def run_all(rocks: list[str], jobs: int, make_command, log_dir: str, echo=print, poll_s: float = 2.0,
-            finish_by: float | None = None, cores_dir: str | None = None) -> tuple[list[str], list[str]]:
+            finish_by: float | None = None, cores_dir: str | None = None,
+            first_rank: int = 0) -> tuple[list[str], list[str]]:
     """Run ``make_command(rock, jobs)`` for every rock, each rock's output in ``log_dir/<rock>.log``.
     With ``cores_dir`` (local), all of them at once, their runs sharing ``jobs`` cores there in the
-    order given (core_slots, the rock's place as its rank); without it (SLURM), one after the other.
+    order given (core_slots, ``first_rank`` plus the rock's place as its rank); without it (SLURM), one
+    after the other.
     The rocks whose calibration failed, and those stopped for ``finish_by`` (epoch seconds; none
     starts after it)."""
     os.makedirs(log_dir, exist_ok=True)
     at_once = len(rocks) if cores_dir else 1
     pending, running, failed, stopped = list(rocks), {}, [], []
     if cores_dir:      # every rock's place in line, before any of them can ask for a core
-        core_slots.expect(cores_dir, range(len(rocks)))
+        core_slots.expect(cores_dir, range(first_rank, first_rank + len(rocks)))
     while pending or running:
         if pending and finish_by is not None and time.time() >= finish_by:
             stopped += pending
             pending = []
             for rock in stopped if cores_dir else ():
-                core_slots.arrived(cores_dir, rocks.index(rock))
+                core_slots.arrived(cores_dir, first_rank + rocks.index(rock))
         while pending and len(running) < at_once:
             rock = pending.pop(0)
             log = os.path.join(log_dir, f"{rock}.log")
@@ -107,7 +97,7 @@ def run_all(rocks: list[str], jobs: int, make_command, log_dir: str, echo=print,
             # a rock's own stop is told by its exit status here, not by the mark of the whole command
             env = {k: v for k, v in os.environ.items() if k != command_line.DEADLINE_MARK}
             if cores_dir:
-                env.update(core_slots.environment(jobs, cores_dir, rocks.index(rock)))
+                env.update(core_slots.environment(jobs, cores_dir, first_rank + rocks.index(rock)))
             running[rock] = (subprocess.Popen(make_command(rock, jobs), cwd=REPO, stdout=handle, env=env,
                                               stderr=subprocess.STDOUT), handle, log)
             echo(f"{rock}: calibrating (log {os.path.relpath(log, REPO)})")
@@ -118,7 +108,7 @@ def run_all(rocks: list[str], jobs: int, make_command, log_dir: str, echo=print,
             handle.close()
             del running[rock]
             if cores_dir:      # it ended without asking for a core: the rocks after it need not wait
-                core_slots.arrived(cores_dir, rocks.index(rock))
+                core_slots.arrived(cores_dir, first_rank + rocks.index(rock))
             with open(log) as f:
                 lines = [line.rstrip() for line in f if line.strip()]
             # the calibration's own summary ("granite: converged after ...", "already calibrated", an error)
@@ -156,17 +146,22 @@ def main(argv=None) -> int:
     rows = rock_rows()
     rocks = [row["name"] for row in rows]
     local = opts.get("EXECUTOR", "local") != "slurm"     # on SLURM the cluster packs the job arrays
-    cores_dir = None
+    cores_dir, given, base = None, None, 0
     if local:
         rocks = order({row["name"]: ucs_cost(row) for row in rows})
-        cores_dir = tempfile.mkdtemp(prefix=f"{os.getpid()}_", dir=_cores_parent())
+        # `make study` gives the cores it shares with the campaigns beside (this command's rocks before them)
+        given = core_slots.shared()
+        if given:
+            jobs, cores_dir, base = given
+        else:
+            cores_dir = core_slots.new_folder(os.path.join(REPO, "cache", "core_slots"))
         print(f"order: {', '.join(rocks)}; all at once, sharing {jobs} cores in this order", flush=True)
     try:
         failed, stopped = run_all(rocks, jobs, lambda rock, workers: command(rock, workers, opts),
                                   os.path.join(REPO, "cache", "logs", "validate"), echo=lambda s: print(s, flush=True),
-                                  finish_by=finish_by, cores_dir=cores_dir)
+                                  finish_by=finish_by, cores_dir=cores_dir, first_rank=base)
     finally:
-        if cores_dir:
+        if cores_dir and not given:
             shutil.rmtree(cores_dir, ignore_errors=True)
     if failed:
         print(f"error: calibration failed for {', '.join(failed)}", file=sys.stderr)

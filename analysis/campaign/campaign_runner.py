@@ -69,7 +69,7 @@ import threading
 import time
 
 from analysis.model import parameters
-from analysis.campaign import record_reuse, records
+from analysis.campaign import core_slots, record_reuse, records
 from analysis.campaign.executors import slurm as slurm_executor
 
 REPO = records.REPO
@@ -205,7 +205,7 @@ def run(table_path: str, jobs: int = 2, collect_to: str | None = None, echo=prin
                            finished=lambda t: finished(by_name[t.name]), echo=echo,
                            on_done=lambda: collect(rows, campaign["runs_csv"]),
                            weight=lambda t: cost_weight(by_name[t.name]))
-    elif todo and finish_by is None:
+    elif todo and finish_by is None and core_slots.shared() is None:
         # runs.csv is refreshed after every finished job: a campaign stopped at any point leaves a
         # table that matches its records
         free = max(1, jobs - len(campaign["carried"]))       # jobs still running from before hold cores
@@ -455,13 +455,17 @@ def _run_pool(campaigns: list, jobs: int, echo, finish_by: float | None, fills: 
     running = []      # (process, campaign index, row, estimated end, start)
     carried = [pid for c in campaigns for pid in c.get("carried", [])]
     previous = _on_stop_signals(_stop_requested)
+    given = core_slots.shared()     # cores shared with the calibrations of `make study` (core_slots)
+    queue = core_slots.Queue(given[1], given[0], given[2]) if given else None
     try:
-        _pool_loop(campaigns, jobs, echo, finish_by, n_main, pendings, done, running, carried)
+        _pool_loop(campaigns, jobs, echo, finish_by, n_main, pendings, done, running, carried, queue)
     except PoolStopped as stop:
         _on_stop_signals(signal.SIG_IGN)          # a second signal must not cut the noting short
         _stop_running(campaigns, running, echo, stop)
         raise
     finally:
+        if queue is not None:
+            queue.withdraw()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
 
@@ -572,11 +576,15 @@ def pool_time_left(campaigns: list, pendings: list, running: list, n_main: int, 
     return (to_start + in_flight) / max(1, jobs)
 
 
-def _pool_loop(campaigns, jobs, echo, finish_by, n_main, pendings, done, running, carried):
+def _pool_loop(campaigns, jobs, echo, finish_by, n_main, pendings, done, running, carried, queue=None):
     """_run_pool's loop: start jobs while cores are free, collect each one's record as it ends.
-    ``running`` is the pool's own list, so that a stop can end and note what is in flight."""
+    ``running`` is the pool's own list, so that a stop can end and note what is in flight. With a
+    ``queue`` (core_slots.Queue) each job first takes one of the cores shared with other processes,
+    and frees it when it ends."""
     fills = len(campaigns) - n_main
+    cores = {}                 # a running job's process -> the shared core it holds
     while any(pendings[:n_main]) or running:
+        choice = None
         ended = [pid for pid in carried if not _alive(pid)]
         carried = [pid for pid in carried if pid not in ended]     # jobs of an earlier pool hold their cores
         for row in _count_carried_ends(campaigns, ended, echo):
@@ -594,6 +602,9 @@ def _pool_loop(campaigns, jobs, echo, finish_by, n_main, pendings, done, running
                                  fills=fills, free_for=free_for, completes=completes)
             if choice is None:
                 break
+            core = queue.take() if queue is not None else None
+            if queue is not None and core is None:
+                break         # every shared core is busy, or a calibration waits before this pool
             i, row = choice
             pendings[i].remove(row)
             c = campaigns[i]
@@ -602,11 +613,19 @@ def _pool_loop(campaigns, jobs, echo, finish_by, n_main, pendings, done, running
                    "--lines", str(row["_line"]), os.path.abspath(c["table"])]
             running.append((subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL), i, row,
                             now + estimates[i](row), now))
+            cores[running[-1][0]] = core
             echo(f"start: {'' if len(campaigns) == 1 else campaign_name(c['table']) + ' '}{row['description']} "
                  f"(estimated {_duration(estimates[i](row))})")
+            choice = None
+        if queue is not None and choice is None:
+            queue.withdraw()        # nothing it could start now (or no slot): no place to keep in line
         time.sleep(1.0)
         for entry in [e for e in running if e[0].poll() is not None]:
             running.remove(entry)
+            if queue is not None:
+                if any(pendings):
+                    queue.hold_place()        # its next job goes before the waiters after it
+                core_slots.Queue.release(cores.pop(entry[0], None))
             i, row = entry[1], entry[2]
             c = campaigns[i]
             done[i].append(row)

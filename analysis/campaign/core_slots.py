@@ -35,12 +35,25 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
+import shutil
+import tempfile
 import threading
 import time
 
 SHARED_CORES = "FJM_SHARED_CORES"   # "<count>:<folder>"
 CORE_RANK = "FJM_CORE_RANK"         # the claiming process's priority, 0 first
 POLL_S = 0.5                        # a lab test runs minutes to hours: half a second's wait is nothing
+
+
+def new_folder(parent: str) -> str:
+    """A fresh cores folder under ``parent`` for this process (``<pid>_…``), after removing those of
+    processes that no longer run (a killed command's)."""
+    os.makedirs(parent, exist_ok=True)
+    for name in os.listdir(parent):
+        pid = name.split("_")[0]
+        if pid.isdigit() and not process_alive(int(pid)):
+            shutil.rmtree(os.path.join(parent, name), ignore_errors=True)
+    return tempfile.mkdtemp(prefix=f"{os.getpid()}_", dir=parent)
 
 
 def environment(count: int, folder: str, rank: int) -> dict:
@@ -169,13 +182,13 @@ def held(folder: str, count: int, rank: int, poll_s: float | None = None, keep_p
             os.close(fd)          # closing the descriptor releases its flock
 
 
-def claimed(environ=None):
-    """A core of the shared pool this process was given (``environment``), or nothing to hold when
-    it was given none. Bad values are an error naming the variable."""
+def shared(environ=None):
+    """(count, folder, rank) of the shared pool this process was given (``environment``), or None.
+    Bad values are an error naming the variable."""
     environ = os.environ if environ is None else environ
     spec = environ.get(SHARED_CORES, "")
     if not spec:
-        return contextlib.nullcontext()
+        return None
     count, _, folder = spec.partition(":")
     try:
         count, rank = int(count), int(environ.get(CORE_RANK, "0"))
@@ -184,4 +197,57 @@ def claimed(environ=None):
                          "must be '<count>:<folder>' and an integer rank") from None
     if count < 1 or not folder:
         raise ValueError(f"{SHARED_CORES}={spec!r}: must be '<count>:<folder>' with count at least 1")
+    return count, folder, rank
+
+
+def claimed(environ=None):
+    """A core of the shared pool this process was given (``environment``), held for the ``with``
+    block, or nothing to hold when it was given none."""
+    given = shared(environ)
+    if given is None:
+        return contextlib.nullcontext()
+    count, folder, rank = given
     return held(folder, count, rank, keep_place=True)
+
+
+class Queue:
+    """A place in line that does not block: a campaign pool's loop asks for a core whenever it could
+    start a job (``take``: the core's descriptor, or None while a core is busy or a waiter of a lower
+    rank is before it), gives its place up when it has none to start (``withdraw``), and frees a core
+    when the job that held it ends (``release``). Its ticket, like ``held``'s, holds its place between
+    two calls, so a waiter of a higher rank cannot take a core that frees in between."""
+
+    def __init__(self, folder: str, count: int, rank: int):
+        if count < 1:
+            raise ValueError(f"count={count}: must be at least 1")
+        self.folder, self.count, self.rank = folder, count, rank
+        self.waiting = os.path.join(folder, "waiting")
+        self.ticket = None
+
+    def take(self):
+        self.hold_place()
+        if not os.path.exists(os.path.join(self.waiting, self.ticket)):     # removed by hand: queue again
+            open(os.path.join(self.waiting, self.ticket), "w").close()
+        fd = _try_cores(self.folder, self.count) if _first_in_line(self.waiting, self.ticket) else None
+        if fd is not None:
+            self.withdraw()        # the next core it asks for queues again, behind those now waiting
+        return fd
+
+    def hold_place(self):
+        """Be in line without asking for a core now (a job of the pool has just ended and the pool has
+        more to start: the core it frees must not go to a waiter after it meanwhile)."""
+        if self.ticket is None:
+            os.makedirs(self.waiting, exist_ok=True)
+            self.ticket = f"{self.rank:04d}_{time.time_ns():020d}_{os.getpid()}_queue"
+            open(os.path.join(self.waiting, self.ticket), "w").close()
+
+    def withdraw(self):
+        if self.ticket is not None:
+            with contextlib.suppress(FileNotFoundError):
+                os.remove(os.path.join(self.waiting, self.ticket))
+            self.ticket = None
+
+    @staticmethod
+    def release(fd):
+        if fd is not None:
+            os.close(fd)

@@ -34,6 +34,11 @@ campaign, ``make findings`` and README's results block. A rock with an m_i in
 again with its envelope once the m_i relationship is fitted; its envelope and Brazilian tests wait
 for that second calibration, so they are measured once, on the micro-parameters that stay.
 
+Locally the steps run in two lanes at once (``run_lanes``): the rocks' steps, and the campaigns'
+steps with the analyses, sharing JOBS cores (core_slots) with the rocks' runs first, so that a core
+the rocks leave (a calibration's last UCS test alone) runs campaign jobs; on SLURM one step after
+the other (``run_study``).
+
 FINISH_BY (HH:MM or epoch seconds): no step starts after it, and each step gets it (the pools
 order their jobs for it, calibrations start no run that would not end before it). A step stopped
 for it before it (a calibration whose next runs do not fit) does not end the call: the steps after
@@ -47,6 +52,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -55,7 +61,7 @@ from typing import Callable
 
 from analysis import command_line
 from analysis.calibration import calibrate_rock
-from analysis.campaign import campaign_runner as cr, records
+from analysis.campaign import campaign_runner as cr, core_slots, records
 
 REPO = records.REPO
 DEADLINE_EXIT = command_line.DEADLINE_EXIT
@@ -342,6 +348,85 @@ def run_study(plan: list[Step], read_state: Callable[[], State], execute: Callab
     return 0
 
 
+# Locally the steps run in two lanes at once, sharing JOBS cores (core_slots): the rocks' steps, whose
+# runs take a free core first, and the campaigns and analyses, whose jobs take the cores the rocks'
+# runs leave (a rock's last UCS test running alone, a calibration between iterations). Each lane takes
+# its steps in the plan's order, one at a time; the findings and README's block come last, once
+# neither lane has a step left to run.
+ROCK_STEPS = ("validate:", "calibrate ", "envelope of ", "bts-rocks:")
+FINAL_STEPS = ("findings", "README results")
+LANES = ("rocks", "campaigns")
+# a lane's core rank: calibrate_all's rocks take ranks 0 to 4 after the rocks' lane's own
+LANE_RANKS = {"rocks": 0, "campaigns": 100}
+
+
+def lane(step: Step) -> str:
+    if step.name.startswith(ROCK_STEPS):
+        return "rocks"
+    return "final" if step.name in FINAL_STEPS else "campaigns"
+
+
+def run_lanes(plan: list[Step], read_state: Callable[[], State], start: Callable[[list, str], object],
+              deadline: float | None = None, echo=print, clock=time.time, poll_s: float = 5.0,
+              sleep=time.sleep) -> int:
+    """run_study's local form: the rocks' steps and the campaigns' steps (``lane``) at once, each lane
+    starting its first ready step whenever it is free (``start(make_args, lane)`` returns a handle
+    whose ``poll()`` is None while the step runs, then its exit status), the final steps once neither
+    lane has one ready. Statuses, deadline and failures as run_study."""
+    ran, failed, stopped, running = set(), [], [], {}
+    past = None         # the first step the deadline held back
+    state = read_state()
+    while True:
+        for name in LANES:
+            if name in running:
+                continue
+            step = next_step([s for s in plan if lane(s) == name], state, ran)
+            if step is None:
+                continue
+            if deadline is not None and clock() >= deadline:
+                past = past or step
+                continue
+            ran.add((step.name, step.key(state)))
+            args = step.make(state) + ([f"FINISH_BY={deadline:.0f}"] if step.deadline and deadline is not None else [])
+            echo(f"study: {time.strftime('%H:%M:%S')} {step.name}: make {' '.join(args)}")
+            running[name] = (step, start(args, name))
+        if not running:
+            step = next_step([s for s in plan if lane(s) == "final"], state, ran)
+            if past is not None or (step is not None and deadline is not None and clock() >= deadline):
+                echo(f"study: past FINISH_BY, not starting '{(past or step).name}'; run again to resume")
+                return DEADLINE_EXIT
+            if step is None:
+                break
+            ran.add((step.name, step.key(state)))
+            echo(f"study: {time.strftime('%H:%M:%S')} {step.name}: make {' '.join(step.make(state))}")
+            running["final"] = (step, start(step.make(state), "final"))
+        sleep(poll_s)
+        ended = False
+        for name, (step, handle) in list(running.items()):
+            status = handle.poll()
+            if status is None:
+                continue
+            del running[name]
+            ended = True
+            if status == DEADLINE_EXIT:
+                echo(f"study: '{step.name}' stopped for FINISH_BY; run again to resume")
+                stopped.append(step.name)
+            elif status != 0:
+                echo(f"study: '{step.name}' failed (exit {status}); the steps that do not need it go on")
+                failed.append(step.name)
+        if ended:          # what is complete changes when a step ends (reading it costs seconds)
+            state = read_state()
+    if failed:
+        echo(f"study: failed: {', '.join(failed)}")
+        return 1
+    if stopped:
+        return DEADLINE_EXIT
+    for s in plan:
+        if not s.ready(state):
+            echo(f"study: '{s.name}' waits for {waits_for(s, state)}")
+    return 0
+
+
 def describe(plan: list[Step], state: State) -> list[str]:
     """PLAN=1: each step, ready or what it waits for."""
     return [f"{'ready ' if s.ready(state) else 'waits '} {s.name}" + ("" if s.ready(state) else f": {waits_for(s, state)}")
@@ -494,6 +579,38 @@ def make_runner(repo: str, passed: list, env: dict, mark: str) -> Callable[[list
     return execute
 
 
+class _Step:
+    """A running make step: ``poll()`` is None until it ends, then its status (DEADLINE_EXIT where it
+    stopped for FINISH_BY, as make_runner tells it)."""
+
+    def __init__(self, proc, mark):
+        self.proc, self.mark, self.status = proc, mark, None
+
+    def poll(self):
+        if self.status is None and self.proc.poll() is not None:
+            stopped = os.path.exists(self.mark)
+            if stopped:
+                os.remove(self.mark)
+            self.status = DEADLINE_EXIT if self.proc.returncode != 0 and stopped else self.proc.returncode
+        return self.status
+
+
+def make_starter(repo: str, passed: list, env: dict, mark: str, cores: str, jobs: int) -> Callable[[list, str], _Step]:
+    """``start(make_args, lane)``: starts ``make -C repo make_args passed`` with the lane's share of the
+    cores in ``cores`` (core_slots: the rocks' lane before the campaigns') and a deadline mark of its own."""
+    os.makedirs(os.path.dirname(mark), exist_ok=True)
+
+    def start(args, lane_name):
+        lane_mark = f"{mark}.{lane_name}"
+        if os.path.exists(lane_mark):
+            os.remove(lane_mark)
+        lane_env = dict(env, **{command_line.DEADLINE_MARK: lane_mark},
+                        **core_slots.environment(jobs, cores, LANE_RANKS.get(lane_name, 0)))
+        proc = subprocess.Popen(["make", "--no-print-directory", "-C", repo] + args + passed, env=lane_env)
+        return _Step(proc, lane_mark)
+    return start
+
+
 def main(argv=None) -> int:
     try:
         opts = command_line.key_values(sys.argv[1:] if argv is None else argv, WholeStudyError)
@@ -501,7 +618,7 @@ def main(argv=None) -> int:
         if unknown:
             raise WholeStudyError(f"unknown option(s) {', '.join(unknown)}; known: FINISH_BY, PLAN, KEEP_DEFAULTS, "
                                   f"{', '.join(PASSED)}")
-        command_line.integer(opts, "JOBS", 2, 1, WholeStudyError)
+        jobs = command_line.integer(opts, "JOBS", 2, 1, WholeStudyError)
         for flag in ("PLAN", "KEEP_DEFAULTS"):
             if opts.get(flag, "0") not in ("", "0", "1"):
                 raise WholeStudyError(f"{flag}={opts[flag]}: must be 0 or 1")
@@ -530,9 +647,17 @@ def main(argv=None) -> int:
     # each step gets exactly the variables given here, not those of the `make study` that started this
     env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL", "MAKEOVERRIDES")}
 
-    execute = make_runner(REPO, passed, env, os.path.join(REPO, "cache", f"study_deadline_mark.{os.getpid()}"))
-
-    status = run_study(plan, state_now, execute, deadline, echo=lambda s: print(s, flush=True))
+    mark = os.path.join(REPO, "cache", f"study_deadline_mark.{os.getpid()}")
+    echo = lambda s: print(s, flush=True)
+    if opts.get("EXECUTOR", "local") == "local":
+        cores = core_slots.new_folder(os.path.join(REPO, "cache", "core_slots"))
+        try:
+            status = run_lanes(plan, state_now, make_starter(REPO, passed, env, mark, cores, jobs),
+                               deadline, echo=echo)
+        finally:
+            shutil.rmtree(cores, ignore_errors=True)
+    else:        # on SLURM the cluster shares its nodes: one step after the other
+        status = run_study(plan, state_now, make_runner(REPO, passed, env, mark), deadline, echo=echo)
     state = state_now()
     if status == 0 and state.defaults and not state.keep_defaults:
         print(f"error: the study waits for {_defaults_wait(state)}", file=sys.stderr)
