@@ -711,3 +711,24 @@ def test_a_pool_given_shared_cores_takes_only_those_the_calibrations_leave(tmp_p
     assert not any(asked < t < got for t in starts)             # ...and went first
     assert not os.listdir(os.path.join(folder, "waiting")) or all(
         n.endswith(("_idle", "_starting")) for n in os.listdir(os.path.join(folder, "waiting")))
+
+
+def test_a_pool_on_shared_cores_starts_no_job_lost_at_the_stop_and_says_it_stopped(tmp_path, monkeypatch):
+    """Beside the calibrations (make study's lanes), a job that would not end before FINISH_BY is not
+    started (a rock's run that fits may want the core); the pool ends with it left, as a stop."""
+    from analysis import command_line
+    from analysis.campaign import core_slots
+    table = tmp_path / "late.table"
+    # full-size tests (about 30 min each, never run here) a minute before the stop
+    cr.write_table(str(table), [dict(job, WD=45) for job in smoke_jobs(tmp_path, levels=(4,))])
+    monkeypatch.setenv(core_slots.SHARED_CORES, f"2:{tmp_path / 'cores'}")
+    monkeypatch.setenv(core_slots.CORE_RANK, "100")
+    monkeypatch.setenv(command_line.DEADLINE_MARK, str(tmp_path / "mark"))
+    monkeypatch.setattr(cr.subprocess, "Popen", lambda *a, **k: pytest.fail("a job was started"))
+    start = time.time()
+    status = cr.main(["-j", "2", "--finish-by", f"{time.time() + 60:.0f}", "--runs-csv", str(tmp_path / "runs.csv"),
+                      str(table)])
+    assert status == command_line.DEADLINE_EXIT and (tmp_path / "mark").exists()
+    assert time.time() - start < 10
+    waiting = tmp_path / "cores" / "waiting"
+    assert not waiting.exists() or os.listdir(waiting) == []       # it left no place in line

@@ -68,6 +68,7 @@ import sys
 import threading
 import time
 
+from analysis import command_line
 from analysis.model import parameters
 from analysis.campaign import core_slots, record_reuse, records
 from analysis.campaign.executors import slurm as slurm_executor
@@ -584,7 +585,7 @@ def _pool_loop(campaigns, jobs, echo, finish_by, n_main, pendings, done, running
     fills = len(campaigns) - n_main
     cores = {}                 # a running job's process -> the shared core it holds
     while any(pendings[:n_main]) or running:
-        choice = None
+        choice, too_late = None, False
         ended = [pid for pid in carried if not _alive(pid)]
         carried = [pid for pid in carried if pid not in ended]     # jobs of an earlier pool hold their cores
         for row in _count_carried_ends(campaigns, ended, echo):
@@ -601,6 +602,12 @@ def _pool_loop(campaigns, jobs, echo, finish_by, n_main, pendings, done, running
             choice = next_pooled(startable, None if finish_by is None else finish_by - now, estimates,
                                  fills=fills, free_for=free_for, completes=completes)
             if choice is None:
+                break
+            if queue is not None and finish_by is not None \
+                    and DEADLINE_MARGIN * estimates[choice[0]](choice[1]) > finish_by - now:
+                # on cores shared with the calibrations a job lost at the stop is not started: a rock's
+                # run that fits may want the core; the pool ends once its own jobs have
+                choice, too_late = None, True
                 break
             core = queue.take() if queue is not None else None
             if queue is not None and core is None:
@@ -619,6 +626,8 @@ def _pool_loop(campaigns, jobs, echo, finish_by, n_main, pendings, done, running
             choice = None
         if queue is not None and choice is None:
             queue.withdraw()        # nothing it could start now (or no slot): no place to keep in line
+        if too_late and not running and not carried:
+            break
         time.sleep(1.0)
         for entry in [e for e in running if e[0].poll() is not None]:
             running.remove(entry)
@@ -1091,7 +1100,12 @@ def main(argv=None) -> int:
     except PoolStopped as stop:
         print(f"stopped by {stop}: the jobs in flight were ended and noted; run again to resume", file=sys.stderr)
         return 128 + stop.signum
-    return 1 if any(s["failed"] for s in summaries) else 0
+    if any(s["failed"] for s in summaries):
+        return 1
+    # a pool on shared cores ends with jobs left when none fits before FINISH_BY (make study's lanes)
+    if args.finish_by and core_slots.shared() is not None and any(s["left"] for s in summaries[:len(args.table)]):
+        return command_line.stopped_for_deadline()
+    return 0
 
 
 if __name__ == "__main__":
