@@ -377,6 +377,33 @@ def test_a_run_s_deadline_estimate_comes_from_runs_of_its_own_kind_first(tmp_pat
     assert cr.seconds_per_cost(folder, kind=cr.confined_kind(10.0)) == pytest.approx(3.0)
 
 
+def test_a_run_whose_iteration_has_two_finished_runs_of_its_kind_is_estimated_from_them(tmp_path):
+    """Only the seed differs between a run and its siblings: the longest of them with a margin of
+    1.15 (or 1.1 times their spread), never more than the runner's 1.5; so Hawkesbury's third 104 min
+    UCS test starts with two hours left, where at 1.5 it needed 156 min."""
+    from analysis.calibration import calibrate_rock as cr
+    from analysis.campaign import records
+    import json
+    v = records.MODEL_VERSION
+    folder = tmp_path / "iter0"
+    folder.mkdir()
+    assert cr.sibling_estimate(str(folder), "ucs") is None
+    (folder / "ucs_seed1.json").write_text(json.dumps({"wall_time_s": 6180.0, "model_version": v}))
+    (folder / "ucs_seed9.json").write_text(json.dumps({"wall_time_s": 100.0, "model_version": v - 1}))   # older model
+    assert cr.sibling_estimate(str(folder), "ucs") is None                  # one is not enough
+    (folder / "ucs_seed2.json").write_text(json.dumps({"wall_time_s": 6240.0, "model_version": v}))
+    seconds, margin = cr.sibling_estimate(str(folder), "ucs")
+    assert seconds == 6240.0 and margin == pytest.approx(cr.SIBLING_MARGIN)
+    assert cr.sibling_estimate(str(folder), "dtt") is None                  # its own kind only
+    finish_by = time.time() + 7300.0     # two hours and a bit: 1.15 x 104 min fits, 1.5 x does not
+    cr.check_deadline(1.0, 6240.0, finish_by, "ucs seed 3", siblings=(seconds, margin))
+    with pytest.raises(cr.DeadlineReached, match="ucs seed 3: about 104 min"):
+        cr.check_deadline(1.0, 6240.0, finish_by, "ucs seed 3")
+    (folder / "dtt_seed1.json").write_text(json.dumps({"wall_time_s": 1290.0, "model_version": v}))
+    (folder / "dtt_seed2.json").write_text(json.dumps({"wall_time_s": 1761.0, "model_version": v}))
+    assert cr.sibling_estimate(str(folder), "dtt") == (1761.0, pytest.approx(min(1.5, 1.1 * 1761 / 1290)))
+
+
 def test_a_first_calibration_takes_its_estimate_from_the_regression_s_ucs_tests():
     from analysis.calibration import calibrate_rock as cr
     from analysis.campaign import campaign_runner

@@ -394,14 +394,39 @@ def _rates(paths) -> list:
     return rates
 
 
-def check_deadline(task_cost: float, per_cost: float, finish_by, what: str):
+# A run whose iteration has two finished runs of its kind (same rock, micro-parameters, w/d: only
+# the seed differs) is estimated from them: the longest, times this margin or 1.1 times their
+# spread (longest / shortest) if larger, never more than the runner's 1.5. That margin covers what
+# an estimate from other micro-parameters misses (0.6-2 times); siblings differ far less (Hawkesbury's
+# UCS tests at w/d 67.5: 103 and 104 min; sandstone's: 21.5 and 29.3 min), and at 1.5 a third
+# Hawkesbury UCS test needs 156 min of a 180 min session, so it never started after its first minute.
+SIBLING_MARGIN = 1.15
+
+
+def sibling_estimate(folder: str, kind: str) -> tuple[float, float] | None:
+    """(seconds, margin) of a run of ``kind`` from the finished runs of that kind in its iteration's
+    ``folder`` (current model version), or None with fewer than two."""
+    import glob
+    walls = []
+    for path in glob.glob(os.path.join(folder, f"{kind}_seed*.json")):
+        rec = records.read(path)
+        wall = rec.get("wall_time_s")
+        if isinstance(wall, (int, float)) and wall > 0 and records.model_version(rec) == records.MODEL_VERSION:
+            walls.append(float(wall))
+    if len(walls) < 2:
+        return None
+    spread = max(walls) / min(walls)
+    return max(walls), min(campaign_runner.DEADLINE_MARGIN, max(SIBLING_MARGIN, 1.1 * spread))
+
+
+def check_deadline(task_cost: float, per_cost: float, finish_by, what: str, siblings=None):
     """Refuse to start a run that would not end before ``finish_by`` even at the campaign runner's
-    margin (1.5 times its estimate)."""
+    margin (1.5 times its estimate), or at ``siblings`` (sibling_estimate: seconds, margin) where given."""
     if finish_by is None:
         return
-    need = campaign_runner.DEADLINE_MARGIN * per_cost * task_cost
-    if time.time() + need > finish_by:
-        raise DeadlineReached(f"{what}: about {per_cost * task_cost / 60:.0f} min, not started before FINISH_BY "
+    seconds, margin = siblings or (per_cost * task_cost, campaign_runner.DEADLINE_MARGIN)
+    if time.time() + margin * seconds > finish_by:
+        raise DeadlineReached(f"{what}: about {seconds / 60:.0f} min (x{margin:.2f}), not started before FINISH_BY "
                               f"{time.strftime('%H:%M', time.localtime(finish_by))}")
 
 
@@ -454,7 +479,8 @@ def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initi
         with core_slots.claimed() if runs else contextlib.nullcontext():
             start = time.time()
             if runs and finish_by is not None:
-                check_deadline(cost(task), per_cost(kind), finish_by, f"{kind} seed {seed}")
+                check_deadline(cost(task), per_cost(kind), finish_by, f"{kind} seed {seed}",
+                               siblings=sibling_estimate(folder, kind))
             rec = run_scene(kind, micro, wd, seed, folder)
         if echo:
             shown = ", ".join(f"{k} {measured(rec, k, modulus):.4g}" for k in measures(kind))
