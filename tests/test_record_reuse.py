@@ -125,9 +125,10 @@ def test_a_pool_copies_a_run_its_other_campaign_makes_and_a_rerun_is_identical(t
     assert "copied_from" not in again
     # everything but the provenance of the run (how long, whether the packing was cached) and the
     # picture asked for; the curve too, sample for sample
-    differ = sorted(k for k in set(first) | set(again) if first.get(k) != again.get(k))
-    assert differ == ["PICTURE", "bond_keeper_time_s", "curve_csv", "picture_png", "specimen_from_cache",
-                      "wall_time_s"], differ
+    differ = {k for k in set(first) | set(again) if first.get(k) != again.get(k)}
+    # timings may happen to agree (the bond keeper's seconds, rounded, on a quiet machine)
+    provenance = {"bond_keeper_time_s", "specimen_from_cache", "wall_time_s"}
+    assert differ - provenance == {"PICTURE", "curve_csv", "picture_png"}, differ
     assert open(tmp_path / "c" / "records" / again["curve_csv"]).read() == \
         open(tmp_path / "a" / "records" / first["curve_csv"]).read()
     assert again["TS_MPa"] == first["TS_MPa"] and again["steps"] == first["steps"]
