@@ -402,6 +402,16 @@ def test_a_run_whose_iteration_has_two_finished_runs_of_its_kind_is_estimated_fr
     (folder / "dtt_seed1.json").write_text(json.dumps({"wall_time_s": 1290.0, "model_version": v}))
     (folder / "dtt_seed2.json").write_text(json.dumps({"wall_time_s": 1761.0, "model_version": v}))
     assert cr.sibling_estimate(str(folder), "dtt") == (1761.0, pytest.approx(min(1.5, 1.1 * 1761 / 1290)))
+    # the next iteration (other micro-parameters): from the runs of that kind beside it, per unit of
+    # cost weight, at a margin of 1.2
+    from analysis.campaign import campaign_runner
+    for seed, wall in ((1, 600.0), (2, 630.0)):
+        (folder / f"ucs_seed{seed}.json").write_text(json.dumps({"WD": 10.0, "wall_time_s": wall, "model_version": v}))
+    weight = campaign_runner.cost_weight({"WD": 10.0, "!SCRIPT": cr.SCENES["ucs"][0]})
+    later = str(tmp_path / "iter1")
+    assert cr.deadline_estimate(later, "ucs", 2 * weight) == (pytest.approx(1260.0), cr.OWN_MARGIN)
+    assert cr.deadline_estimate(str(folder), "ucs", 2 * weight) == (630.0, pytest.approx(1.1 * 630 / 600))  # its own first
+    assert cr.deadline_estimate(later, "elastic", weight) is None       # none of that kind: the 1.5 rule
 
 
 def test_a_first_calibration_takes_its_estimate_from_the_regression_s_ucs_tests():

@@ -419,9 +419,29 @@ def sibling_estimate(folder: str, kind: str) -> tuple[float, float] | None:
     return max(walls), min(campaign_runner.DEADLINE_MARGIN, max(SIBLING_MARGIN, 1.1 * spread))
 
 
+# From the rock's runs of that kind in its other iterations (two at least; micro-parameters a few
+# per cent apart, which the cost weight follows): the longest per unit of cost, times this margin
+# or 1.1 times their spread if larger, at most 1.5 (Hawkesbury's next iteration: 125 min, not 156)
+OWN_MARGIN = 1.2
+
+
+def deadline_estimate(folder: str, kind: str, task_cost: float) -> tuple[float, float] | None:
+    """(seconds, margin) of a run of ``kind`` and cost weight ``task_cost`` in the iteration folder
+    ``folder``: from its siblings (sibling_estimate), else from the runs of that kind in the other
+    iterations of the same calibration (the folders beside it), or None with fewer than two."""
+    import glob
+    siblings = sibling_estimate(folder, kind)
+    if siblings is not None:
+        return siblings
+    rates = _rates(glob.glob(os.path.join(os.path.dirname(folder), "*", f"{kind}_seed*.json")))
+    if len(rates) < 2:
+        return None
+    return max(rates) * task_cost, min(campaign_runner.DEADLINE_MARGIN, max(OWN_MARGIN, 1.1 * max(rates) / min(rates)))
+
+
 def check_deadline(task_cost: float, per_cost: float, finish_by, what: str, siblings=None):
     """Refuse to start a run that would not end before ``finish_by`` even at the campaign runner's
-    margin (1.5 times its estimate), or at ``siblings`` (sibling_estimate: seconds, margin) where given."""
+    margin (1.5 times its estimate), or at ``siblings`` (deadline_estimate: seconds, margin) where given."""
     if finish_by is None:
         return
     seconds, margin = siblings or (per_cost * task_cost, campaign_runner.DEADLINE_MARGIN)
@@ -480,7 +500,7 @@ def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initi
             start = time.time()
             if runs and finish_by is not None:
                 check_deadline(cost(task), per_cost(kind), finish_by, f"{kind} seed {seed}",
-                               siblings=sibling_estimate(folder, kind))
+                               siblings=deadline_estimate(folder, kind, cost(task)))
             rec = run_scene(kind, micro, wd, seed, folder)
         if echo:
             shown = ", ".join(f"{k} {measured(rec, k, modulus):.4g}" for k in measures(kind))
