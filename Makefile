@@ -16,6 +16,8 @@ PARAM_NAMES := E_STAR K_STAR T_BOND C_BOND PHI_B MU BROKEN_ROLLING G0 G0_RATIO W
 PARAM_ARGS = $(foreach p,$(PARAM_NAMES),$(p)=$($(p)))
 PARAM_ENV = $(foreach p,$(PARAM_NAMES),FJM_$(p)='$($(p))') FJM_OUT='$(OUT)'
 # yade's banner lines go to stdout; keep the scene's own output
+# a single test inside `make study` holds one of the study's shared cores while it runs (else nothing)
+CLAIM := $(PY) -m analysis.campaign.core_slots --
 QUIET_YADE := grep -v -E "^(Welcome to Yade|Using python version|TCP python prompt|XMLRPC info provider|Running script)" || true
 
 .PHONY: setup ucs biaxial brazilian dtt envelope biaxial-cost envelope-sweep brazilian-rate bts-ratio bts-rocks findings test clean-cache cost-accuracy benchmark benchmark-body-order sensitivity wd-sweep regression calibrate validate \
@@ -56,23 +58,23 @@ benchmark-executors: slurm-local
 ## ucs: one uniaxial compression test (record: OUT, default results/ucs/ucs_wd<WD>_seed<SEED>.json)
 ucs: setup
 	@$(PY) -m analysis.model.parameters ucs $(PARAM_ARGS)
-	@$(PARAM_ENV) $(YADE) yade_scripts/uniaxial_compression.py 2>&1 | $(QUIET_YADE)
+	@$(PARAM_ENV) $(CLAIM) $(YADE) yade_scripts/uniaxial_compression.py 2>&1 | $(QUIET_YADE)
 
 ## biaxial: one confined compression test at SIGMA3 (MPa) (record: OUT, default results/biaxial/biaxial_s3-<SIGMA3>_wd<WD>_seed<SEED>.json)
 biaxial: setup
 	@$(PY) -m analysis.model.parameters biaxial $(PARAM_ARGS)
-	@$(PARAM_ENV) $(YADE) yade_scripts/confined_compression.py 2>&1 | $(QUIET_YADE)
+	@$(PARAM_ENV) $(CLAIM) $(YADE) yade_scripts/confined_compression.py 2>&1 | $(QUIET_YADE)
 
 ## brazilian: one Brazilian (diametral compression) test of a disc of DIAMETER (m, default 54 mm) carved at resolution WD
 ##   (record: OUT, default results/brazilian/brazilian_wd<WD>_seed<SEED>.json)
 brazilian: setup
 	@$(PY) -m analysis.model.parameters brazilian $(PARAM_ARGS)
-	@$(PARAM_ENV) $(YADE) yade_scripts/brazilian.py 2>&1 | $(QUIET_YADE)
+	@$(PARAM_ENV) $(CLAIM) $(YADE) yade_scripts/brazilian.py 2>&1 | $(QUIET_YADE)
 
 ## dtt: one direct tension test (record: OUT, default results/dtt/dtt_wd<WD>_seed<SEED>.json)
 dtt: setup
 	@$(PY) -m analysis.model.parameters dtt $(PARAM_ARGS)
-	@$(PARAM_ENV) $(YADE) yade_scripts/direct_tension.py 2>&1 | $(QUIET_YADE)
+	@$(PARAM_ENV) $(CLAIM) $(YADE) yade_scripts/direct_tension.py 2>&1 | $(QUIET_YADE)
 
 ## test: the test suite (tiny specimens and a real single-node SLURM), in two pytest-xdist workers, one per
 ##   core (each test is one single-threaded scene or less): about 10 minutes on two cores

@@ -181,3 +181,20 @@ def test_a_rock_between_two_of_its_runs_keeps_its_place_and_frees_it_when_it_end
     assert run2[0] - run1[1] >= 0.45                  # the gap was there...
     assert other[0] >= run2[1] - 0.01                 # ...and rank 1 did not take the core in it
     assert [n for n in os.listdir(folder / "waiting") if not n.endswith("_idle")] == []
+
+
+def test_a_single_test_wrapped_by_the_module_runs_holding_a_shared_core(tmp_path, monkeypatch):
+    """`make ucs` inside make study (python -m analysis.campaign.core_slots -- yade ...): the command
+    runs while its core is held, and its status is returned; without shared cores it just runs."""
+    core = tmp_path / "cores" / "core0"
+    probe = ("import fcntl, os, sys\n"
+             f"fd = os.open(r'{core}', os.O_RDWR)\n"
+             "try:\n    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)\nexcept BlockingIOError:\n    sys.exit(7)\n"
+             "sys.exit(0)\n")
+    monkeypatch.setenv(core_slots.SHARED_CORES, f"1:{tmp_path / 'cores'}")
+    monkeypatch.setenv(core_slots.CORE_RANK, "100")
+    assert core_slots.main(["--", sys.executable, "-c", probe]) == 7        # the core was held meanwhile
+    assert not _locked(core)                                                 # and freed after
+    monkeypatch.delenv(core_slots.SHARED_CORES)
+    assert core_slots.main(["--", sys.executable, "-c", "import sys; sys.exit(4)"]) == 4
+    assert core_slots.main([]) == 2

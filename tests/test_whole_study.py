@@ -456,3 +456,30 @@ def test_the_lanes_get_their_share_of_the_cores_and_a_deadline_mark_each(tmp_pat
     while rocks.poll() is None or campaigns.poll() is None:
         pass
     assert rocks.poll() == ws.DEADLINE_EXIT and campaigns.poll() == 0     # each lane's stop is its own
+
+
+def test_the_base_tests_run_once_they_are_not_of_the_current_model_and_only_then(tmp_path):
+    """README's base tests (make ucs, make dtt) are part of the study: on a new model version (or a
+    changed loading default) they run again, in the campaigns' lane (they take a shared core)."""
+    import json
+    from analysis.campaign import records
+    plan = ws.steps([n for n, _ in ROCKS])
+    base = next(s for s in plan if s.name.startswith("base tests"))
+    fake = FakeStudy(complete=ws.FIRST + (ws.DEFAULTS_CAMPAIGN,))
+    state = fake.state()
+    assert not base.ready(state) and ws.lane(base) == "campaigns"
+    state.base = False
+    assert base.ready(state) and base.make(state) == ["ucs", "dtt"]
+    state.defaults = ["ucs: v differs"]               # waits for the loading defaults, as every lab test
+    assert not base.ready(state)
+    for name, path in ws.BASE_TESTS.items():
+        (tmp_path / os.path.dirname(path)).mkdir(parents=True)
+    ucs, dtt = (tmp_path / p for p in ws.BASE_TESTS.values())
+    current = records.read(os.path.join(ws.REPO, ws.BASE_TESTS["ucs"]))
+    ucs.write_text(json.dumps(current))
+    dtt.write_text(json.dumps(dict(records.read(os.path.join(ws.REPO, ws.BASE_TESTS["dtt"])))))
+    assert ws.base_current(ws.BASE_TESTS["ucs"], str(tmp_path)) == (records.model_version(current) == records.MODEL_VERSION)
+    ucs.write_text(json.dumps(dict(current, model_version=records.MODEL_VERSION - 1)))
+    assert not ws.base_current(ws.BASE_TESTS["ucs"], str(tmp_path))
+    os.remove(dtt)
+    assert not ws.base_current(ws.BASE_TESTS["dtt"], str(tmp_path))

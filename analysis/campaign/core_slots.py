@@ -251,3 +251,24 @@ class Queue:
     def release(fd):
         if fd is not None:
             os.close(fd)
+
+
+def main(argv=None) -> int:
+    """``python -m analysis.campaign.core_slots -- <command>``: run the command holding one of the
+    shared cores this process was given (none without them): how `make ucs` and the other single
+    tests take their core inside `make study`."""
+    import subprocess
+    import sys
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["--"]:
+        argv = argv[1:]
+    if not argv:
+        print("usage: python -m analysis.campaign.core_slots -- <command> [args]", file=sys.stderr)
+        return 2
+    with claimed():
+        return subprocess.call(argv)
+
+
+if __name__ == "__main__":
+    import sys
+    sys.exit(main())

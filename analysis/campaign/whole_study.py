@@ -26,7 +26,8 @@ runs such tests (the envelope sweep and the rocks' envelopes; the BTS ratio, the
 calibration and the rocks' Brazilian tests) waits for its scene's chosen settings to be that
 scene's defaults, as every lab test waits for the UCS and DTT ones; until then these campaigns
 fill the cores in the envelope sweep's place.
-Then the calibration path (the regression, the w/d sweep and the envelope sweep, or the scenes'
+The base tests (``make ucs``, ``make dtt``: README's Table 4 base) run again whenever either
+record is not of the current model and loading. Then the calibration path (the regression, the w/d sweep and the envelope sweep, or the scenes'
 re-checks before it, filling the cores), then the calibrations and what is measured on the calibrated
 rocks, then the other campaigns (the sensitivity among them), then the analyses of every complete
 campaign, ``make findings`` and README's results block. A rock with an m_i in
@@ -98,6 +99,10 @@ ANALYSIS = {"sensitivity": ("sensitivity", "sensitivity_fixed_speed"), "regressi
             "biaxial-cost": ("biaxial_cost",), "brazilian-rate": ("brazilian_rate",), "bts-ratio": ("bts_ratio",),
             "model-change": ("model_change",), "stop-rule": ("stop_rule",), "g0-rule": ("g0_rule",),
             "carving": ("carving",)}
+# the single base tests README's results block shows (Table 4 base, w/d 45, seed 1): their make
+# targets and records
+BASE_TESTS = {"ucs": os.path.join("results", "ucs", "ucs_wd45_seed1.json"),
+              "dtt": os.path.join("results", "dtt", "dtt_wd45_seed1.json")}
 # the rock calibrated to a Brazilian strength (issue 19: granite's 13 MPa read as a BTS), on the four
 # properties only: what it shows is the tensile test's part
 BRAZILIAN_ROCK = "granite"
@@ -128,6 +133,7 @@ class State:
     keep_defaults: bool = False         # KEEP_DEFAULTS=1: go on although the re-check differs
     # the scenes' re-checks (SCENE_CHECKS campaign -> as ``defaults``; a campaign left out is confirmed)
     checks: dict = field(default_factory=dict)
+    base: bool = True       # the base tests (BASE_TESTS) are of the current model and loading
 
     def defaults_confirmed(self) -> bool:
         return self.defaults is not None and (not self.defaults or self.keep_defaults)
@@ -248,6 +254,8 @@ def steps(rock_names: list, local: bool = True) -> list[Step]:
                   f"campaign(s) {DEFAULTS_CAMPAIGN} complete")]
     out = [Step(f"analysis: {target}", lambda s, t=target: [t], lambda s, c=check: s.done(c), f"campaign(s) {check} complete")
            for check, (_, target) in SCENE_CHECKS.items()]
+    out += [Step("base tests: the Table 4 base specimen", lambda s: list(BASE_TESTS), lambda s: not s.base,
+                 "nothing (runs while a base test is not of the current model and loading)")]
     out += [Step("campaigns: calibration path",
                 lambda s: _pool(_incomplete(s, FIRST), _fills(s), local),
                 lambda s: bool(_incomplete(s, FIRST)), "nothing (runs while its campaigns are incomplete)",
@@ -558,7 +566,17 @@ def read_state(root: str = REPO, keep_defaults: bool = False) -> State:
                  read_rocks(os.path.join(root, "campaigns", "rocks.csv"), folder),
                  os.path.exists(brazilian) and records.current(records.read(brazilian)),
                  defaults_check(records.read(chosen) if os.path.exists(chosen) else None, parameters.defaults),
-                 keep_defaults, {c: check(c) for c in SCENE_CHECKS})
+                 keep_defaults, {c: check(c) for c in SCENE_CHECKS}, all(base_current(p, root) for p in BASE_TESTS.values()))
+
+
+def base_current(path: str, root: str = REPO) -> bool:
+    """Whether a base test's record (path under the repository) is of the current model version and
+    ran with today's loading defaults (records.stale_inputs)."""
+    full = os.path.join(root, path)
+    if not os.path.exists(full):
+        return False
+    rec = records.read(full)
+    return records.model_version(rec) == records.MODEL_VERSION and not records.stale_inputs(rec, {})
 
 
 def make_runner(repo: str, passed: list, env: dict, mark: str) -> Callable[[list], int]:
