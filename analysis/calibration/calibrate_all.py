@@ -6,9 +6,11 @@ Locally, every rock's calibration starts at once, each with JOBS workers, and th
 JOBS cores (``analysis.campaign.core_slots``): a free core goes to the first rock in the order that
 has a run waiting, the rocks ordered longest UCS test first (so that the longest runs take the
 start of a session, as the campaign runner's pools do; each rock's place in line holds from before
-any rock starts, and between its runs, not only while a run of it waits). A calibration's iteration is three UCS tests
-and three shorter tensile tests (its elastic stage, three probes); on a fixed share of the cores one
-of them would idle while the rock's last UCS test runs, but here the next rock's runs take it.
+any rock starts, and between its runs, not only while a run of it waits). A calibration's iteration
+is three UCS tests and three shorter tensile tests (its elastic stage, three probes); on a fixed
+share of the cores one of them would idle while the rock's last UCS test runs, but here the next
+rock's runs take it. Inside ``make study`` the cores are the study's (shared with the campaigns'
+lane, which comes after every rock).
 Each calibration's output goes to ``cache/logs/validate/<rock>.log``, and its summary line is echoed
 when it ends. With EXECUTOR=slurm the rocks go one after the other, each submitting its iterations
 as job arrays (the cluster does the packing).

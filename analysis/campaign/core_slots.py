@@ -26,9 +26,12 @@ its records). So two kinds of marker, sorted before every ticket of their rank, 
 
 A marker of a dead process, like a dead waiter's ticket, is skipped and removed.
 
-The calibrating processes learn the cores from the environment (``SHARED_CORES`` and ``CORE_RANK``,
-set by ``calibrate_all``); without it ``claimed()`` holds nothing and every run starts at once, as a
-single ``make calibrate`` always did.
+The processes learn the cores from the environment (``SHARED_CORES`` and ``CORE_RANK``, set by
+``make study`` for its two lanes, the rocks' steps at rank 0 and the campaigns' at 100, and by
+``calibrate_all`` for its rocks, from the rank it was given); without it ``claimed()`` holds nothing
+and every run starts at once, as a single ``make calibrate`` always did. A calibration's run waits
+in ``held``; a campaign pool asks without blocking (``Queue``), since its loop also follows the jobs
+it runs; a single test (``make ucs`` inside ``make study``) runs through ``main``.
 """
 from __future__ import annotations
 
