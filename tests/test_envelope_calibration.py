@@ -379,7 +379,7 @@ def test_a_run_s_deadline_estimate_comes_from_runs_of_its_own_kind_first(tmp_pat
 
 def test_a_run_whose_iteration_has_two_finished_runs_of_its_kind_is_estimated_from_them(tmp_path):
     """Only the seed differs between a run and its siblings: the longest of them with a margin of
-    1.15 (or 1.1 times their spread), never more than the runner's 1.5; so Hawkesbury's third 104 min
+    1.15 (the longest already holds the seed's and the machine's part); so Hawkesbury's third 104 min
     UCS test starts with two hours left, where at 1.5 it needed 156 min."""
     from analysis.calibration import calibrate_rock as cr
     from analysis.campaign import records
@@ -401,7 +401,7 @@ def test_a_run_whose_iteration_has_two_finished_runs_of_its_kind_is_estimated_fr
         cr.check_deadline(1.0, 6240.0, finish_by, "ucs seed 3")
     (folder / "dtt_seed1.json").write_text(json.dumps({"wall_time_s": 1290.0, "model_version": v}))
     (folder / "dtt_seed2.json").write_text(json.dumps({"wall_time_s": 1761.0, "model_version": v}))
-    assert cr.sibling_estimate(str(folder), "dtt") == (1761.0, pytest.approx(min(1.5, 1.1 * 1761 / 1290)))
+    assert cr.sibling_estimate(str(folder), "dtt") == (1761.0, cr.SIBLING_MARGIN)
     # the next iteration (other micro-parameters): from the runs of that kind beside it, per unit of
     # cost weight, at a margin of 1.2
     from analysis.campaign import campaign_runner
@@ -410,7 +410,7 @@ def test_a_run_whose_iteration_has_two_finished_runs_of_its_kind_is_estimated_fr
     weight = campaign_runner.cost_weight({"WD": 10.0, "!SCRIPT": cr.SCENES["ucs"][0]})
     later = str(tmp_path / "iter1")
     assert cr.deadline_estimate(later, "ucs", 2 * weight) == (pytest.approx(1260.0), cr.OWN_MARGIN)
-    assert cr.deadline_estimate(str(folder), "ucs", 2 * weight) == (630.0, pytest.approx(1.1 * 630 / 600))  # its own first
+    assert cr.deadline_estimate(str(folder), "ucs", 2 * weight) == (630.0, cr.SIBLING_MARGIN)   # its own first
     assert cr.deadline_estimate(later, "elastic", weight) is None       # none of that kind: the 1.5 rule
 
 

@@ -395,17 +395,17 @@ def _rates(paths) -> list:
 
 
 # A run whose iteration has two finished runs of its kind (same rock, micro-parameters, w/d: only
-# the seed differs) is estimated from them: the longest, times this margin or 1.1 times their
-# spread (longest / shortest) if larger, never more than the runner's 1.5. That margin covers what
-# an estimate from other micro-parameters misses (0.6-2 times); siblings differ far less (Hawkesbury's
-# UCS tests at w/d 67.5: 103 and 104 min; sandstone's: 21.5 and 29.3 min), and at 1.5 a third
-# Hawkesbury UCS test needs 156 min of a 180 min session, so it never started after its first minute.
+# the seed differs) is estimated from them: the longest, times this margin. The runner's 1.5 covers
+# what an estimate from other micro-parameters misses (0.6-2 times); the longest sibling already
+# holds what the seed and the machine's load did (Hawkesbury's UCS tests at w/d 67.5: 103 and 104 min
+# beside test runs, 71 min alone; sandstone's: 21.5 and 29.3 min), and at 1.5 a third Hawkesbury
+# UCS test needed 156 min of a 180 min session, so it never started after the session's first minute.
 SIBLING_MARGIN = 1.15
 
 
 def sibling_estimate(folder: str, kind: str) -> tuple[float, float] | None:
     """(seconds, margin) of a run of ``kind`` from the finished runs of that kind in its iteration's
-    ``folder`` (current model version), or None with fewer than two."""
+    ``folder`` (current model version): the longest and SIBLING_MARGIN, or None with fewer than two."""
     import glob
     walls = []
     for path in glob.glob(os.path.join(folder, f"{kind}_seed*.json")):
@@ -413,15 +413,12 @@ def sibling_estimate(folder: str, kind: str) -> tuple[float, float] | None:
         wall = rec.get("wall_time_s")
         if isinstance(wall, (int, float)) and wall > 0 and records.model_version(rec) == records.MODEL_VERSION:
             walls.append(float(wall))
-    if len(walls) < 2:
-        return None
-    spread = max(walls) / min(walls)
-    return max(walls), min(campaign_runner.DEADLINE_MARGIN, max(SIBLING_MARGIN, 1.1 * spread))
+    return (max(walls), SIBLING_MARGIN) if len(walls) >= 2 else None
 
 
 # From the rock's runs of that kind in its other iterations (two at least; micro-parameters a few
 # per cent apart, which the cost weight follows): the longest per unit of cost, times this margin
-# or 1.1 times their spread if larger, at most 1.5 (Hawkesbury's next iteration: 125 min, not 156)
+# (Hawkesbury's next iteration: 125 min, not 156)
 OWN_MARGIN = 1.2
 
 
@@ -436,7 +433,7 @@ def deadline_estimate(folder: str, kind: str, task_cost: float) -> tuple[float, 
     rates = _rates(glob.glob(os.path.join(os.path.dirname(folder), "*", f"{kind}_seed*.json")))
     if len(rates) < 2:
         return None
-    return max(rates) * task_cost, min(campaign_runner.DEADLINE_MARGIN, max(OWN_MARGIN, 1.1 * max(rates) / min(rates)))
+    return max(rates) * task_cost, OWN_MARGIN
 
 
 def check_deadline(task_cost: float, per_cost: float, finish_by, what: str, siblings=None):
