@@ -198,3 +198,91 @@ def test_a_single_test_wrapped_by_the_module_runs_holding_a_shared_core(tmp_path
     monkeypatch.delenv(core_slots.SHARED_CORES)
     assert core_slots.main(["--", sys.executable, "-c", "import sys; sys.exit(4)"]) == 4
     assert core_slots.main([]) == 2
+
+
+def _ticket(waiting, rank, order, needs=None, finish_by=None, kind="1"):
+    """A ticket of this (live) process, with what its run needs where given."""
+    name = f"{rank:04d}_{order:020d}_{os.getpid()}_{kind}"
+    (waiting / name).write_text(f"{needs:.0f} {finish_by:.0f}" if needs is not None else "")
+    return name
+
+
+def test_near_the_stop_the_longest_run_that_fits_goes_first_and_far_from_it_the_order_serves(tmp_path):
+    """Session 37: Hawkesbury's short DTTs (rank 0) took both cores ahead of coal's UCS test, which
+    then no longer fitted. When the waiting runs that fit need more than the time left, the longest
+    of them goes first; a run that does not fit, a place marker and a pool's ticket are not passed."""
+    waiting = tmp_path / "waiting"
+    waiting.mkdir()
+    now = time.time()
+
+    def line(finish_by):
+        for name in os.listdir(waiting):
+            os.remove(waiting / name)
+        dtt1 = _ticket(waiting, 0, 1, 700, finish_by)
+        dtt2 = _ticket(waiting, 0, 2, 700, finish_by)
+        ucs = _ticket(waiting, 2, 3, 1800, finish_by)
+        return dtt1, dtt2, ucs
+    dtt1, dtt2, ucs = line(now + 10_000)             # everything fits: rank, then time
+    assert [core_slots._first_in_line(str(waiting), t) for t in (dtt1, dtt2, ucs)] == [True, False, False]
+    dtt1, dtt2, ucs = line(now + 2_000)              # 3200 s of runs that fit, 2000 s left
+    assert [core_slots._first_in_line(str(waiting), t) for t in (dtt1, dtt2, ucs)] == [False, False, True]
+    os.remove(waiting / ucs)                          # the UCS test has its core: then the DTTs in order
+    assert [core_slots._first_in_line(str(waiting), t) for t in (dtt1, dtt2)] == [True, False]
+
+    dtt1, dtt2, ucs = line(now + 2_000)
+    long = _ticket(waiting, 0, 0, 5_000, now + 2_000)    # refused anyway once it has a core: passed
+    assert core_slots._first_in_line(str(waiting), ucs) and core_slots._first_in_line(str(waiting), long)
+    os.remove(waiting / long)
+    idle = waiting / core_slots._marker(1, os.getpid(), "idle")      # a rock between two runs
+    idle.touch()
+    assert not core_slots._first_in_line(str(waiting), ucs)
+    os.remove(idle)
+    pool = _ticket(waiting, 1, 0, kind="queue")                       # a pool's ticket: no estimate
+    assert not core_slots._first_in_line(str(waiting), ucs)
+    os.remove(waiting / pool)
+    assert core_slots._first_in_line(str(waiting), ucs)
+
+
+def test_near_the_stop_waiting_runs_take_the_core_longest_first_and_none_is_stuck(tmp_path):
+    folder, got = str(tmp_path / "cores"), []
+    finish_by = time.time() + 35
+
+    def wait(rank, needs):
+        with core_slots.held(folder, 1, rank, poll_s=0.02, needs_s=needs, finish_by=finish_by):
+            got.append((rank, needs))
+    with core_slots.held(folder, 1, 0, poll_s=0.02):       # the only core is busy
+        threads = []
+        for rank, needs in ((0, 10), (0, 11), (3, 30)):      # 51 s that fit, 35 s left
+            threads.append(threading.Thread(target=wait, args=(rank, needs)))
+            threads[-1].start()
+            deadline = time.time() + 10
+            while len(os.listdir(os.path.join(folder, "waiting"))) < len(threads) and time.time() < deadline:
+                time.sleep(0.01)
+    for t in threads:
+        t.join(10)
+    # the longest first; then the other two (21 s) fit in the time left, and go in their order
+    assert got == [(3, 30), (0, 10), (0, 11)]
+    assert os.listdir(os.path.join(folder, "waiting")) == []
+
+
+def test_a_calibration_run_waits_with_its_estimate_and_the_stop_in_its_ticket(tmp_path, monkeypatch):
+    import contextlib
+    from analysis.calibration import calibrate_rock as cr
+    from analysis.campaign import campaign_runner
+    asked = []
+
+    def claimed(environ=None, needs_s=None, finish_by=None):
+        asked.append((needs_s, finish_by))
+        return contextlib.nullcontext()
+    monkeypatch.setattr(core_slots, "claimed", claimed)
+    monkeypatch.setattr(cr, "run_scene", lambda *a: {"UCS_MPa": 100.0, "E_GPa": 50.0, "nu": 0.2,
+                                                     "stopped_by": "post_peak_drop"})
+    micro = dict(E_STAR=20.0, K_STAR=2.0, T_BOND=4.0, C_BOND=40.0, PHI_B=35.0)
+    finish_by = time.time() + 3600
+    cr.verify(micro, 10, (1,), str(tmp_path / "iter0"), 1, kinds=("ucs",), finish_by=finish_by,
+              per_cost=lambda kind: 0.06)
+    scene, inputs = cr.scene_inputs("ucs", micro, 10, 1)
+    cost = campaign_runner.cost_weight(dict(inputs, **{"!SCRIPT": scene}))
+    assert asked == [(pytest.approx(0.06 * cost * campaign_runner.DEADLINE_MARGIN), finish_by)]
+    cr.verify(micro, 10, (2,), str(tmp_path / "iter0"), 1, kinds=("ucs",))      # no stop: no estimate
+    assert asked[-1] == (None, None)

@@ -436,12 +436,17 @@ def deadline_estimate(folder: str, kind: str, task_cost: float) -> tuple[float, 
     return max(rates) * task_cost, OWN_MARGIN
 
 
+def needed(task_cost: float, per_cost: float, siblings=None) -> tuple[float, float]:
+    """(seconds, margin) of a run for the deadline: ``siblings`` (deadline_estimate) where given, else
+    its cost weight at ``per_cost`` seconds per unit and the campaign runner's margin (1.5)."""
+    return siblings or (per_cost * task_cost, campaign_runner.DEADLINE_MARGIN)
+
+
 def check_deadline(task_cost: float, per_cost: float, finish_by, what: str, siblings=None):
-    """Refuse to start a run that would not end before ``finish_by`` even at the campaign runner's
-    margin (1.5 times its estimate), or at ``siblings`` (deadline_estimate: seconds, margin) where given."""
+    """Refuse to start a run that would not end before ``finish_by`` even at its margin (``needed``)."""
     if finish_by is None:
         return
-    seconds, margin = siblings or (per_cost * task_cost, campaign_runner.DEADLINE_MARGIN)
+    seconds, margin = needed(task_cost, per_cost, siblings)
     if time.time() + margin * seconds > finish_by:
         raise DeadlineReached(f"{what}: about {seconds / 60:.0f} min (x{margin:.2f}), not started before FINISH_BY "
                               f"{time.strftime('%H:%M', time.localtime(finish_by))}")
@@ -492,10 +497,13 @@ def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initi
         out = os.path.join(folder, f"{kind}_seed{seed}.json")
         runs = not reusable(out, scene_inputs(kind, micro, wd, seed)[1])     # else read back, no core needed
         # one of the cores shared with the other rocks (make validate); the deadline is checked once
-        # the run has its core
-        with core_slots.claimed() if runs else contextlib.nullcontext():
+        # the run has its core, and the ticket carries the estimate for the order near the stop
+        estimate = (needed(cost(task), per_cost(kind), deadline_estimate(folder, kind, cost(task)))
+                    if runs and finish_by is not None else None)
+        needs = estimate[0] * estimate[1] if estimate else None
+        with core_slots.claimed(needs_s=needs, finish_by=finish_by) if runs else contextlib.nullcontext():
             start = time.time()
-            if runs and finish_by is not None:
+            if estimate:      # again: a sibling may have ended meanwhile
                 check_deadline(cost(task), per_cost(kind), finish_by, f"{kind} seed {seed}",
                                siblings=deadline_estimate(folder, kind, cost(task)))
             rec = run_scene(kind, micro, wd, seed, folder)

@@ -26,6 +26,10 @@ its records). So two kinds of marker, sorted before every ticket of their rank, 
 
 A marker of a dead process, like a dead waiter's ticket, is skipped and removed.
 
+Near the stop the order is by length (``_first_in_line``): a run that knows its estimate writes it in
+its ticket with the stop, and once the waiting runs that fit need more than the time left, the
+longest of them goes first.
+
 The processes learn the cores from the environment (``SHARED_CORES`` and ``CORE_RANK``, set by
 ``make study`` for its two lanes, the rocks' steps at rank 0 and the campaigns' at 100, and by
 ``calibrate_all`` for its rocks, from the rank it was given); without it ``claimed()`` holds nothing
@@ -86,14 +90,60 @@ def _marker(rank: int, pid: int, kind: str) -> str:
     return f"{rank:04d}_{0:020d}_{pid}_{kind}"
 
 
+def _needs(path: str):
+    """(seconds, finish_by) written in a ticket by a run that knows its estimate and the stop, or None."""
+    try:
+        with open(path) as f:
+            seconds, finish_by = map(float, f.read().split())
+        return seconds, finish_by
+    except (OSError, ValueError):
+        return None
+
+
+def _fits(needs, now: float) -> bool:
+    return needs is not None and now + needs[0] <= needs[1]
+
+
+def _crunch(waiting: str, names, now: float) -> dict | None:
+    """Near the stop: the needs of the live tickets whose runs fit before it, when together they
+    need more than the time left (as if on one core: the cores may be busy with runs in flight),
+    else None (the normal order serves)."""
+    fitting = {}
+    for name in names:
+        if name.rsplit("_", 1)[-1] in MARKERS or not _ticket_alive(name):
+            continue
+        needs = _needs(os.path.join(waiting, name))
+        if _fits(needs, now):
+            fitting[name] = needs
+    if not fitting:
+        return None
+    left = min(finish_by - now for _, finish_by in fitting.values())
+    return fitting if sum(seconds for seconds, _ in fitting.values()) > left else None
+
+
 def _first_in_line(waiting: str, ticket: str) -> bool:
+    """Whether ``ticket`` is the one that may take a free core: the first in order (rank, then time),
+    a marker of its own rank aside. Near the stop (``_crunch``), the longest run that still fits goes
+    first instead, as the campaign runner orders its last hour (session 37: Hawkesbury's three short
+    DTTs took both cores ahead of coal's 28 min UCS test, which then no longer fitted): a fitting
+    ticket passes those before it that are shorter or do not fit, and gives way to a longer fitting
+    one after it. Markers and tickets without an estimate (a campaign pool's) are never passed."""
     rank = ticket.split("_")[0]
-    for name in sorted(os.listdir(waiting)):
+    names = sorted(os.listdir(waiting))
+    now = time.time()
+    crunch = _crunch(waiting, names, now)
+    own = crunch.get(ticket) if crunch else None      # None: this ticket keeps the normal order
+    for name in names:
         if name == ticket:
-            return True
+            return own is None or not any(needs[0] > own[0] for other, needs in crunch.items()
+                                          if other > ticket)
         if name.split("_")[0] == rank and name.rsplit("_", 1)[-1] in MARKERS:
             continue           # our own rock's place, which our ticket now holds
         if _ticket_alive(name):
+            if own is not None and name.rsplit("_", 1)[-1] not in MARKERS:
+                needs = _needs(os.path.join(waiting, name))
+                if needs is not None and (not _fits(needs, now) or needs[0] < own[0]):
+                    continue   # a shorter run, or one the stop refuses anyway
             return False
         with contextlib.suppress(FileNotFoundError):   # a dead process's ticket
             os.remove(os.path.join(waiting, name))
@@ -148,26 +198,35 @@ def _freeing(waiting: str, rank: int) -> None:
             open(os.path.join(waiting, _marker(rank, os.getpid(), "idle")), "w").close()
 
 
+def _write(path: str, content: str) -> None:
+    with open(path, "w") as f:
+        f.write(content)
+
+
 @contextlib.contextmanager
-def held(folder: str, count: int, rank: int, poll_s: float | None = None, keep_place: bool = False):
+def held(folder: str, count: int, rank: int, poll_s: float | None = None, keep_place: bool = False,
+         needs_s: float | None = None, finish_by: float | None = None):
     """Wait for one of ``count`` cores in ``folder`` (behind every waiter and marker of a lower rank,
     and the waiters of the same rank that came first), hold it for the ``with`` block, then free it.
     With ``keep_place`` (one rank per process, as ``claimed``), the process keeps its place in line
-    while it holds no core (its idle marker)."""
+    while it holds no core (its idle marker). A run that knows how long it needs (``needs_s``, margin
+    included) and when the machine stops (``finish_by``, epoch seconds) writes both in its ticket,
+    for the order near the stop (``_first_in_line``)."""
     if count < 1:
         raise ValueError(f"count={count}: must be at least 1")
     waiting = os.path.join(folder, "waiting")
     os.makedirs(waiting, exist_ok=True)
     ticket = f"{rank:04d}_{time.time_ns():020d}_{os.getpid()}_{threading.get_ident()}"
     path = os.path.join(waiting, ticket)
+    content = f"{needs_s:.0f} {finish_by:.0f}" if needs_s is not None and finish_by is not None else ""
     fd = None
     try:
-        open(path, "w").close()
+        _write(path, content)
         if keep_place:
             arrived(folder, rank)      # the ticket holds the place now
         while fd is None:
             if not os.path.exists(path):
-                open(path, "w").close()
+                _write(path, content)
             if _first_in_line(waiting, ticket):
                 fd = _try_cores(folder, count)
             if fd is None:
@@ -203,14 +262,14 @@ def shared(environ=None):
     return count, folder, rank
 
 
-def claimed(environ=None):
+def claimed(environ=None, needs_s: float | None = None, finish_by: float | None = None):
     """A core of the shared pool this process was given (``environment``), held for the ``with``
-    block, or nothing to hold when it was given none."""
+    block, or nothing to hold when it was given none (``needs_s``, ``finish_by``: as ``held``)."""
     given = shared(environ)
     if given is None:
         return contextlib.nullcontext()
     count, folder, rank = given
-    return held(folder, count, rank, keep_place=True)
+    return held(folder, count, rank, keep_place=True, needs_s=needs_s, finish_by=finish_by)
 
 
 class Queue:
