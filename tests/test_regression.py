@@ -232,3 +232,30 @@ def test_the_cut_design_is_the_first_sobol_sets_and_keeps_the_sets_run_before_th
     # each set's UCS test and DTT share its micro-parameters
     dtt = {j["description"][4:]: j for j in jobs if j["description"].startswith("dtt_")}
     assert all({k: dtt[s][k] for k in sequence[0]} == {k: ucs[s][k] for k in sequence[0]} for s in ucs)
+
+
+def _nudged(value, by):
+    if isinstance(value, float):
+        return value * (1 + by)
+    if isinstance(value, dict):
+        return {k: _nudged(v, by) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_nudged(v, by) for v in value]
+    return value
+
+
+def test_the_figures_do_not_follow_the_last_bits_of_the_fit(tmp_path):
+    """Another CPU's BLAS and vector maths change a fit's last bits (session 38: on an AMD machine two
+    committed figures came out a pixel apart): the PNGs must be byte-identical all the same."""
+    import hashlib
+    table = synthetic()
+    fits = rg.fit_all(table)
+
+    def digests(coefficients, folder):
+        folder.mkdir()
+        rg._plots(table, coefficients, str(folder))
+        return {f.name: hashlib.sha1(f.read_bytes()).hexdigest() for f in sorted(folder.iterdir())}
+    exact = digests(fits, tmp_path / "exact")
+    assert len(exact) == 4
+    for i, by in enumerate((3e-15, -5e-15, 1e-14)):
+        assert digests(_nudged(fits, by), tmp_path / f"nudged{i}") == exact

@@ -28,6 +28,7 @@ and the leave-one-out prediction error of the property itself, in percent.
 """
 from __future__ import annotations
 
+import json
 import math
 import os
 import sys
@@ -247,11 +248,19 @@ def chang_misra_E_over_E_star(k_star, radius, contacts, kn_over_E_star, volume):
     return 2 * radius ** 2 * contacts * kn_over_E_star / (3 * volume) * (2 * k + 3) / (4 * k + 1)
 
 
+def _steady(values):
+    """Values as plotted: rounded far below a pixel, so that the last bits of a fit, which differ
+    from one CPU's BLAS and vector maths to another's (a residual axis's limits, and so the figure's
+    layout, moved by a pixel on an AMD machine), leave the PNG byte-identical."""
+    return np.round(np.asarray(values, float), 12)
+
+
 def _plots(table, coefficients, folder):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from analysis.model.flatjoint import THICKNESS
+    coefficients = json.loads(records.fit_json(coefficients))    # as committed, not the fit's last bits
     d = design(table)
     k = np.linspace(d["k_star"].min(), d["k_star"].max(), 100)
     paper = {"eq15_nu": (0.155, 0.053), "eq17_E": (-0.185, 1.151), "eq19_TS": (-0.035, 0.596)}
@@ -260,7 +269,7 @@ def _plots(table, coefficients, folder):
     for name, col, label, fname in specs:
         fig, (ax, res) = plt.subplots(1, 2, figsize=(10, 4))
         ax.plot(d["k_star"], d[col], "o", ms=4, label="YADE runs")
-        ours = evaluate(coefficients, name, **k_star_regressors(k))
+        ours = _steady(evaluate(coefficients, name, **k_star_regressors(k)))
         ax.plot(k, ours, "-", label=f"fit (R² {coefficients[name]['R2']:.3f})")
         a, b = paper[name]
         ax.plot(k, a * np.log(k) + b, "--", label="paper (PFC2D)")
@@ -275,8 +284,8 @@ def _plots(table, coefficients, folder):
         ax.set_xlabel("k*")
         ax.set_ylabel(label)
         ax.legend(fontsize=8)
-        fitted = evaluate(coefficients, name, **k_star_regressors(d["k_star"]))
-        res.plot(fitted, d[col] - fitted, "o", ms=4)
+        fitted = _steady(evaluate(coefficients, name, **k_star_regressors(d["k_star"])))
+        res.plot(fitted, _steady(d[col] - fitted), "o", ms=4)
         res.axhline(0, color="k", lw=0.7)
         res.set_xlabel(f"fitted {label}")
         res.set_ylabel("residual")
@@ -285,7 +294,7 @@ def _plots(table, coefficients, folder):
         plt.close(fig)
     fig, (ax, res) = plt.subplots(1, 2, figsize=(10, 4))
     terms = coefficients["eq20_UCS"]["terms"]
-    fitted = evaluate(coefficients, "eq20_UCS", **{t: d[t] for t in terms})
+    fitted = _steady(evaluate(coefficients, "eq20_UCS", **{t: d[t] for t in terms}))
     peaked = reached_peak(table)
     ax.plot(d["UCS_over_c"][peaked], fitted[peaked], "o", ms=4, label="fitted sets")
     if (~peaked).any():
@@ -296,7 +305,7 @@ def _plots(table, coefficients, folder):
     ax.plot(lim, lim, "k-", lw=0.7)
     ax.set_xlabel("UCS/c (YADE)")
     ax.set_ylabel("UCS/c (Eq 20 fit)")
-    res.plot(fitted[peaked], (d["UCS_over_c"] - fitted)[peaked], "o", ms=4)
+    res.plot(fitted[peaked], _steady(d["UCS_over_c"] - fitted)[peaked], "o", ms=4)
     res.axhline(0, color="k", lw=0.7)
     res.set_xlabel("fitted UCS/c")
     res.set_ylabel("residual")
