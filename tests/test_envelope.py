@@ -236,3 +236,16 @@ def test_envelope_sweep_keeps_a_point_of_t_over_c_out_of_the_phi_b_and_mu_sweeps
     assert list(sw["PHI_B"].index) == ["phib0", "base"] and list(sw["MU"].index) == ["base", "mu1"]
     text = es.report(table)
     assert "- T_BOND 4 → 8: φ 36.9° against 30.0°" in text
+
+
+def test_the_hoek_brown_fit_does_not_follow_the_last_bits_of_its_start(monkeypatch):
+    """The linearised start comes from a least-squares solve whose last bits differ from one CPU's
+    BLAS to another's; the fit (committed to 10 digits) must not move with them."""
+    rng = np.random.default_rng(5)
+    s3 = np.repeat([0, 8, 16, 24, 32], 3).astype(float)
+    s1 = envelope.hoek_brown_sigma1(s3, 70.0, 17.0) * (1 + rng.normal(0, 0.02, len(s3)))
+    exact = envelope.fit_hoek_brown(s3, s1)
+    polyfit = np.polyfit
+    for ulps in (1, -2, 3):
+        monkeypatch.setattr(np, "polyfit", lambda x, y, deg: polyfit(x, y, deg) * (1 + ulps * 2.2e-16))
+        assert envelope.fit_hoek_brown(s3, s1) == exact

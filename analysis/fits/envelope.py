@@ -89,6 +89,9 @@ def fit_hoek_brown(sigma3, sigma1) -> dict:
     slope, intercept = np.polyfit(s3, y, 1)
     sigma_ci0 = math.sqrt(intercept) if intercept > 0 else float(np.max(s1 - s3))
     m0 = max(slope / sigma_ci0, 0.1)
+    # the start rounded: its last bits (polyfit's least squares, another CPU's BLAS) would otherwise
+    # move where the iterations stop within their tolerance (1e-8), and the committed fit with them
+    sigma_ci0, m0 = float(f"{sigma_ci0:.8g}"), float(f"{m0:.8g}")
     try:
         (sigma_ci, m_i), cov = curve_fit(hoek_brown_sigma1, s3, s1, p0=(sigma_ci0, m0), maxfev=20000)
     except RuntimeError as err:
