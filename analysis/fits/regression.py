@@ -272,15 +272,15 @@ def _plots(table, coefficients, folder):
         ours = _steady(evaluate(coefficients, name, **k_star_regressors(k)))
         ax.plot(k, ours, "-", label=f"fit (R² {coefficients[name]['R2']:.3f})")
         a, b = paper[name]
-        ax.plot(k, a * np.log(k) + b, "--", label="paper (PFC2D)")
+        ax.plot(k, _steady(a * np.log(k) + b), "--", label="paper (PFC2D)")
         if name == "eq15_nu":
-            ax.plot(k, chang_misra_nu(k), ":", label="Chang & Misra Eq 16")
+            ax.plot(k, _steady(chang_misra_nu(k)), ":", label="Chang & Misra Eq 16")
         if name == "eq17_E" and "mean_radius_m" in table:
             r = table["mean_radius_m"].astype(float).mean()
             n_c = table["n_bonds"].astype(float).mean()
             kn = (table["mean_bond_kn_N_per_m"].astype(float) / (table["E_STAR"].astype(float) * 1e9)).mean()
             vol = (table["WIDTH"].astype(float) * table["HEIGHT"].astype(float)).mean() * THICKNESS
-            ax.plot(k, chang_misra_E_over_E_star(k, r, n_c, kn, vol), ":", label="Chang & Misra Eq 18")
+            ax.plot(k, _steady(chang_misra_E_over_E_star(k, r, n_c, kn, vol)), ":", label="Chang & Misra Eq 18")
         ax.set_xlabel("k*")
         ax.set_ylabel(label)
         ax.legend(fontsize=8)
