@@ -249,3 +249,53 @@ def test_the_hoek_brown_fit_does_not_follow_the_last_bits_of_its_start(monkeypat
     for ulps in (1, -2, 3):
         monkeypatch.setattr(np, "polyfit", lambda x, y, deg: polyfit(x, y, deg) * (1 + ulps * 2.2e-16))
         assert envelope.fit_hoek_brown(s3, s1) == exact
+
+
+def _digest(path):
+    import hashlib
+    return hashlib.sha1(open(path, "rb").read()).hexdigest()
+
+
+def _sweep_table(scatter_seed=2):
+    import pandas as pd
+    from analysis.studies import envelope_sweep as es
+    rng, rows = np.random.default_rng(scatter_seed), []
+    points = {"base": (35, 0.5, 1), "phib0": (0, 0.5, 1), "phib60": (60, 0.5, 1), "mu0.1": (35, 0.1, 1),
+              "mu1": (35, 1.0, 1), "norolling": (35, 0.5, 0)}
+    for point, (phib, mu, rolling) in points.items():
+        q = 3 + 0.03 * phib - (0.4 if not rolling else 0)
+        for s3 in (0.0, 12.0, 24.0, 36.0):
+            for seed in (1, 2, 3):
+                rows.append(dict(job=f"biaxial_{point}_s3-{s3:g}_seed{seed}", SIGMA3=s3, PHI_B=phib, MU=mu,
+                                 BROKEN_ROLLING=rolling, stopped_by="post_peak_drop", WD=20,
+                                 sigma1_peak_MPa=(70 + q * s3) * (1 + rng.normal(0, 0.02))))
+    return es.fit_points(pd.DataFrame(rows))
+
+
+def test_the_envelope_figures_do_not_follow_the_last_bits_of_the_fits(tmp_path):
+    """A fit's last bits differ from one CPU's BLAS to another's (session 38: the regression's figures
+    moved by a pixel on an AMD machine); the envelope sweep's and a rock's envelope figures are drawn
+    from the fits as committed, so the PNG bytes do not move with them."""
+    from analysis.studies import envelope_study, envelope_sweep as es
+    table = _sweep_table()
+    es.plot(table, str(tmp_path / "exact.png"))
+    numeric = table.select_dtypes("float").columns
+    for i, by in enumerate((3e-15, -5e-15)):
+        nudged = table.copy()
+        nudged[numeric] = nudged[numeric] * (1 + by)
+        es.plot(nudged, str(tmp_path / f"nudged{i}.png"))
+        assert _digest(tmp_path / f"nudged{i}.png") == _digest(tmp_path / "exact.png")
+
+    s3 = np.repeat([0.0, 8, 16, 24, 32], 3)
+    s1 = envelope.hoek_brown_sigma1(s3, 70.0, 17.0) * (1 + np.random.default_rng(4).normal(0, 0.02, len(s3)))
+    result = {"sigma3_MPa": list(s3), "sigma1_peak_MPa": list(s1), "peak_found": [True] * len(s3),
+              "mohr_coulomb": envelope.fit_mohr_coulomb(s3, s1), "hoek_brown": envelope.fit_hoek_brown(s3, s1),
+              "m_i_lab": 17.0, "rock": "synthetic", "wd": 20.0, "seeds": 3}
+    envelope_study.plot(result, str(tmp_path / "rock.png"))
+    for i, by in enumerate((3e-15, -5e-15)):
+        nudged = dict(result, mohr_coulomb={k: v * (1 + by) if isinstance(v, float) else v
+                                            for k, v in result["mohr_coulomb"].items()},
+                      hoek_brown={k: v * (1 + by) if isinstance(v, float) else v
+                                  for k, v in result["hoek_brown"].items()})
+        envelope_study.plot(nudged, str(tmp_path / f"rock{i}.png"))
+        assert _digest(tmp_path / f"rock{i}.png") == _digest(tmp_path / "rock.png")

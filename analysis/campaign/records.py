@@ -222,6 +222,32 @@ def _rounded(value, digits: int):
     return value
 
 
+def steady(value, digits: int = FIT_DIGITS):
+    """``value`` as a figure should draw it: every float (in dicts, lists, numpy arrays, pandas
+    frames) rounded to ``digits`` significant digits, NaN kept. A fit's last bits move autoscaled
+    axes by a pixel from one CPU to another (the regression's figures on an AMD machine), and the
+    committed PNG must regenerate byte-identical."""
+    import numpy as np
+    import pandas as pd
+    if isinstance(value, (float, np.floating)):
+        return float(f"{value:.{digits}g}") if math.isfinite(value) else float(value)
+    if isinstance(value, dict):
+        return {k: steady(v, digits) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(steady(v, digits) for v in value)
+    if isinstance(value, np.ndarray) and value.dtype.kind == "f":
+        return np.vectorize(lambda v: steady(float(v), digits), otypes=[float])(value) if value.size else value
+    if isinstance(value, pd.DataFrame):
+        out = value.copy()
+        for col in out.columns:
+            if out[col].dtype.kind == "f":
+                out[col] = steady(out[col].to_numpy(), digits)
+        return out
+    if isinstance(value, pd.Series) and value.dtype.kind == "f":
+        return pd.Series(steady(value.to_numpy(), digits), index=value.index, name=value.name)
+    return value
+
+
 def write(record_path: str, record: dict, curve: list[dict]):
     """Write the curve CSV, then the record JSON, each atomically."""
     os.makedirs(os.path.dirname(os.path.abspath(record_path)), exist_ok=True)

@@ -200,6 +200,7 @@ def plot(result: dict, path: str):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    result = records.steady(result)      # the fits as committed, not their last bits
     s3 = np.array(result["sigma3_MPa"])
     s1 = np.array(result["sigma1_peak_MPa"])
     found = np.array(result["peak_found"], bool)

@@ -160,6 +160,7 @@ def plot(table: pd.DataFrame, path: str):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    table = records.steady(table)      # the fits' values, not their last bits
     sw = sweeps(table)
     fig, axes = plt.subplots(2, 2, figsize=(10, 7))
     for col, knob, label in ((0, "PHI_B", "φb (°)"), (1, "MU", "μ")):
