@@ -56,7 +56,10 @@ def test_a_carved_rectangle_has_the_lab_specimens_statistics_at_the_studies_reso
     from their boundaries within two seed-sd (porosity, bonds per particle); at w/d 10-20 the
     walled specimen is looser inside (its walls' loose layers reach across a small box)."""
     from analysis.studies import carving
-    table = carving.compare(committed("carving"))
+    runs = committed("carving")
+    if in_progress("carving", runs):
+        pytest.skip("carving campaign in progress on the current model (its comparison comes when it is complete)")
+    table = carving.compare(runs)
     at45 = table.loc[45.0]
     assert abs(at45["diff_interior_porosity_in_sd"]) <= 2.0 and abs(at45["diff_interior_porosity"]) < 0.005
     assert abs(at45["diff_interior_bonds_per_particle_in_sd"]) <= 2.0
