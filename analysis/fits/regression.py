@@ -248,13 +248,6 @@ def chang_misra_E_over_E_star(k_star, radius, contacts, kn_over_E_star, volume):
     return 2 * radius ** 2 * contacts * kn_over_E_star / (3 * volume) * (2 * k + 3) / (4 * k + 1)
 
 
-def _steady(values):
-    """Values as plotted: rounded far below a pixel, so that the last bits of a fit, which differ
-    from one CPU's BLAS and vector maths to another's (a residual axis's limits, and so the figure's
-    layout, moved by a pixel on an AMD machine), leave the PNG byte-identical."""
-    return np.round(np.asarray(values, float), 12)
-
-
 def _plots(table, coefficients, folder):
     import matplotlib
     matplotlib.use("Agg")
@@ -269,23 +262,23 @@ def _plots(table, coefficients, folder):
     for name, col, label, fname in specs:
         fig, (ax, res) = plt.subplots(1, 2, figsize=(10, 4))
         ax.plot(d["k_star"], d[col], "o", ms=4, label="YADE runs")
-        ours = _steady(evaluate(coefficients, name, **k_star_regressors(k)))
+        ours = records.steady(evaluate(coefficients, name, **k_star_regressors(k)))
         ax.plot(k, ours, "-", label=f"fit (R² {coefficients[name]['R2']:.3f})")
         a, b = paper[name]
-        ax.plot(k, _steady(a * np.log(k) + b), "--", label="paper (PFC2D)")
+        ax.plot(k, records.steady(a * np.log(k) + b), "--", label="paper (PFC2D)")
         if name == "eq15_nu":
-            ax.plot(k, _steady(chang_misra_nu(k)), ":", label="Chang & Misra Eq 16")
+            ax.plot(k, records.steady(chang_misra_nu(k)), ":", label="Chang & Misra Eq 16")
         if name == "eq17_E" and "mean_radius_m" in table:
             r = table["mean_radius_m"].astype(float).mean()
             n_c = table["n_bonds"].astype(float).mean()
             kn = (table["mean_bond_kn_N_per_m"].astype(float) / (table["E_STAR"].astype(float) * 1e9)).mean()
             vol = (table["WIDTH"].astype(float) * table["HEIGHT"].astype(float)).mean() * THICKNESS
-            ax.plot(k, _steady(chang_misra_E_over_E_star(k, r, n_c, kn, vol)), ":", label="Chang & Misra Eq 18")
+            ax.plot(k, records.steady(chang_misra_E_over_E_star(k, r, n_c, kn, vol)), ":", label="Chang & Misra Eq 18")
         ax.set_xlabel("k*")
         ax.set_ylabel(label)
         ax.legend(fontsize=8)
-        fitted = _steady(evaluate(coefficients, name, **k_star_regressors(d["k_star"])))
-        res.plot(fitted, _steady(d[col] - fitted), "o", ms=4)
+        fitted = records.steady(evaluate(coefficients, name, **k_star_regressors(d["k_star"])))
+        res.plot(fitted, records.steady(d[col] - fitted), "o", ms=4)
         res.axhline(0, color="k", lw=0.7)
         res.set_xlabel(f"fitted {label}")
         res.set_ylabel("residual")
@@ -294,7 +287,7 @@ def _plots(table, coefficients, folder):
         plt.close(fig)
     fig, (ax, res) = plt.subplots(1, 2, figsize=(10, 4))
     terms = coefficients["eq20_UCS"]["terms"]
-    fitted = _steady(evaluate(coefficients, "eq20_UCS", **{t: d[t] for t in terms}))
+    fitted = records.steady(evaluate(coefficients, "eq20_UCS", **{t: d[t] for t in terms}))
     peaked = reached_peak(table)
     ax.plot(d["UCS_over_c"][peaked], fitted[peaked], "o", ms=4, label="fitted sets")
     if (~peaked).any():
@@ -305,7 +298,7 @@ def _plots(table, coefficients, folder):
     ax.plot(lim, lim, "k-", lw=0.7)
     ax.set_xlabel("UCS/c (YADE)")
     ax.set_ylabel("UCS/c (Eq 20 fit)")
-    res.plot(fitted[peaked], _steady(d["UCS_over_c"] - fitted)[peaked], "o", ms=4)
+    res.plot(fitted[peaked], records.steady(d["UCS_over_c"] - fitted)[peaked], "o", ms=4)
     res.axhline(0, color="k", lw=0.7)
     res.set_xlabel("fitted UCS/c")
     res.set_ylabel("residual")
