@@ -209,17 +209,7 @@ FIT_DIGITS = 10
 def fit_json(value, digits: int = FIT_DIGITS) -> str:
     """JSON text of an analysis output with every float rounded to ``digits`` significant digits
     (NaN and infinities as null), keys sorted."""
-    return json.dumps(_rounded(_clean(value), digits), indent=1, sort_keys=True) + "\n"
-
-
-def _rounded(value, digits: int):
-    if isinstance(value, float):
-        return float(f"{value:.{digits}g}")
-    if isinstance(value, dict):
-        return {k: _rounded(v, digits) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_rounded(v, digits) for v in value]
-    return value
+    return json.dumps(steady(_clean(value), digits), indent=1, sort_keys=True) + "\n"
 
 
 def steady(value, digits: int = FIT_DIGITS):

@@ -28,7 +28,6 @@ and the leave-one-out prediction error of the property itself, in percent.
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
@@ -253,7 +252,7 @@ def _plots(table, coefficients, folder):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from analysis.model.flatjoint import THICKNESS
-    coefficients = json.loads(records.fit_json(coefficients))    # as committed, not the fit's last bits
+    coefficients = records.steady(coefficients)    # as committed, not the fit's last bits
     d = design(table)
     k = np.linspace(d["k_star"].min(), d["k_star"].max(), 100)
     paper = {"eq15_nu": (0.155, 0.053), "eq17_E": (-0.185, 1.151), "eq19_TS": (-0.035, 0.596)}
