@@ -272,6 +272,38 @@ def test_a_campaign_s_cost_is_estimated_before_anything_runs(tmp_path):
     assert not (tmp_path / "runs.csv").exists() and not list((tmp_path / "records").glob("dtt*"))
 
 
+def test_a_scene_with_few_records_of_its_own_is_estimated_on_the_other_campaigns_runs(tmp_path):
+    """model_change's one DTT ran 4290 s beside the test suite (20 times every other campaign's rate):
+    the median of its two records made each UCS test left 2.4 h, which never fitted in a session."""
+    def campaign(name, walls, todo=(), wd=45):
+        jobs, folder = [], tmp_path / name
+        folder.mkdir()
+        for i, (scene, wall) in enumerate(list(walls) + [(scene, None) for scene in todo]):
+            out = folder / f"j{i}.json"
+            if wall is not None:
+                out.write_text(json.dumps(dict(wall_time_s=wall, model_version=records.MODEL_VERSION)))
+            jobs.append({"description": f"j{i}", "!SCRIPT": scene, "OUT": str(out), "WD": wd})
+        cr.write_table(str(tmp_path / f"{name}.table"), jobs)
+        return str(tmp_path / f"{name}.table")
+    own = campaign("model_change", [(UCS, 1200.0), (DTT, 4290.0)], todo=(UCS, UCS))
+    ucs_row = {"!SCRIPT": UCS, "WD": 45, "description": "u"}
+    alone = cr.estimate(own)
+    assert alone["core_hours"] > 2 * 2.0           # the pooled median of a UCS test and an outlier DTT
+    others = campaign("regression", [(UCS, 1000.0), (UCS, 1100.0), (UCS, 1300.0), (DTT, 200.0)])
+    lent = cr.borrowed_rates([own])
+    assert set(lent) == {UCS}                      # one DTT lends no rate
+    assert lent[UCS] * cr.cost_weight(ucs_row) == pytest.approx(1100.0)
+    e = cr.estimate(own)
+    assert e["core_hours"] == pytest.approx(2 * 1100.0 / 3600)
+    # a scene with records enough of its own keeps its own rate; the other table lends nothing to itself
+    assert cr.borrowed_rates([others]) == {}
+    rates = cr.scene_rates([r for r in cr.read_table(others) if cr.finished(r)], {UCS: 1.0, DTT: 2.0})
+    assert rates[UCS] * cr.cost_weight(ucs_row) == pytest.approx(1100.0) and rates[DTT] == 2.0
+    out = subprocess.run([sys.executable, "-m", "analysis.campaign.campaign_runner", "--estimate",
+                          campaign("fresh", [], todo=(UCS,), wd=30)], cwd=REPO, capture_output=True, text=True)
+    assert out.returncode == 0 and "from the other campaigns' runs of its scenes" in out.stdout, out.stdout
+
+
 def test_a_job_still_running_from_an_earlier_pool_is_not_started_again_nor_cleared(tmp_path):
     # a run longer than a session, left going at its stop: the next pool must neither start it a
     # second time (two processes writing one record) nor remove the files it is writing

@@ -319,7 +319,7 @@ def _prepare(table_path: str, collect_to: str | None, echo, check_first=lambda: 
     os.makedirs(logs, exist_ok=True)
     return {"table": table_path, "rows": rows, "todo": todo, "skipped": skipped, "logs": logs, "runs_csv": runs_csv,
             "carried": sorted(carried.values()), "carried_rows": {pid: line for line, pid in carried.items()},
-            "interrupted": interrupted_seconds(interrupted_csv(runs_csv))}
+            "interrupted": interrupted_seconds(interrupted_csv(runs_csv)), "borrowed": borrowed_rates([table_path])}
 
 
 def _summary(campaign: dict, echo) -> dict:
@@ -440,7 +440,8 @@ def _run_pool(campaigns: list, jobs: int, echo, finish_by: float | None, fills: 
     longer than their estimate nor take lines of another table.)"""
     n_main = len(campaigns) - fills
     if finish_by is not None:
-        per_cost = scene_rates([r for c in campaigns for r in c["rows"] if finished(r)])
+        per_cost = scene_rates([r for c in campaigns for r in c["rows"] if finished(r)],
+                               borrowed_rates([c["table"] for c in campaigns]))
         every = [r for c in campaigns[:n_main] for r in c["todo"]]
         lower = {job: s for c in campaigns[:n_main] for job, s in c.get("interrupted", {}).items()}
         _, ending = deadline_order(every, jobs, finish_by - time.time(), job_estimate(per_cost, lower),
@@ -570,7 +571,8 @@ def pool_time_left(campaigns: list, pendings: list, running: list, n_main: int, 
     have left of theirs, shared by the cores.  (The pool's own time so far per finished job would
     count the cores that jobs of an earlier pool held, and a first job that ran long, many times.)"""
     now = time.time()
-    to_start = sum(job_estimate(scene_rates([r for r in campaigns[k]["rows"] if finished(r)]),
+    to_start = sum(job_estimate(scene_rates([r for r in campaigns[k]["rows"] if finished(r)],
+                                            campaigns[k].get("borrowed")),
                                 campaigns[k].get("interrupted", {}))(r)
                    for k in range(n_main) for r in pendings[k])
     in_flight = sum(max(0.0, e[3] - now) for e in running if e[1] < n_main)
@@ -592,7 +594,8 @@ def _pool_loop(campaigns, jobs, echo, finish_by, n_main, pendings, done, running
             _copy_to_pending(campaigns, pendings, row, echo)
         while len(running) + len(carried) < jobs:
             _drop_finished_elsewhere(campaigns, pendings, echo)
-            estimates = [job_estimate(scene_rates([r for r in c["rows"] if finished(r)]), c.get("interrupted", {}))
+            estimates = [job_estimate(scene_rates([r for r in c["rows"] if finished(r)], c.get("borrowed")),
+                                      c.get("interrupted", {}))
                          for c in campaigns]
             now = time.time()
             startable = waiting_for_a_running_twin(pendings, [e[2] for e in running] + carried_over(campaigns))
@@ -820,15 +823,40 @@ def interrupted_seconds(path: str) -> dict:
 MIN_RECORDS_PER_SCENE = 3
 
 
-def scene_rates(done: list) -> dict:
+def scene_rates(done: list, borrowed: dict | None = None) -> dict:
     """Seconds per unit of cost of a campaign's finished jobs: {None: all of them (seconds_per_cost),
-    scene: that scene's own, where it has MIN_RECORDS_PER_SCENE records}."""
+    scene: that scene's own, where it has MIN_RECORDS_PER_SCENE records, else the ``borrowed`` rate
+    of that scene (borrowed_rates), if any}."""
     rates = {None: seconds_per_cost(done)}
+    rates.update(borrowed or {})
     for scene in {r.get("!SCRIPT") for r in done}:
         own = [r for r in done if r.get("!SCRIPT") == scene]
         if len(own) >= MIN_RECORDS_PER_SCENE:
             rates[scene] = seconds_per_cost(own)
     return rates
+
+
+def borrowed_rates(table_paths: list) -> dict:
+    """{scene: seconds per unit of cost} from the finished records of the other campaigns in the
+    tables' folder, for each scene they hold MIN_RECORDS_PER_SCENE records of: the estimate of a
+    scene a campaign has fewer records of.  (The campaign's pooled median of two or three records
+    of different scenes is no estimate: model_change's one DTT ran 4290 s beside the test suite, 20
+    times every other campaign's rate, and made each of its UCS tests 2.4 h, which never fitted in a
+    session, where the other campaigns' UCS tests give 20 min.)"""
+    if not table_paths:
+        return {}
+    import glob
+    own = {os.path.abspath(t) for t in table_paths}
+    folder = os.path.dirname(os.path.abspath(table_paths[0]))
+    done = []
+    for path in sorted(glob.glob(os.path.join(folder, "*.table"))):
+        if os.path.abspath(path) in own:
+            continue
+        try:
+            done += [r for r in read_table(path) if finished(r)]
+        except (CampaignError, OSError):
+            continue          # a table being written, or not one: it lends nothing
+    return {scene: rate for scene, rate in scene_rates(done).items() if scene is not None}
 
 
 def scene_rate(table_path: str, scene: str) -> float | None:
@@ -906,19 +934,23 @@ def deadline_order(todo: list, jobs: int, seconds_left: float, estimate, margin:
 def estimate(table_path: str, jobs: int = 2) -> dict:
     """What a campaign has left, before anything runs: jobs done and to run, and the core-hours and
     wall hours (on ``jobs`` cores) of the rest, from its cost weights and the wall time per unit of
-    weight of its own finished records (FALLBACK_SECONDS_PER_COST if it has none)."""
+    weight of its own finished records (scene_rates, with the other campaigns' rates of a scene it
+    has few records of; FALLBACK_SECONDS_PER_COST if there are none)."""
     rows = read_table(table_path)
     check(rows, table_path)
     done = [r for r in rows if finished(r)]
     donors = record_reuse.candidates(sorted({os.path.dirname(record_file(r)) for r in rows}))
     # a job another campaign's record serves will be copied, at no cost
     todo = [r for r in rows if not finished(r) and record_reuse.donor_for(r, record_file(r), donors) is None]
-    job_s = job_estimate(scene_rates(done), interrupted_seconds(interrupted_csv(default_runs_csv(table_path))))
+    borrowed = borrowed_rates([table_path])
+    job_s = job_estimate(scene_rates(done, borrowed),
+                         interrupted_seconds(interrupted_csv(default_runs_csv(table_path))))
     core_s = sum(job_s(r) for r in todo)
     longest = max((job_s(r) for r in todo), default=0.0)
     return {"campaign": campaign_name(table_path), "jobs": len(rows), "done": len(done), "to_run": len(todo),
             "to_copy": len(rows) - len(done) - len(todo),
-            "measured": bool(done), "core_hours": core_s / 3600.0,
+            "measured": bool(done), "borrowed": all(r["!SCRIPT"] in borrowed for r in todo),
+            "core_hours": core_s / 3600.0,
             # the pool ends no earlier than its longest job
             "wall_hours": max(core_s / max(1, jobs), longest) / 3600.0}
 
@@ -1074,7 +1106,9 @@ def main(argv=None) -> int:
                       + (f" ({e['to_copy']} more to copy from the same runs of other campaigns)" if e["to_copy"] else "")
                       + ": about "
                       f"{e['core_hours']:.1f} core-hours, {e['wall_hours']:.1f} h on {args.jobs} cores"
-                      + ("" if e["measured"] or not e["to_run"] else f" (no record yet: a w/d 45 UCS test taken as {FALLBACK_MINUTES_PER_WD45_UCS} min)"))
+                      + ("" if e["measured"] or not e["to_run"] else
+                         " (no record yet: from the other campaigns' runs of its scenes)" if e["borrowed"] else
+                         f" (no record yet: a w/d 45 UCS test taken as {FALLBACK_MINUTES_PER_WD45_UCS} min)"))
         except CampaignError as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
