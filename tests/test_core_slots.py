@@ -237,6 +237,17 @@ def test_near_the_stop_the_longest_run_that_fits_goes_first_and_far_from_it_the_
     idle.touch()
     assert not core_slots._first_in_line(str(waiting), ucs)
     os.remove(idle)
+    # a rock between two runs that waits again holds its place with its runs, which may be passed
+    # (session 39: granite's marker stopped sandstone's run, which granite's short runs gave way to)
+    idle.touch()
+    short = [_ticket(waiting, 1, i, 300, now + 2_000) for i in (4, 5)]
+    assert core_slots._first_in_line(str(waiting), ucs)
+    assert [core_slots._first_in_line(str(waiting), t) for t in short] == [False, False]
+    os.remove(waiting / ucs)                          # the UCS test has its core: the normal order again
+    assert [core_slots._first_in_line(str(waiting), t) for t in [dtt1] + short] == [True, False, False]
+    ucs = _ticket(waiting, 2, 3, 1800, now + 2_000)
+    for name in short + [idle.name]:
+        os.remove(waiting / name)
     pool = _ticket(waiting, 1, 0, kind="queue")                       # a pool's ticket: no estimate
     assert not core_slots._first_in_line(str(waiting), ucs)
     os.remove(waiting / pool)
@@ -263,6 +274,32 @@ def test_near_the_stop_waiting_runs_take_the_core_longest_first_and_none_is_stuc
     # the longest first; then the other two (21 s) fit in the time left, and go in their order
     assert got == [(3, 30), (0, 10), (0, 11)]
     assert os.listdir(os.path.join(folder, "waiting")) == []
+
+
+def test_near_the_stop_a_rock_between_runs_does_not_stop_a_longer_run_of_another(tmp_path):
+    """Session 39: granite (rank 3) had freed its core (its idle marker) and waited with two short
+    UCS tests; sandstone (rank 4) waited with a longer one. The short ones gave way to it, and it
+    could not pass granite's marker: a free core stood idle."""
+    folder, got = str(tmp_path / "cores"), []
+    finish_by = time.time() + 35
+    waiting = os.path.join(folder, "waiting")
+
+    def wait(rank, needs):
+        with core_slots.held(folder, 1, rank, poll_s=0.02, needs_s=needs, finish_by=finish_by):
+            got.append((rank, needs))
+    with core_slots.held(folder, 1, 0, poll_s=0.02):       # the only core is busy
+        os.makedirs(waiting, exist_ok=True)
+        open(os.path.join(waiting, core_slots._marker(3, os.getpid(), "idle")), "w").close()
+        threads = []
+        for rank, needs in ((3, 10), (3, 11), (4, 30)):      # 51 s that fit, 35 s left
+            threads.append(threading.Thread(target=wait, args=(rank, needs)))
+            threads[-1].start()
+            deadline = time.time() + 10
+            while len(os.listdir(waiting)) < len(threads) + 1 and time.time() < deadline:
+                time.sleep(0.01)
+    for t in threads:
+        t.join(10)
+    assert got == [(4, 30), (3, 10), (3, 11)]
 
 
 def test_a_calibration_run_waits_with_its_estimate_and_the_stop_in_its_ticket(tmp_path, monkeypatch):

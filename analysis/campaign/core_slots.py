@@ -127,18 +127,24 @@ def _first_in_line(waiting: str, ticket: str) -> bool:
     first instead, as the campaign runner orders its last hour (session 37: Hawkesbury's three short
     DTTs took both cores ahead of coal's 28 min UCS test, which then no longer fitted): a fitting
     ticket passes those before it that are shorter or do not fit, and gives way to a longer fitting
-    one after it. Markers and tickets without an estimate (a campaign pool's) are never passed."""
+    one after it. Tickets without an estimate (a campaign pool's) are never passed, nor the marker
+    of a rock that has no run waiting; a rock's marker gives way to its own waiting runs, which hold
+    its place (session 39: granite's idle marker stopped sandstone's longer run, and granite's short
+    runs gave way to it: a core stood idle until one of them stopped fitting)."""
     rank = ticket.split("_")[0]
     names = sorted(os.listdir(waiting))
     now = time.time()
     crunch = _crunch(waiting, names, now)
     own = crunch.get(ticket) if crunch else None      # None: this ticket keeps the normal order
+    # the ranks with a run waiting: their tickets hold their places, which their markers held
+    in_line = {name.split("_")[0] for name in names
+               if name.rsplit("_", 1)[-1] not in MARKERS and _ticket_alive(name)}
     for name in names:
         if name == ticket:
             return own is None or not any(needs[0] > own[0] for other, needs in crunch.items()
                                           if other > ticket)
-        if name.split("_")[0] == rank and name.rsplit("_", 1)[-1] in MARKERS:
-            continue           # our own rock's place, which our ticket now holds
+        if name.rsplit("_", 1)[-1] in MARKERS and name.split("_")[0] in in_line | {rank}:
+            continue           # a place its rock's waiting runs hold now (ours, or one we may pass)
         if _ticket_alive(name):
             if own is not None and name.rsplit("_", 1)[-1] not in MARKERS:
                 needs = _needs(os.path.join(waiting, name))
