@@ -21,7 +21,7 @@ CLAIM := $(PY) -m analysis.campaign.core_slots --
 QUIET_YADE := grep -v -E "^(Welcome to Yade|Using python version|TCP python prompt|XMLRPC info provider|Running script)" || true
 
 .PHONY: setup ucs biaxial brazilian dtt envelope biaxial-cost envelope-sweep brazilian-rate bts-ratio bts-rocks findings test clean-cache cost-accuracy benchmark benchmark-body-order sensitivity wd-sweep regression calibrate validate \
-        model-change stop-rule g0-rule slurm-local benchmark-executors regression-design study carving results-summary \
+        model-change stop-rule g0-rule crack-thresholds slurm-local benchmark-executors regression-design study carving results-summary \
         campaign-costs campaigns
 JOBS ?= 2
 # where campaign jobs and calibration runs execute: local (yade-batch, JOBS at a time) or slurm
@@ -129,6 +129,12 @@ wd-sweep: setup
 regression: setup
 	if [ -z '$(FIT_ONLY)' ]; then $(RUNNER) campaigns/regression.table; fi
 	$(PY) -m analysis.fits.regression
+
+## crack-thresholds: crack initiation and damage (σci/σc, σcd/σc) of the regression's UCS curves, fitted on
+##   k*, t/c, φb, against the lab's ranges; the calibrated rocks placed on the fit; results/crack_thresholds/
+crack-thresholds: setup
+	$(RUNNER) campaigns/regression.table
+	$(PY) -m analysis.studies.crack_thresholds
 
 ## regression-design: how many Sobol sets the fit needs: prefixes of a finished campaign refitted (default: model
 ##   version 2's 74 sets, results/regression/model_v2/; OLD=<rev> the runs at a revision, e.g. version 1's

@@ -17,6 +17,7 @@ REPO = records.REPO
 # make target -> the results folder its analysis writes
 STUDY_TARGETS = {"cost-accuracy": "cost_accuracy", "brazilian-rate": "brazilian_rate", "biaxial-cost": "biaxial_cost",
                  "model-change": "model_change", "stop-rule": "stop_rule", "g0-rule": "g0_rule", "carving": "carving",
+                 "crack-thresholds": "crack_thresholds",
                  "sensitivity": "sensitivity", "wd-sweep": "wd_sweep", "regression": "regression",
                  "bts-ratio": "bts_ratio", "envelope-sweep": "envelope_sweep"}
 

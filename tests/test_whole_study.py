@@ -98,6 +98,8 @@ def test_from_nothing_every_step_runs_once_its_inputs_are_complete_and_in_depend
     assert calls[-2:] == ["findings", "results-summary"]
     for target in ws.ANALYSIS:
         assert calls.count(target) == 1, target
+    # the crack thresholds place the calibrated rocks on their fit: made again once the rocks moved
+    assert len(calls) - 1 - calls[::-1].index("crack-thresholds") > second_validate
     assert all(fake.complete.values()) and all(fake.state().final(r) for r in fake.state().rocks)
 
 

@@ -1,0 +1,90 @@
+"""Crack initiation and crack damage read off compression curves (no YADE): the thresholds of
+curves whose answer is known, and what the committed regression records say about the model."""
+import os
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from analysis.lab import crack_thresholds as ct
+from analysis.studies import crack_thresholds as study
+from conftest import REPO
+
+
+def synthetic_curve(peak=100e6, nu=0.25, dilation_from=None, b=625.0, crack_from=None, n=201, E=50e9):
+    """A compression curve up to its peak: elastic (lateral = ν × axial); above ``dilation_from`` (a
+    fraction of the peak) the lateral strain gains b ε_x², ε_x = (σ - σ0)/E, so that the tangent ratio
+    dε_l/dε_a = ν + 2 b ε_x reaches 1 at σ = σ0 + E (1 - ν) / (2 b); cracks (1 % of the bonds) from
+    ``crack_from`` (a fraction of the peak) on."""
+    stress = np.linspace(0.0, peak, n)
+    axial = stress / E
+    lateral = nu * axial
+    if dilation_from is not None:
+        lateral = lateral + b * (np.clip(stress - dilation_from * peak, 0.0, None) / E) ** 2
+    cracked = np.zeros(n) if crack_from is None else np.where(stress > crack_from * peak, 0.01, 0.0)
+    return pd.DataFrame({"stress_Pa": stress, "local_strain_xx": lateral, "local_strain_yy": -axial,
+                         "cracked_fraction": cracked})
+
+
+def test_an_elastic_curve_compacts_to_its_peak_and_never_cracks():
+    t = ct.thresholds(synthetic_curve())
+    assert t["crack_damage"] == 1.0 and t["crack_initiation"] == 1.0 and t["cracked_fraction_at_peak"] == 0.0
+
+
+def test_the_damage_threshold_is_where_the_tangent_ratio_reaches_one():
+    peak, E, nu, b = 100e6, 50e9, 0.25, 625.0
+    for start in (0.1, 0.3, 0.5):
+        curve = synthetic_curve(peak=peak, nu=nu, dilation_from=start, b=b, E=E, n=4001)
+        sigma_cd = start * peak + E * (1 - nu) / (2 * b)          # 30 MPa above the start
+        assert ct.thresholds(curve)["crack_damage"] == pytest.approx(sigma_cd / peak, abs=1e-3)
+    # dilatancy that would start past the peak: the specimen compacts up to it
+    assert ct.thresholds(synthetic_curve(dilation_from=0.9, b=b))["crack_damage"] == 1.0
+
+
+def test_the_initiation_threshold_is_the_first_stress_past_the_broken_fraction():
+    curve = synthetic_curve(crack_from=0.42, n=1001)
+    assert ct.thresholds(curve)["crack_initiation"] == pytest.approx(0.42, abs=2e-3)
+    assert ct.thresholds(curve, fraction=0.02)["crack_initiation"] == 1.0
+
+
+def test_samples_after_the_peak_are_not_read():
+    curve = synthetic_curve(crack_from=0.5)
+    tail = pd.DataFrame({"stress_Pa": [50e6, 20e6], "local_strain_xx": [1.0, 2.0], "local_strain_yy": [-1.0, -1.0],
+                         "cracked_fraction": [0.5, 0.6]})
+    t = ct.thresholds(pd.concat([curve, tail], ignore_index=True))
+    assert t["crack_damage"] == 1.0 and t["cracked_fraction_at_peak"] == pytest.approx(0.01)
+
+
+def test_a_curve_without_the_gauge_strains_is_refused_naming_them():
+    curve = synthetic_curve().drop(columns=["local_strain_xx"])
+    with pytest.raises(ct.CurveError, match="local_strain_xx"):
+        ct.thresholds(curve)
+
+
+@pytest.fixture(scope="module")
+def regression_table():
+    runs_csv = os.path.join(REPO, "results", "regression", "runs.csv")
+    if not os.path.exists(runs_csv):
+        pytest.skip("no regression campaign committed")
+    from analysis.campaign import records
+    return study.measure(records.read_runs(runs_csv), os.path.join(REPO, "results", "regression"))
+
+
+def test_on_the_regression_records_a_high_k_star_dilates_early_and_e_star_and_c_do_not_matter(regression_table):
+    fitted = study.fits(regression_table)
+    cd = fitted["crack_damage"]
+    assert cd["coefficients"]["K_STAR"]["value"] < 0 and cd["coefficients"]["K_STAR"]["p_value"] < 1e-6
+    assert cd["coefficients"]["t_over_c"]["value"] > 0
+    assert cd["r_squared"] > 0.8
+    # scale-free: E* and c add nothing to a ratio of stresses at a given t/c
+    assert min(cd["with_scale_terms"]["p_values"].values()) > 0.05
+    low = regression_table[regression_table["K_STAR"] < 3]["crack_damage"].median()
+    high = regression_table[regression_table["K_STAR"] > 5]["crack_damage"].median()
+    assert low > 0.8 and high < 0.5
+    # cracking starts before dilatancy in every set
+    assert (regression_table["crack_initiation"] <= regression_table["crack_damage"] + 1e-9).all()
+
+
+def test_a_tangent_nu50_above_one_goes_with_dilatancy_before_half_the_strength(regression_table):
+    agree = study.nu50_agreement(regression_table)
+    assert agree["agree"] >= 0.9 * agree["of"]
