@@ -113,3 +113,12 @@ def test_the_envelope_table_says_where_each_calibration_started_and_sets_the_fou
     assert "four-property calibration | 15, 150" in row and "| 44 |" in row
     assert "marble" not in text                         # not calibrated to its envelope
     assert all(line.count("|") == 11 for line in text.splitlines() if line.startswith("|"))
+
+
+def test_a_rock_whose_tangent_nu50_exceeds_one_is_said_to_dilate_before_half_its_strength():
+    def rock(nu50):
+        return {"modulus": "initial", "moduli": {"E_GPa": {"mean": 20.0}, "E50_GPa": {"mean": 15.0},
+                                                 "nu": {"mean": 0.3}, "nu50": {"mean": nu50}}}
+    text = validation.moduli_markdown({"stiff": rock(0.45), "weak": rock(1.2)})
+    assert "ν50 above 1 (weak)" in text and "stiff)" not in text
+    assert "ν50 above 1" not in validation.moduli_markdown({"stiff": rock(0.45)})

@@ -198,6 +198,14 @@ def moduli_markdown(results: dict) -> str:
         e, e50, nu, nu50 = (m[k]["mean"] for k in ("E_GPa", "E50_GPa", "nu", "nu50"))
         lines.append(f"| {rock} | {r.get('modulus', 'initial')} | {e:.4g} | {e50:.4g} | {e50 / e:.3f} | "
                      f"{nu:.3f} | {nu50:.3f} |")
+    dilating = [rock for rock, r in results.items() if (r.get("moduli") or {}).get("nu50", {}).get("mean", 0) > 1]
+    if dilating:
+        from analysis.lab.crack_thresholds import LAB_RANGES
+        low, high = LAB_RANGES["crack_damage"]
+        lines += ["", f"ν50 above 1 ({', '.join(dilating)}): at half the strength the lateral strain already grows "
+                  "faster than the axial one, so the specimen dilates there (in the plane its area strain reverses "
+                  "where dε_l/dε_a = 1): its crack-damage threshold lies below σc/2, where rock's lies at about "
+                  f"{low:g}–{high:g} σc ([crack_thresholds/report.md](../crack_thresholds/report.md))."]
     if len(older) == len(results):
         lines = lines[:1]
     if older:
