@@ -88,3 +88,14 @@ def test_on_the_regression_records_a_high_k_star_dilates_early_and_e_star_and_c_
 def test_a_tangent_nu50_above_one_goes_with_dilatancy_before_half_the_strength(regression_table):
     agree = study.nu50_agreement(regression_table)
     assert agree["agree"] >= 0.9 * agree["of"]
+
+
+def test_a_user_s_rock_that_dilates_early_is_said_so_and_a_stiff_one_is_not(capsys):
+    if not os.path.exists(study.FIT_JSON):
+        pytest.skip("no crack-threshold fit committed")
+    from yade_scripts import calibrated_rock
+    calibrated_rock.micro_parameters(micro={"K_STAR": 6.5, "T_BOND": 2.0, "C_BOND": 20.0})
+    err = capsys.readouterr().err
+    assert "dilates from about" in err and "k*=6.5" in err
+    calibrated_rock.micro_parameters(micro={"K_STAR": 1.8, "T_BOND": 10.0, "C_BOND": 30.0})
+    assert "dilates" not in capsys.readouterr().err

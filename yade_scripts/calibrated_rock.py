@@ -62,7 +62,21 @@ def micro_parameters(rock: str = None, micro: dict = None, folder: str = None) -
     if unknown:
         raise RockError(f"micro: unknown micro-parameter(s) {', '.join(unknown)}; known: {', '.join(MICRO)}")
     values.update(micro or {})
+    _warn_early_dilatancy(values)
     return values
+
+
+def _warn_early_dilatancy(values: dict):
+    """A rock whose micro-parameters dilate far earlier than rock does (results/crack_thresholds/)
+    still matches UCS, TS, E and ν, but not what depends on its dilatancy: say so."""
+    from analysis.studies.crack_thresholds import early_dilatancy
+    from analysis.lab.crack_thresholds import LAB_RANGES
+    ratio = early_dilatancy(values)
+    if ratio is not None:
+        low, high = LAB_RANGES["crack_damage"]
+        print(f"note: at k*={values.get('K_STAR')}, this model dilates from about {max(ratio, 0):.2f} of its "
+              f"strength (crack damage σcd; rock: {low:g}-{high:g}); volumetric strain, bulking and post-peak "
+              "in this scene will come early (results/crack_thresholds/report.md)", file=sys.stderr, flush=True)
 
 
 def build(outline, wd: float, rock: str = None, micro: dict = None, seed: int = 1, other_bodies: bool = True,

@@ -20,7 +20,6 @@ import sys
 
 import numpy as np
 import pandas as pd
-import statsmodels.api as sm
 
 from analysis.campaign import records
 from analysis.fits import regression
@@ -54,6 +53,7 @@ def measure(runs: pd.DataFrame, folder: str) -> pd.DataFrame:
 
 
 def fit(table: pd.DataFrame, response: str, terms=TERMS):
+    import statsmodels.api as sm
     X = sm.add_constant(table[terms].astype(float), has_constant="add")
     return sm.OLS(table[response].astype(float), X).fit()
 
@@ -76,6 +76,24 @@ def predict(fitted: dict, response: str, k_star: float, t_over_c: float, phi_b: 
     c = fitted[response]["coefficients"]
     return (c["const"]["value"] + c["K_STAR"]["value"] * k_star + c["t_over_c"]["value"] * t_over_c
             + c["PHI_B"]["value"] * phi_b)
+
+
+FIT_JSON = os.path.join(FOLDER, "fit.json")
+
+
+def early_dilatancy(micro: dict, fit_path: str = FIT_JSON) -> float | None:
+    """σcd/σc the committed fit gives for micro-parameters (K_STAR, T_BOND, C_BOND, PHI_B; the
+    Table 4 base's for those left out) when it lies below the lab's range, else None (also when no
+    fit is committed)."""
+    if not os.path.exists(fit_path):
+        return None
+    from analysis.model import parameters
+    base = parameters.defaults("ucs")
+    value = {k: float(micro.get(k, base[k])) for k in ("K_STAR", "T_BOND", "C_BOND", "PHI_B")}
+    with open(fit_path) as f:
+        fitted = json.load(f)
+    ratio = predict(fitted, "crack_damage", value["K_STAR"], value["T_BOND"] / value["C_BOND"], value["PHI_B"])
+    return ratio if ratio < ct.LAB_RANGES["crack_damage"][0] else None
 
 
 def k_star_limit(fitted: dict, response: str, level: float, t_over_c: float, phi_b: float) -> float:
