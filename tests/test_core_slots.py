@@ -323,3 +323,33 @@ def test_a_calibration_run_waits_with_its_estimate_and_the_stop_in_its_ticket(tm
     assert asked == [(pytest.approx(0.06 * cost * campaign_runner.DEADLINE_MARGIN), finish_by)]
     cr.verify(micro, 10, (2,), str(tmp_path / "iter0"), 1, kinds=("ucs",))      # no stop: no estimate
     assert asked[-1] == (None, None)
+
+
+def test_a_core_left_free_while_runs_wait_is_reported_once_and_its_end_said(tmp_path):
+    waiting = tmp_path / "waiting"
+    waiting.mkdir()
+    now = [0.0]
+    watch = core_slots.IdleWatch(str(tmp_path), 2, limit_s=120, clock=lambda: now[0])
+    busy = os.open(str(tmp_path / "core0"), os.O_CREAT | os.O_RDWR)
+    fcntl.flock(busy, fcntl.LOCK_EX)                       # one core runs a test
+    _ticket(waiting, 3, 0, kind="idle")                    # a marker alone waits for nothing
+    assert watch.check() is None and core_slots.free_cores(str(tmp_path), 2) == 1
+    name = _ticket(waiting, 4, 1)                          # a run waits, the other core stays free
+    assert watch.check() is None                           # a poll's gap is no fault
+    now[0] = 119.0
+    assert watch.check() is None
+    now[0] = 130.0
+    said = watch.check()
+    assert said.startswith("warning: 1 of 2 cores free for 130 s while 1 run(s) wait") and name in said
+    assert "0003_" in said                                 # the marker that may hold it is named
+    now[0] = 200.0
+    assert watch.check() is None                           # said once per spell
+    other = os.open(str(tmp_path / "core1"), os.O_CREAT | os.O_RDWR)
+    fcntl.flock(other, fcntl.LOCK_EX)                      # the core is taken
+    assert watch.check() == "the idle core is taken again after 200 s"
+    assert watch.check() is None
+    # the probe leaves the cores as it found them
+    assert core_slots.free_cores(str(tmp_path), 2) == 0
+    os.close(other)
+    assert core_slots.free_cores(str(tmp_path), 2) == 1
+    os.close(busy)

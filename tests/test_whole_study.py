@@ -485,3 +485,13 @@ def test_the_base_tests_run_once_they_are_not_of_the_current_model_and_only_then
     assert not ws.base_current(ws.BASE_TESTS["ucs"], str(tmp_path))
     os.remove(dtt)
     assert not ws.base_current(ws.BASE_TESTS["dtt"], str(tmp_path))
+
+
+def test_locally_what_the_core_watch_says_is_printed_with_the_steps():
+    fake = FakeStudy(complete=ws.FIRST + (ws.DEFAULTS_CAMPAIGN,))
+    lanes = FakeLanes(fake)
+    said, lines = iter(["warning: 1 of 2 cores free for 130 s while 1 run(s) wait"]), []
+    plan = ws.steps([n for n, _ in ROCKS])
+    assert ws.run_lanes(plan, fake.state, lanes.start, echo=lines.append, sleep=lanes.sleep,
+                        watch=lambda: next(said, None)) == 0
+    assert sum("cores free for 130 s" in line for line in lines) == 1

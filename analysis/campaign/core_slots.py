@@ -167,6 +167,62 @@ def _try_cores(folder: str, count: int):
     return None
 
 
+def free_cores(folder: str, count: int) -> int:
+    """How many of the ``count`` cores no run holds now (each probed by taking and at once releasing
+    its lock: a waiter that tries it in that instant tries again at its next poll)."""
+    free = 0
+    for i in range(count):
+        fd = os.open(os.path.join(folder, f"core{i}"), os.O_CREAT | os.O_RDWR, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            free += 1
+        except BlockingIOError:
+            pass
+        finally:
+            os.close(fd)
+    return free
+
+
+def waiting_runs(folder: str) -> list[str]:
+    """The live tickets of runs (and pools) waiting for a core, first in order first; markers aside."""
+    waiting = os.path.join(folder, "waiting")
+    names = sorted(os.listdir(waiting)) if os.path.isdir(waiting) else []
+    return [n for n in names if n.rsplit("_", 1)[-1] not in MARKERS and _ticket_alive(n)]
+
+
+# a waiter polls every POLL_S and a rock between two iterations keeps its place for seconds: a core
+# free this long while runs wait is a fault of the order (session 39: a marker that blocked them)
+IDLE_WARN_S = 120.0
+
+
+class IdleWatch:
+    """Watches a shared pool for a core left free while runs wait for one: ``check()`` returns a
+    warning once such a spell has lasted ``limit_s``, and a line when it ends, else None."""
+
+    def __init__(self, folder: str, count: int, limit_s: float = IDLE_WARN_S, clock=time.time):
+        self.folder, self.count, self.limit_s, self.clock = folder, count, limit_s, clock
+        self.since, self.warned = None, False
+
+    def check(self) -> str | None:
+        now = self.clock()
+        waiters = waiting_runs(self.folder)
+        free = free_cores(self.folder, self.count) if waiters else 0
+        if free and waiters:
+            if self.since is None:
+                self.since = now
+            if not self.warned and now - self.since >= self.limit_s:
+                self.warned = True
+                markers = sorted(n for n in os.listdir(os.path.join(self.folder, "waiting"))
+                                 if n.rsplit("_", 1)[-1] in MARKERS)
+                return (f"warning: {free} of {self.count} cores free for {now - self.since:.0f} s while "
+                        f"{len(waiters)} run(s) wait (first: {waiters[0]}; markers: {', '.join(markers) or 'none'}; "
+                        f"in {os.path.join(self.folder, 'waiting')})")
+            return None
+        spell, warned = (now - self.since if self.since is not None else 0.0), self.warned
+        self.since, self.warned = None, False
+        return f"the idle core is taken again after {spell:.0f} s" if warned else None
+
+
 def expect(folder: str, ranks) -> None:
     """Hold the place of every rank in ``ranks`` until its process first claims a core (``calibrate_all``,
     before it launches the rocks): a rock that reads back its runs faster than the ones before it in

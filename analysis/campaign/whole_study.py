@@ -379,11 +379,12 @@ def lane(step: Step) -> str:
 
 def run_lanes(plan: list[Step], read_state: Callable[[], State], start: Callable[[list, str], object],
               deadline: float | None = None, echo=print, clock=time.time, poll_s: float = 5.0,
-              sleep=time.sleep) -> int:
+              sleep=time.sleep, watch=None) -> int:
     """run_study's local form: the rocks' steps and the campaigns' steps (``lane``) at once, each lane
     starting its first ready step whenever it is free (``start(make_args, lane)`` returns a handle
     whose ``poll()`` is None while the step runs, then its exit status), the final steps once neither
-    lane has one ready. Statuses, deadline and failures as run_study."""
+    lane has one ready. Statuses, deadline and failures as run_study. ``watch()``, called at every
+    poll, returns a line to print or None (core_slots.IdleWatch: a core left free while runs wait)."""
     ran, failed, stopped, running = set(), [], [], {}
     past = None         # the first step the deadline held back
     state = read_state()
@@ -412,6 +413,9 @@ def run_lanes(plan: list[Step], read_state: Callable[[], State], start: Callable
             echo(f"study: {time.strftime('%H:%M:%S')} {step.name}: make {' '.join(step.make(state))}")
             running["final"] = (step, start(step.make(state), "final"))
         sleep(poll_s)
+        said = watch() if watch is not None else None     # a core left free while runs wait
+        if said:
+            echo(f"study: {time.strftime('%H:%M:%S')} {said}")
         ended = False
         for name, (step, handle) in list(running.items()):
             status = handle.poll()
@@ -674,7 +678,7 @@ def main(argv=None) -> int:
         cores = core_slots.new_folder(os.path.join(REPO, "cache", "core_slots"))
         try:
             status = run_lanes(plan, state_now, make_starter(REPO, passed, env, mark, cores, jobs),
-                               deadline, echo=echo)
+                               deadline, echo=echo, watch=core_slots.IdleWatch(cores, jobs).check)
         finally:
             shutil.rmtree(cores, ignore_errors=True)
     else:        # on SLURM the cluster shares its nodes: one step after the other
