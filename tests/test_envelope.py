@@ -299,3 +299,27 @@ def test_the_envelope_figures_do_not_follow_the_last_bits_of_the_fits(tmp_path):
                                   for k, v in result["hoek_brown"].items()})
         envelope_study.plot(nudged, str(tmp_path / f"rock{i}.png"))
         assert _digest(tmp_path / f"rock{i}.png") == _digest(tmp_path / "rock.png")
+
+
+def test_the_crack_damage_ratio_is_read_in_deviator_terms_per_confinement():
+    """σcd of each run (its dilatancy onset, σ1 at the volumetric strain's reversal) over the peak, both
+    less σ3: a run that compacted up to its peak counts as 1, and the summary gives both ends."""
+    import pandas as pd
+    from analysis.studies import envelope_study as est
+    rows = []
+    for s3, ratio in ((0.0, 0.5), (20.0, 0.8)):
+        for seed in (1, 2):
+            peak = 100 + 4.0 * s3
+            onset = s3 + ratio * (peak - s3) if seed == 1 else None      # seed 2 compacts to its peak
+            rows.append(dict(job=f"biaxial_s3-{s3:g}_seed{seed}", SIGMA3=s3, SEED=seed, sigma1_peak_MPa=peak,
+                             dilatancy_onset_MPa=onset, stopped_by="post_peak_drop", wall_time_s=60.0,
+                             confinement_max_dev_pct=0.5))
+    study = dict(name="synthetic", source="test", wd=30.0, seeds=2, micro={}, m_i_lab=None)
+    result = est.summarize(study, pd.DataFrame(rows))
+    by = {b["sigma3_MPa"]: b["crack_damage_q_ratio_mean"] for b in result["by_confinement"]}
+    assert by == {0.0: pytest.approx(0.75), 20.0: pytest.approx(0.9)}
+    row = est.summary_table([result]).loc["synthetic"]
+    assert row["qcd_over_q_unconfined"] == pytest.approx(0.75) and row["qcd_over_q_top"] == pytest.approx(0.9)
+    # records without the onset (older scenes): no ratio
+    old = est.summarize(study, pd.DataFrame(rows).drop(columns=["dilatancy_onset_MPa"]))
+    assert all(b["crack_damage_q_ratio_mean"] is None for b in old["by_confinement"])

@@ -17,6 +17,8 @@ A rock loaded in uniaxial compression passes two thresholds before its peak:
   which grows while the specimen compacts and falls once it dilates.  σcd is the axial stress at the
   pre-peak maximum of ε_A: there the tangent ratio dε_l/dε_a reaches 1 (the 2D counterpart of
   ν = 0.5 in 3D), so a tangent Poisson's ratio ν50 above 1 places σcd below half the strength.
+  (lab_measurements.dilatancy_onset reads it; the confined scene records it on its sides' volumetric
+  strain as ``dilatancy_onset_MPa``.)
 
 Both are given as fractions of the peak stress.  Typical laboratory values for brittle rock are
 σci ≈ 0.3–0.5 σc and σcd ≈ 0.7–0.9 σc (Martin and Chandler 1994, Lac du Bonnet granite; Hoek and
@@ -27,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from analysis.lab.lab_measurements import WINDOW_CRACKED
+from analysis.lab.lab_measurements import WINDOW_CRACKED, dilatancy_onset
 
 INITIATION_FRACTION = WINDOW_CRACKED
 LAB_RANGES = {"crack_initiation": (0.3, 0.5), "crack_damage": (0.7, 0.9)}
@@ -65,7 +67,10 @@ def thresholds(curve: pd.DataFrame, fraction: float = INITIATION_FRACTION) -> di
     cracked = pre["cracked_fraction"].to_numpy(float)
     above = np.flatnonzero(cracked > fraction)
     initiation = stress[above[0]] / peak if len(above) else 1.0
-    damage = stress[int(np.argmax(area_strain(pre)))] / peak
+    strain = area_strain(pre)
+    onset = dilatancy_onset(strain, stress)       # NaN when the largest compaction is at an end
+    damage = onset / peak if np.isfinite(onset) else (1.0 if np.argmax(strain) == len(strain) - 1
+                                                      else stress[0] / peak)
     return {"crack_initiation": float(initiation), "crack_damage": float(damage),
             "cracked_fraction_at_peak": float(cracked[-1])}
 

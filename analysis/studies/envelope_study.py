@@ -167,8 +167,22 @@ def first_peak_fits(sigma3, sigma1_first) -> dict:
         return {"error": str(err)}
 
 
+def damage_ratio(runs) -> np.ndarray:
+    """Per run: the crack-damage threshold over the peak in deviator terms, (σcd − σ3)/(σ1 − σ3), from
+    the confined scene's dilatancy onset: 1 for a specimen that compacted up to its peak (no onset
+    recorded), NaN for records without the field. Rock keeps it at about 0.7–0.9 at every
+    confinement (analysis.lab.crack_thresholds)."""
+    import pandas as pd
+    if "dilatancy_onset_MPa" not in runs:
+        return np.full(len(runs), np.nan)
+    s3 = runs["SIGMA3"].to_numpy(float)
+    onset = pd.to_numeric(runs["dilatancy_onset_MPa"], errors="coerce").to_numpy(float)
+    return np.where(np.isfinite(onset), (onset - s3) / (runs["sigma1_peak_MPa"].to_numpy(float) - s3), 1.0)
+
+
 def summarize(study: dict, runs) -> dict:
     p = peaks(runs)
+    damage = damage_ratio(runs)
     s3, s1 = p["sigma3"][p["found"]], p["sigma1"][p["found"]]
     result = {"rock": study["name"], "source": study["source"], "wd": study["wd"], "seeds": study["seeds"],
               "micro_parameters": study["micro"], "model_version": records.MODEL_VERSION,
@@ -182,8 +196,10 @@ def summarize(study: dict, runs) -> dict:
     for level in sorted(set(p["sigma3"])):
         at = p["sigma3"] == level
         vals = p["sigma1"][at & p["found"]]
+        cd = damage[at & p["found"] & np.isfinite(damage)]
         result["by_confinement"].append({"sigma3_MPa": float(level), "runs": int(at.sum()),
                                          "peaks_found": int(len(vals)),
+                                         "crack_damage_q_ratio_mean": float(cd.mean()) if len(cd) else None,
                                          "sigma1_mean_MPa": float(vals.mean()) if len(vals) else None,
                                          "sigma1_sd_MPa": float(vals.std(ddof=1)) if len(vals) > 1 else None})
     result["mohr_coulomb"] = envelope.fit_mohr_coulomb(s3, s1)
@@ -254,6 +270,14 @@ def failure_row(result: dict, records_dir: str, path: str):
     return path
 
 
+def _damage_at(result: dict, pick):
+    """The mean crack-damage ratio at the lowest (``min``) or highest (``max``) confinement, or None."""
+    levels = result.get("by_confinement") or []
+    if not levels:
+        return None
+    return pick(levels, key=lambda b: b["sigma3_MPa"]).get("crack_damage_q_ratio_mean")
+
+
 def summary_table(results: list) -> "pd.DataFrame":
     """One row per rock's envelope: lab m_i, ours with its interval, φ, c, σci, cost."""
     import pandas as pd
@@ -266,6 +290,7 @@ def summary_table(results: list) -> "pd.DataFrame":
                      "c_MPa": mc["c_MPa"], "R2_hb": hb["R2"],
                      "rehardened_runs": r.get("first_peak", {}).get("rehardened_runs"),
                      "m_i_first_peak": r.get("first_peak", {}).get("hoek_brown", {}).get("m_i"),
+                     "qcd_over_q_unconfined": _damage_at(r, min), "qcd_over_q_top": _damage_at(r, max),
                      "simulations": r["simulations"],
                      "wall_time_h": r["wall_time_s"] / 3600.0, "model_version": r.get("model_version")})
     return pd.DataFrame(rows).set_index("rock").sort_index() if rows else pd.DataFrame()
@@ -282,8 +307,10 @@ def write_summary(folder: str):
     table.to_csv(os.path.join(folder, "summary.csv"), float_format="%.5g")
     records.write_text(os.path.join(folder, "summary.md"),
                        "# Failure envelopes (`make envelope`)\n\nHoek–Brown m_i with its 95 % interval, Mohr–Coulomb "
-                       "φ and c, against the lab m_i of Hoek's table where the rock type is in it; cost in simulations "
-                       "and summed simulation hours.\n\n" + markdown_table(table) + "\n")
+                       "φ and c, against the lab m_i of Hoek's table where the rock type is in it; `qcd_over_q_unconfined` and "
+                       "`_top`: the crack-damage threshold (the volumetric strain's reversal) over the peak, in deviator "
+                       "terms, at the lowest and the highest confinement (rock: about 0.7–0.9 at every confinement); "
+                       "cost in simulations and summed simulation hours.\n\n" + markdown_table(table) + "\n")
 
 
 def main(argv=None) -> int:
