@@ -81,6 +81,9 @@ def test_on_the_regression_records_a_high_k_star_dilates_early_and_e_star_and_c_
     low = regression_table[regression_table["K_STAR"] < 3]["crack_damage"].median()
     high = regression_table[regression_table["K_STAR"] > 5]["crack_damage"].median()
     assert low > 0.8 and high < 0.5
+    # the boundaries (platens, the specimen's width) tell the same story as the central gauge
+    from analysis.reporting import rank_correlation
+    assert rank_correlation(regression_table["crack_damage"], regression_table["crack_damage_boundary"]) > 0.8
     # cracking starts before dilatancy in every set
     assert (regression_table["crack_initiation"] <= regression_table["crack_damage"] + 1e-9).all()
 

@@ -56,8 +56,23 @@ def area_strain(curve: pd.DataFrame) -> np.ndarray:
     return (-curve["local_strain_yy"] - curve["local_strain_xx"]).to_numpy(float)
 
 
+def boundary_area_strain(curve: pd.DataFrame) -> np.ndarray:
+    """The same area strain read on the boundaries: the platens' axial strain less the relative growth
+    of the specimen's width (its particles' extent), as a lab reads it off platens and a chain gauge."""
+    width = curve["extent_x_m"].to_numpy(float)
+    return curve["axial_strain"].to_numpy(float) - (width / width[0] - 1.0)
+
+
+def _damage(strain: np.ndarray, stress: np.ndarray) -> float:
+    onset = dilatancy_onset(strain, stress)       # NaN when the largest compaction is at an end
+    if np.isfinite(onset):
+        return float(onset / stress[-1])
+    return 1.0 if np.argmax(strain) == len(strain) - 1 else float(stress[0] / stress[-1])
+
+
 def thresholds(curve: pd.DataFrame, fraction: float = INITIATION_FRACTION) -> dict:
-    """σci/σc, σcd/σc and the broken fraction of the bonds at the peak, from one test's curve.
+    """σci/σc, σcd/σc and the broken fraction of the bonds at the peak, from one test's curve (and
+    σcd/σc read on the boundaries, ``crack_damage_boundary``, where the curve has their columns).
 
     σci is 1 when the broken bonds never exceed ``fraction`` before the peak; σcd is 1 when the
     specimen compacts up to its peak."""
@@ -67,12 +82,11 @@ def thresholds(curve: pd.DataFrame, fraction: float = INITIATION_FRACTION) -> di
     cracked = pre["cracked_fraction"].to_numpy(float)
     above = np.flatnonzero(cracked > fraction)
     initiation = stress[above[0]] / peak if len(above) else 1.0
-    strain = area_strain(pre)
-    onset = dilatancy_onset(strain, stress)       # NaN when the largest compaction is at an end
-    damage = onset / peak if np.isfinite(onset) else (1.0 if np.argmax(strain) == len(strain) - 1
-                                                      else stress[0] / peak)
-    return {"crack_initiation": float(initiation), "crack_damage": float(damage),
-            "cracked_fraction_at_peak": float(cracked[-1])}
+    out = {"crack_initiation": float(initiation), "crack_damage": _damage(area_strain(pre), stress),
+           "cracked_fraction_at_peak": float(cracked[-1])}
+    if {"axial_strain", "extent_x_m"} <= set(pre.columns):
+        out["crack_damage_boundary"] = _damage(boundary_area_strain(pre), stress)
+    return out
 
 
 def in_lab_range(name: str, value: float) -> bool:

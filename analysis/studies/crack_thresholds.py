@@ -24,7 +24,7 @@ import pandas as pd
 from analysis.campaign import records
 from analysis.fits import regression
 from analysis.lab import crack_thresholds as ct
-from analysis.reporting import markdown_table
+from analysis.reporting import markdown_table, rank_correlation
 
 FOLDER = os.path.join(records.REPO, "results", "crack_thresholds")
 SOURCE = os.path.join(records.REPO, "results", "regression")
@@ -209,6 +209,11 @@ def report(table: pd.DataFrame, fitted: dict, rocks: pd.DataFrame) -> str:
              "above), as a ratio of stresses should.",
              f"- By the fit at φb 35°, σcd stays at or above {ct.LAB_RANGES['crack_damage'][0]:g} σc only for k* below "
              + ", ".join(f"{lim:.1f} (t/c {tc:g})" for tc, lim in limits.items()) + ".",
+             f"- Read on the boundaries instead (the platens' strain and the specimen's width, as a lab's "
+             f"platens and chain gauge), σcd/σc differs from the central gauge's by a median "
+             f"{(table['crack_damage_boundary'] - table['crack_damage']).abs().median():.3f} (rank correlation "
+             f"{rank_correlation(table['crack_damage'], table['crack_damage_boundary']):.2f}): the early "
+             "dilatancy is the specimen's, not the gauge's.",
              f"- ν50 > 1 goes with σcd < σc/2 in {agree['agree']} of {agree['of']} sets"
              + (f" (not in {', '.join(agree['disagree_jobs'])}: σcd near σc/2, where ν50's 40–60 % band "
                 "straddles the reversal)" if agree["disagree_jobs"] else "") + ".",
@@ -239,7 +244,8 @@ def report(table: pd.DataFrame, fitted: dict, rocks: pd.DataFrame) -> str:
         lines += ["No rock is calibrated on the current model yet (`make validate`).", ""]
     lines += ["## The sets", "", "One row per regression set (also `thresholds.csv`):", "",
               markdown_table(table[["K_STAR", "t_over_c", "PHI_B", "UCS_MPa", "nu", "nu50", "crack_initiation",
-                                    "crack_damage", "cracked_fraction_at_peak"]].sort_values("K_STAR"), digits=3)]
+                                    "crack_damage", "crack_damage_boundary", "cracked_fraction_at_peak"]]
+                             .sort_values("K_STAR"), digits=3)]
     return "\n".join(lines) + "\n"
 
 
