@@ -131,9 +131,10 @@ regression: setup
 	$(PY) -m analysis.fits.regression
 
 ## crack-thresholds: crack initiation and damage (σci/σc, σcd/σc) of the regression's UCS curves, fitted on
-##   k*, t/c, φb, against the lab's ranges; the calibrated rocks placed on the fit; results/crack_thresholds/
+##   k*, t/c, φb, against the lab's ranges; the calibrated rocks placed on the fit; the base under the
+##   default and the reference loading (cost-accuracy's runs); results/crack_thresholds/
 crack-thresholds: setup
-	$(RUNNER) campaigns/regression.table
+	$(RUNNER) campaigns/regression.table campaigns/cost_accuracy.table
 	$(PY) -m analysis.studies.crack_thresholds
 
 ## regression-design: how many Sobol sets the fit needs: prefixes of a finished campaign refitted (default: model

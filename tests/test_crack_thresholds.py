@@ -102,3 +102,16 @@ def test_a_user_s_rock_that_dilates_early_is_said_so_and_a_stiff_one_is_not(caps
     assert "dilates from about" in err and "k*=6.5" in err
     calibrated_rock.micro_parameters(micro={"K_STAR": 1.8, "T_BOND": 10.0, "C_BOND": 30.0})
     assert "dilates" not in capsys.readouterr().err
+
+
+def test_the_base_s_thresholds_do_not_depend_on_the_default_loading():
+    folder = study.COST_ACCURACY
+    if not os.path.exists(os.path.join(folder, "chosen.json")):
+        pytest.skip("no cost-accuracy campaign committed")
+    import json
+    from analysis.campaign import records
+    chosen = json.load(open(os.path.join(folder, "chosen.json")))["ucs"]["setting"]
+    check = study.loading_check(records.read_runs(os.path.join(folder, "runs.csv")), folder, chosen)
+    assert list(check.index) == ["reference", chosen] and (check["seeds"] == 3).all()
+    assert abs(check.loc[chosen, "crack_initiation"] - check.loc["reference", "crack_initiation"]) < 0.02
+    assert abs(check.loc[chosen, "crack_damage"] - check.loc["reference", "crack_damage"]) < 0.1

@@ -298,8 +298,8 @@ def steps(rock_names: list, local: bool = True) -> list[Step]:
             out.append(Step(f"analysis: {target}", lambda s, t=target: [t], lambda s, c=campaigns: s.done(*c),
                             f"campaign(s) {', '.join(campaigns)} complete"))
     # reads the regression's curves and places the calibrated rocks on its fit: again whenever a rock moves
-    out.append(Step("analysis: crack-thresholds", lambda s: ["crack-thresholds"], lambda s: s.done("regression"),
-                    "campaign(s) regression complete", key=lambda s: tuple(r.micro for r in s.rocks)))
+    out.append(Step("analysis: crack-thresholds", lambda s: ["crack-thresholds"], lambda s: s.done("regression", "cost_accuracy"),
+                    "campaign(s) regression, cost_accuracy complete", key=lambda s: tuple(r.micro for r in s.rocks)))
     # the findings and README's block only read what is committed: they do not wait for the defaults
     return (first + [_gated(step) for step in out]
             + [Step("findings", lambda s: ["findings"], lambda s: True, ""),

@@ -8,8 +8,11 @@ micro-parameters (OLS on k*, t/c and φb) and places each calibrated rock on tha
 (results/calibration/<rock>.json; their own curves are not committed) beside its tangent ν50,
 which says on its own which side of half the strength its dilatancy starts.
 
+The Table 4 base's thresholds under the default and under the careful reference loading come from
+the UCS runs of ``make cost-accuracy`` (results/cost_accuracy/, its chosen.json).
+
 Writes ``results/crack_thresholds/``: ``thresholds.csv`` (one row per set), ``fit.json``,
-``rocks.csv``, ``thresholds.png`` and ``report.md``.
+``rocks.csv``, ``loading.csv``, ``thresholds.png`` and ``report.md``.
 """
 from __future__ import annotations
 
@@ -50,6 +53,24 @@ def measure(runs: pd.DataFrame, folder: str) -> pd.DataFrame:
                      "UCS_MPa": r["UCS_MPa"], "E_GPa": r["E_GPa"], "nu": r["nu"], "nu50": r["nu50"],
                      **ct.thresholds(curve)})
     return pd.DataFrame(rows).set_index("job").sort_index()
+
+
+COST_ACCURACY = os.path.join(records.REPO, "results", "cost_accuracy")
+THRESHOLDS = ("crack_initiation", "crack_damage", "crack_damage_boundary")
+
+
+def loading_check(runs: pd.DataFrame, folder: str, chosen: str) -> pd.DataFrame:
+    """The thresholds of the Table 4 base at w/d 45 under the careful reference loading and under the
+    chosen default (cost_accuracy's UCS runs, same seeds): mean and sd of each, per setting."""
+    from analysis.studies import cost_accuracy
+    ucs = cost_accuracy.split_jobs(runs[runs["test"] == "uniaxial_compression"])
+    ucs = ucs[ucs["setting"].isin([cost_accuracy.REFERENCE, chosen]) & (ucs["WD"].astype(float) == 45.0)]
+    rows = [{"setting": r["setting"], "seed": r["seed"],
+             **ct.thresholds(pd.read_csv(os.path.join(folder, "records", r["curve_csv"])))}
+            for _, r in ucs.iterrows()]
+    per = pd.DataFrame(rows).groupby("setting")[list(THRESHOLDS)]
+    out = per.mean().join(per.std(ddof=1), rsuffix="_sd").join(per.size().rename("seeds"))
+    return out.loc[[cost_accuracy.REFERENCE, chosen]]
 
 
 def fit(table: pd.DataFrame, response: str, terms=TERMS):
@@ -167,7 +188,31 @@ def _band(table: pd.DataFrame, response: str) -> str:
             f"{int((v > high).sum())} above the lab's {low:g}–{high:g}")
 
 
-def report(table: pd.DataFrame, fitted: dict, rocks: pd.DataFrame) -> str:
+def loading_lines(check: pd.DataFrame) -> list[str]:
+    ref, chosen = check.index[0], check.index[1]
+
+    def pair(name):
+        return " against ".join(f"{check.loc[s, name]:.3f} ± {check.loc[s, name + '_sd']:.3f}" for s in (chosen, ref))
+    from analysis.model import parameters
+    base = parameters.defaults("ucs")
+
+    def scatter(name):
+        diff = check.loc[chosen, name] - check.loc[ref, name]
+        se = np.hypot(check.loc[chosen, name + "_sd"], check.loc[ref, name + "_sd"]) / np.sqrt(check.loc[ref, "seeds"])
+        return f"{diff:+.3f}, " + ("within" if abs(diff) <= 2 * se else "beyond") + " twice the seeds' standard error"
+
+    def where(name):
+        low, high = ct.LAB_RANGES[name]
+        v = check.loc[ref, name]
+        return "below" if v < low else "above" if v > high else "within"
+    return [f"- At the Table 4 base (k* {base['K_STAR']:g}, t/c {base['T_BOND'] / base['C_BOND']:g}; w/d 45, "
+            f"{int(check.loc[ref, 'seeds'])} seeds, `make cost-accuracy`'s records) the default loading (`{chosen}`) "
+            f"gives σci/σc {pair('crack_initiation')} and σcd/σc {pair('crack_damage')} under the careful `{ref}` "
+            f"loading ({scatter('crack_initiation')} and {scatter('crack_damage')}). The base's σci is {where('crack_initiation')} "
+            f"the lab's range and its σcd {where('crack_damage')} it."]
+
+
+def report(table: pd.DataFrame, fitted: dict, rocks: pd.DataFrame, check: pd.DataFrame = None) -> str:
     agree = nu50_agreement(table)
     cd, ci = fitted["crack_damage"], fitted["crack_initiation"]
     low_k = table[table["K_STAR"] < 3.0]
@@ -214,6 +259,7 @@ def report(table: pd.DataFrame, fitted: dict, rocks: pd.DataFrame) -> str:
              f"{(table['crack_damage_boundary'] - table['crack_damage']).abs().median():.3f} (rank correlation "
              f"{rank_correlation(table['crack_damage'], table['crack_damage_boundary']):.2f}): the early "
              "dilatancy is the specimen's, not the gauge's.",
+             *(loading_lines(check) if check is not None else []),
              f"- ν50 > 1 goes with σcd < σc/2 in {agree['agree']} of {agree['of']} sets"
              + (f" (not in {', '.join(agree['disagree_jobs'])}: σcd near σc/2, where ν50's 40–60 % band "
                 "straddles the reversal)" if agree["disagree_jobs"] else "") + ".",
@@ -254,13 +300,18 @@ def main(argv=None) -> int:
     table = measure(runs, SOURCE)
     fitted = fits(table)
     rocks = calibrated_rocks(fitted)
+    cost_runs = records.read_runs(os.path.join(COST_ACCURACY, "runs.csv"))
+    with open(os.path.join(COST_ACCURACY, "chosen.json")) as f:
+        check = loading_check(cost_runs, COST_ACCURACY, json.load(f)["ucs"]["setting"])
     os.makedirs(FOLDER, exist_ok=True)
+    records.steady(check).to_csv(os.path.join(FOLDER, "loading.csv"), float_format="%.6g")
     records.steady(table).to_csv(os.path.join(FOLDER, "thresholds.csv"), float_format="%.6g")
     if len(rocks):
         records.steady(rocks).to_csv(os.path.join(FOLDER, "rocks.csv"), float_format="%.6g")
     records.write_text(os.path.join(FOLDER, "fit.json"), records.fit_json(fitted))
     plot(table, rocks, os.path.join(FOLDER, "thresholds.png"))
-    text = report(records.steady(table, 8), records.steady(fitted, 8), records.steady(rocks, 8))
+    text = report(records.steady(table, 8), records.steady(fitted, 8), records.steady(rocks, 8),
+                  records.steady(check, 8))
     records.write_text(os.path.join(FOLDER, "report.md"), text)
     print(text)
     return 0
