@@ -181,6 +181,15 @@ def plot(table: pd.DataFrame, rocks: pd.DataFrame, path: str):
     os.replace(tmp, path)
 
 
+NAMES = {"K_STAR": "k*", "t_over_c": "t/c", "PHI_B": "φb"}
+
+
+def effects(table: pd.DataFrame, fitted_response: dict) -> list:
+    """(name, change of the fitted ratio from the smallest to the largest sampled value) per term."""
+    c = fitted_response["coefficients"]
+    return [(NAMES[t], c[t]["value"] * float(table[t].max() - table[t].min())) for t in TERMS]
+
+
 def _band(table: pd.DataFrame, response: str) -> str:
     low, high = ct.LAB_RANGES[response]
     v = table[response]
@@ -246,8 +255,9 @@ def report(table: pd.DataFrame, fitted: dict, rocks: pd.DataFrame, check: pd.Dat
              f"- k* decides it. Below k* 3 ({len(low_k)} sets) the median σcd/σc is "
              f"{low_k['crack_damage'].median():.2f}; from k* 5 on ({len(high_k)} sets) it is "
              f"{high_k['crack_damage'].median():.2f}: a specimen with a high ν (soft shear springs) starts "
-             "to dilate at a small fraction of its strength. A small t/c (weak tension) does the same to a "
-             "smaller degree; φb matters little.",
+             "to dilate at a small fraction of its strength. Across the sampled ranges the fit below moves "
+             "σcd/σc by " + ", ".join(f"{effect:+.2f} with {name}" for name, effect in effects(table, cd))
+             + " (each from its smallest to its largest value).",
              f"- σcd/σc = {coef_line(cd)}.",
              f"- σci/σc = {coef_line(ci)}.",
              "- E* and c, which only scale stiffness and strength, add nothing at a given t/c (their p-values "
