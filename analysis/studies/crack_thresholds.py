@@ -158,7 +158,7 @@ def plot(table: pd.DataFrame, rocks: pd.DataFrame, path: str):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     table, rocks = records.steady(table), records.steady(rocks)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.4), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.4), sharey=True, layout="constrained")
     for ax, response in zip(axes, RESPONSES):
         low, high = ct.LAB_RANGES[response]
         ax.axhspan(low, high, color="0.85", label="typical lab range")
