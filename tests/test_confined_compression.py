@@ -5,6 +5,7 @@ import sys
 
 import pytest
 
+from analysis.campaign import records
 from conftest import REPO, assert_refused
 
 UCS = "uniaxial_compression"
@@ -13,7 +14,7 @@ BIAXIAL = "confined_compression"
 
 def test_sigma3_zero_is_the_ucs_scene_step_for_step(scene):
     from analysis.model import parameters
-    # the same loading: the UCS test scales the rotational inertia, the confined one does not (yet)
+    # the same loading (both scale the rotational inertia by default)
     inertia = parameters.defaults("biaxial")["INERTIA_SCALING"]
     ucs, biaxial = scene(UCS, INERTIA_SCALING=inertia), scene(BIAXIAL, SIGMA3=0)
     assert biaxial["E_GPa"] == pytest.approx(ucs["E_GPa"], rel=0.01)
@@ -33,7 +34,7 @@ def test_peak_stress_rises_with_confinement_and_the_confinement_is_held(scene):
         assert r["confinement_mean_MPa"] == pytest.approx(s3, rel=0.02)
         assert r["confinement_max_dev_pct"] <= 2.0
         assert r["q_peak_MPa"] == pytest.approx(r["sigma1_peak_MPa"] - s3, rel=0.02)
-        assert r["stopped_by"] == "post_peak_drop"
+        assert records.peak_found(r["stopped_by"])       # a drop past the peak, or a plateau on it
         # the first peak (the intact specimen's failure) is the largest unless the test re-hardened
         assert r["q_first_peak_MPa"] <= r["q_peak_MPa"] and r["strain_at_first_peak"] <= r["strain_at_peak"]
         assert r["rehardened"] == (r["q_first_peak_MPa"] < r["q_peak_MPa"])
@@ -47,7 +48,7 @@ def test_isotropic_stage_settles_with_the_rotational_inertia_scaled(scene):
     """With INERTIA_SCALING 1.7 (a 1.24 times longer step) the isotropic stage's servo oscillated and
     never reached σ3 = 5 MPa; it now halves its gain once and settles, while at the real inertia it
     never needs to (those runs are the same, step for step, as before the guard)."""
-    scaled, real = scene(BIAXIAL, SIGMA3=5, INERTIA_SCALING=1.7), scene(BIAXIAL, SIGMA3=5)
+    scaled, real = scene(BIAXIAL, SIGMA3=5, INERTIA_SCALING=1.7), scene(BIAXIAL, SIGMA3=5, INERTIA_SCALING=1.0)
     assert scaled["isotropic_servo_halvings"] >= 1 and real["isotropic_servo_halvings"] == 0
     assert scaled["isotropic_stage_steps"] < 5000
     assert scaled["confinement_mean_MPa"] == pytest.approx(5, rel=0.02) and scaled["confinement_max_dev_pct"] <= 2.0

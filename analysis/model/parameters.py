@@ -171,15 +171,15 @@ REAL_DENSITY = 2650.0  # kg/m3, a quartz-rich rock grain
 TEST_DEFAULTS = {"ucs": {"STOP_FRACTION": 0.8, "DENSITY_SCALING": 1.0, "INERTIA_SCALING": 1.7},
                  "dtt": {"DENSITY_SCALING": 1.0, "V_PLATEN": 0.0025, "INERTIA_SCALING": 1.7}}
 # Confined compression loads like the UCS test: at σ3 = 0 it is the UCS test, and its own accuracy/time
-# sweep at σ3 = 35 MPa (results/biaxial_cost/, w/d 20, 3 seeds) chose the same loading, at the real
-# rotational inertia (model version 2).  It keeps the real inertia until its own campaign has tried
-# the UCS test's scaling by 1.7 (setting "inertia1.7" of `make biaxial-cost`).  With that scaling the
-# isotropic stage's servo used to oscillate (a w/d-10 specimen never reached σ3 = 5 MPa in 400,000
-# steps); it now halves its gain when it overshoots (analysis.lab.loading.IsotropicServo).  The faster
-# settings it tried are 0.8-2.5 % off on σ1 there but the UCS study's rate trend rules them out at
-# σ3 = 0 (+2.0 to +4.7 %); the campaign resolves σ1 to about 2 % only (each run climbs its own saw teeth
-# after about 1.5 % strain).
-TEST_DEFAULTS["biaxial"] = dict(TEST_DEFAULTS["ucs"], INERTIA_SCALING=1.0)
+# sweep at σ3 = 35 MPa (results/biaxial_cost/, w/d 20, 3 seeds, model version 3) chose the same loading,
+# the UCS test's rotational inertia scaled by 1.7 included ("inertia1.7": σ1 within 0.5 % and the
+# first peak within 0.7 % of the reference, in 23 % fewer steps than the real inertia, which was 2.4 %
+# off on σ1).  With that scaling the isotropic stage's servo used to oscillate (a w/d-10 specimen never
+# reached σ3 = 5 MPa in 400,000 steps); it now halves its gain when it overshoots
+# (analysis.lab.loading.IsotropicServo).  The faster settings it tried are within the campaign's
+# resolution on σ1 there but the UCS study's rate trend rules them out at σ3 = 0 (+2.2 to +4.7 %); the
+# campaign resolves σ1 to about 2.5 % only (each run climbs its own saw teeth after about 1.5 % strain).
+TEST_DEFAULTS["biaxial"] = dict(TEST_DEFAULTS["ucs"])
 # The envelopes' resolution (`make envelope`, `make envelope-sweep`): w/d 20, not the calibration's 45.
 # A 5-level envelope costs at most about 3 core-hours at w/d 20, 39 at w/d 45 (results/biaxial_cost/
 # chosen.json, envelope_cost).  At σ3 = 35 MPa w/d 30 gave σ1 +9.7 ± 7.8 % (Welch, 3 seeds each) and
