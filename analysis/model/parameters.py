@@ -172,19 +172,19 @@ TEST_DEFAULTS = {"ucs": {"STOP_FRACTION": 0.8, "DENSITY_SCALING": 1.0, "INERTIA_
                  "dtt": {"DENSITY_SCALING": 1.0, "V_PLATEN": 0.0025, "INERTIA_SCALING": 1.7}}
 # Confined compression loads like the UCS test: at σ3 = 0 it is the UCS test, and its own accuracy/time
 # sweep at σ3 = 35 MPa (results/biaxial_cost/, w/d 20, 3 seeds, model version 3) chose the same loading,
-# the UCS test's rotational inertia scaled by 1.7 included ("inertia1.7": σ1 within 0.5 % and the
-# first peak within 0.7 % of the reference, in 23 % fewer steps than the real inertia, which was 2.4 %
-# off on σ1).  With that scaling the isotropic stage's servo used to oscillate (a w/d-10 specimen never
+# the UCS test's rotational inertia scaled by 1.7 included ("inertia1.7": σ1 −0.5 % and the first
+# peak +0.7 % off the reference, in 23 % fewer steps than at the real inertia, which was −2.4 % off
+# on σ1).  With that scaling the isotropic stage's servo used to oscillate (a w/d-10 specimen never
 # reached σ3 = 5 MPa in 400,000 steps); it now halves its gain when it overshoots
 # (analysis.lab.loading.IsotropicServo).  The faster settings it tried are within the campaign's
-# resolution on σ1 there but the UCS study's rate trend rules them out at σ3 = 0 (+2.2 to +4.7 %); the
-# campaign resolves σ1 to about 2.5 % only (each run climbs its own saw teeth after about 1.5 % strain).
+# resolution on σ1 there but the UCS study's rate trend rules them out at σ3 = 0 (+2.2 to +5.1 %); the
+# campaign resolves σ1 to about 3 % only (each run climbs its own saw teeth after about 1.5 % strain).
 TEST_DEFAULTS["biaxial"] = dict(TEST_DEFAULTS["ucs"])
 # The envelopes' resolution (`make envelope`, `make envelope-sweep`): w/d 20, not the calibration's 45.
 # A 5-level envelope costs at most about 3 core-hours at w/d 20, 39 at w/d 45 (results/biaxial_cost/
-# chosen.json, envelope_cost).  At σ3 = 35 MPa w/d 30 gave σ1 +9.7 ± 7.8 % (Welch, 3 seeds each) and
-# E +2.1 % over w/d 20 (results/biaxial_cost/resolution.csv), inside a single run's scatter there
-# (about 11 %); the UCS at w/d 20 is 70.5 MPa over 4 seeds against 69.8 at w/d 45 (results/wd_sweep/).
+# chosen.json, envelope_cost).  At σ3 = 35 MPa w/d 30 gave σ1 +11.0 ± 6.2 % (Welch, 3 seeds each, model
+# version 3; version 2: +9.7 ± 7.8 %) and E +2.1 ± 1.0 % over w/d 20 (results/biaxial_cost/resolution.csv),
+# within two standard errors on σ1; the UCS at w/d 20 is 70.5 MPa over 4 seeds against 69.8 at w/d 45 (results/wd_sweep/).
 ENVELOPE_WD = 20.0
 # The Brazilian disc splits at the first peak, then carries more load as a cracked structure (w/d 30:
 # split at 3.1 MPa, a 13 % drop, then up to 11.8 MPa): BTS is that peak (loading.SPLIT_DROP; its
