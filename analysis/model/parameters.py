@@ -190,10 +190,11 @@ ENVELOPE_WD = 20.0
 # split at 3.1 MPa, a 13 % drop, then up to 11.8 MPa): BTS is that peak (loading.SPLIT_DROP; its
 # STOP_FRACTION is recorded but not used).  Loading from its
 # rate sweep (results/brazilian_rate/, w/d 45, 3 seeds): the real density at 0.0025 m/s is within
-# 0.19 % of the reference (0.00125 m/s); at ten times the real density the split's drop was smoothed
-# (missed on a seed at 0.005 and 0.01 m/s, BTS 2.4 and 3.1 times the split's; seen by 4.1 % only
-# at 0.0025 m/s, which the study's split margin rules out) (model version 2; on version 3 the sweep
-# also tries the UCS test's rotational inertia scaling, setting "ds1_inertia1.7").
+# 0.11 % of the reference (0.00125 m/s) on model version 3 (0.19 % on version 2); at ten times the
+# real density the split's drop was smoothed (version 2: missed on a seed at 0.005 and 0.01 m/s, BTS
+# 2.4 and 3.1 times the split's; seen by 4.1 % only at 0.0025 m/s, which the study's split margin
+# rules out).  The UCS test's rotational inertia scaling ("ds1_inertia1.7") put BTS 3.8 % off the
+# reference (paired sd 6.8 %): the Brazilian test keeps the real inertia.
 TEST_DEFAULTS["brazilian"] = {"DENSITY_SCALING": 1.0, "V_PLATEN": 0.0025, "STOP_FRACTION": 0.95}
 TESTS = tuple(TEST_DEFAULTS)
 
