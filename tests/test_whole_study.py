@@ -280,9 +280,9 @@ def test_the_confined_defaults_check_leaves_the_envelopes_resolution_alone():
     chosen = {"model_version": records.MODEL_VERSION, "campaign": {"complete": True},
               "biaxial": dict(loading, WD=20.0, setting="default")}
     assert ws.defaults_check(chosen, parameters.defaults, ("biaxial",), skip=("WD",)) == []
-    other = {**chosen, "biaxial": dict(chosen["biaxial"], INERTIA_SCALING=1.7)}
+    other = {**chosen, "biaxial": dict(chosen["biaxial"], INERTIA_SCALING=2.5)}
     assert ws.defaults_check(other, parameters.defaults, ("biaxial",), skip=("WD",)) == \
-        [("biaxial", "INERTIA_SCALING", 1.7, loading["INERTIA_SCALING"])]
+        [("biaxial", "INERTIA_SCALING", 2.5, loading["INERTIA_SCALING"])]
 
 
 @pytest.mark.parametrize("argv, named", [(["JOBS=0"], "JOBS"), (["PLAN=2"], "PLAN"), (["FINISH_BY=25:00"], "FINISH_BY"),
