@@ -86,3 +86,31 @@ def test_a_result_made_with_other_loading_defaults_is_not_current(monkeypatch):
     monkeypatch.setattr(parameters, "TEST_DEFAULTS", changed)
     assert not records.current(made)
     assert records.current({"model_version": records.MODEL_VERSION, "loading_defaults": records.loading_defaults()})
+
+
+def test_a_result_is_stale_only_when_the_loading_of_a_test_it_ran_changed(monkeypatch):
+    """A four-property calibration (UCS, elastic probes, DTT) stays current when the confined or the
+    Brazilian test's loading changes; one with a Brazilian TS or an envelope does not; an envelope
+    rests on the confined test alone."""
+    from analysis.model import parameters
+    kept = records.loading_defaults()
+    four = {"model_version": records.MODEL_VERSION, "loading_defaults": kept,
+            "simulations_by_kind": {"ucs": 9, "elastic": 3, "dtt": 6}}
+    brazilian = dict(four, simulations_by_kind={"ucs": 6, "elastic": 3, "brazilian": 6})
+    enveloped = dict(four, simulations_by_kind={"ucs": 6, "elastic": 3, "dtt": 6, "confined": 12})
+    envelope = {"model_version": records.MODEL_VERSION, "loading_defaults": kept, "sigma3_MPa": [0.0, 10.0]}
+
+    def change(test, **knobs):
+        changed = {t: dict(v) for t, v in kept.items()}
+        changed[test].update(knobs)
+        monkeypatch.setattr(parameters, "TEST_DEFAULTS", changed)
+    change("biaxial", INERTIA_SCALING=2.5)
+    assert records.current(four) and records.current(brazilian)
+    assert not records.current(enveloped) and not records.current(envelope)
+    change("brazilian", V_PLATEN=0.005)
+    assert records.current(four) and not records.current(brazilian) and records.current(envelope)
+    change("ucs", INERTIA_SCALING=1.0)
+    assert not records.current(four) and not records.current(brazilian) and records.current(envelope)
+    # a result that does not say which tests it ran: every test's loading counts
+    change("biaxial", INERTIA_SCALING=2.5)
+    assert not records.current({"model_version": records.MODEL_VERSION, "loading_defaults": kept})

@@ -141,11 +141,34 @@ def loading_defaults() -> dict:
     return json.loads(json.dumps(parameters.TEST_DEFAULTS))
 
 
+# the lab test (TEST_DEFAULTS key) behind each kind of run a calibration counts (simulations_by_kind)
+KIND_TEST = {"ucs": "ucs", "elastic": "ucs", "dtt": "dtt", "brazilian": "brazilian", "confined": "biaxial"}
+
+
+def loading_tests(result: dict) -> set | None:
+    """The lab tests whose loading a result rests on: a calibration's kinds of run, an envelope's
+    confined test; None when it does not say (then every test's defaults count)."""
+    kinds = result.get("simulations_by_kind")
+    if kinds:
+        return {KIND_TEST.get(k, k) for k in kinds}
+    if "sigma3_MPa" in result:
+        return {"biaxial"}
+    return None
+
+
 def current(result: dict) -> bool:
     """Whether a result made from lab tests is of the current model version and, when it keeps
-    them, of today's loading defaults (a changed default makes it stale as it makes its records)."""
-    return model_version(result) == MODEL_VERSION and \
-        result.get("loading_defaults", loading_defaults()) == loading_defaults()
+    them, of today's loading defaults for the tests it ran (a changed default makes it stale as it
+    makes its records; a four-property calibration does not rest on the confined test's loading,
+    session 40: the confined test's inertia scaling would have sent all five rocks to be recalibrated)."""
+    if model_version(result) != MODEL_VERSION:
+        return False
+    kept = result.get("loading_defaults")
+    if kept is None:
+        return True
+    now = loading_defaults()
+    tests = loading_tests(result) or set(now) | set(kept)
+    return all(kept.get(t) == now.get(t) for t in tests)
 
 
 def read_runs(path: str):
