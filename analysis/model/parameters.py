@@ -181,7 +181,7 @@ TEST_DEFAULTS = {"ucs": {"STOP_FRACTION": 0.8, "DENSITY_SCALING": 1.0, "INERTIA_
 # campaign resolves σ1 to about 3 % only (each run climbs its own saw teeth after about 1.5 % strain).
 TEST_DEFAULTS["biaxial"] = dict(TEST_DEFAULTS["ucs"])
 # The envelopes' resolution (`make envelope`, `make envelope-sweep`): w/d 20, not the calibration's 45.
-# A 5-level envelope costs at most about 3 core-hours at w/d 20, 39 at w/d 45 (results/biaxial_cost/
+# A 5-level envelope of the base costs at most about 1.3 core-hours at w/d 20, 17 at w/d 45 (version 2: 3, 39; results/biaxial_cost/
 # chosen.json, envelope_cost).  At σ3 = 35 MPa w/d 30 gave σ1 +11.0 ± 6.2 % (Welch, 3 seeds each, model
 # version 3; version 2: +9.7 ± 7.8 %) and E +2.1 ± 1.0 % over w/d 20 (results/biaxial_cost/resolution.csv),
 # within two standard errors on σ1; the UCS at w/d 20 is 70.5 MPa over 4 seeds against 69.8 at w/d 45 (results/wd_sweep/).
