@@ -93,6 +93,7 @@ def engines_run() -> list[str]:
 
 # a running test prints a progress line to its log this often (wall time, seconds)
 PROGRESS_SECONDS = 60.0
+STOPPED = {"iter": None}     # run_sampled's stop: the iteration its stop rule fired at
 
 
 def run_sampled(sample, iter_period: int, curve: list | None = None):
@@ -105,9 +106,13 @@ def run_sampled(sample, iter_period: int, curve: list | None = None):
     omega = yade.wrapper.Omega()
     started = time.time()
     shown = {"at": started}
+    STOPPED["iter"] = None
 
     def guarded():
         if sample():
+            # the step the stop rule fired at: the loop may run one more before the pause takes
+            # (a record's "steps" then differed by one between two runs of the same job)
+            STOPPED["iter"] = omega.iter
             omega.pause()
         elif curve is not None and time.time() - shown["at"] >= PROGRESS_SECONDS:
             shown["at"] = time.time()
@@ -156,7 +161,7 @@ def outcome(test: str, inputs: dict, spec: dict, s: dict, ipeak: int, start_time
         "strain_at_peak": float(s["axial_strain"][ipeak]),
         "stopped_by": "post_peak_drop" if s["stress_Pa"][-1] < fraction * s["stress_Pa"][ipeak]
                       else records.NO_PEAK,
-        "steps": int(omega.iter),
+        "steps": int(omega.iter if STOPPED["iter"] is None else STOPPED["iter"]),
         "dt_s": float(omega.dt),
         "final_cracks": {"shear": int(s["shear_cracks"][-1]), "tensile": int(s["tensile_cracks"][-1])},
         "engines": engines_run(),
