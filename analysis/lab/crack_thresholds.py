@@ -89,6 +89,7 @@ def thresholds(curve: pd.DataFrame, fraction: float = INITIATION_FRACTION) -> di
     return out
 
 
-def in_lab_range(name: str, value: float) -> bool:
+def lab_side(name: str, value: float) -> str:
+    """Where a threshold ratio lies against rock's range: "below", "within" or "above"."""
     low, high = LAB_RANGES[name]
-    return low <= value <= high
+    return "below" if value < low else "above" if value > high else "within"

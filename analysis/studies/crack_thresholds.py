@@ -192,9 +192,9 @@ def effects(table: pd.DataFrame, fitted_response: dict) -> list:
 
 def _band(table: pd.DataFrame, response: str) -> str:
     low, high = ct.LAB_RANGES[response]
-    v = table[response]
-    return (f"{int((v < low).sum())} below, {int(((v >= low) & (v <= high)).sum())} within and "
-            f"{int((v > high).sum())} above the lab's {low:g}–{high:g}")
+    sides = table[response].map(lambda v: ct.lab_side(response, v))
+    return (f"{int((sides == 'below').sum())} below, {int((sides == 'within').sum())} within and "
+            f"{int((sides == 'above').sum())} above the lab's {low:g}–{high:g}")
 
 
 def loading_lines(check: pd.DataFrame) -> list[str]:
@@ -211,9 +211,7 @@ def loading_lines(check: pd.DataFrame) -> list[str]:
         return f"{diff:+.3f}, " + ("within" if abs(diff) <= 2 * se else "beyond") + " twice the seeds' standard error"
 
     def where(name):
-        low, high = ct.LAB_RANGES[name]
-        v = check.loc[ref, name]
-        return "below" if v < low else "above" if v > high else "within"
+        return ct.lab_side(name, check.loc[ref, name])
     return [f"- At the Table 4 base (k* {base['K_STAR']:g}, t/c {base['T_BOND'] / base['C_BOND']:g}; w/d 45, "
             f"{int(check.loc[ref, 'seeds'])} seeds, `make cost-accuracy`'s records) the default loading (`{chosen}`) "
             f"gives σci/σc {pair('crack_initiation')} and σcd/σc {pair('crack_damage')} under the careful `{ref}` "
@@ -280,7 +278,7 @@ def report(table: pd.DataFrame, fitted: dict, rocks: pd.DataFrame, check: pd.Dat
                   "committed), beside the ν and ν50 of its final UCS tests (`validation.md`):", "",
                   markdown_table(shown, digits=3), ""]
         for rock, r in rocks.iterrows():
-            dilates_early = r["crack_damage_fit"] < ct.LAB_RANGES["crack_damage"][0]
+            dilates_early = ct.lab_side("crack_damage", r["crack_damage_fit"]) == "below"
             nu50_says = ("ν50 > 1: it dilates before half its strength" if r["nu50"] > 1 else
                          "ν50 < 1: it still compacts at half its strength")
             lines.append(f"- {rock}: σcd ≈ {r['crack_damage_fit']:.2f} σc "
