@@ -226,6 +226,11 @@ def test_a_job_s_cost_grows_with_slower_loading_lighter_specimens_and_confinemen
     base = cr.cost_weight({"!SCRIPT": ucs, "WD": "30", "V_PLATEN": "0.02", "DENSITY_SCALING": "1"})
     assert cr.cost_weight({"!SCRIPT": ucs, "WD": "30", "V_PLATEN": "0.01", "DENSITY_SCALING": "1"}) == pytest.approx(2 * base)
     assert cr.cost_weight({"!SCRIPT": ucs, "WD": "30", "V_PLATEN": "0.02", "DENSITY_SCALING": "100"}) == pytest.approx(base / 10)
+    # the real rotational inertia bounds the time step (1.285 times shorter than at the default
+    # ×1.7); more inertia than that gains nothing, the translational bound ruling
+    real = cr.cost_weight({"!SCRIPT": ucs, "WD": "30", "INERTIA_SCALING": "1"})
+    assert real / cr.cost_weight({"!SCRIPT": ucs, "WD": "30", "INERTIA_SCALING": "1.7"}) == pytest.approx(1.285)
+    assert cr.cost_weight({"!SCRIPT": ucs, "WD": "30", "INERTIA_SCALING": "10"}) == pytest.approx(base)
     unconfined = cr.cost_weight({"!SCRIPT": conf, "WD": "30", "SIGMA3": "0"})
     # the base (c 40, t 4: UCS about 70 MPa) at σ3 = 35 MPa takes about nine times the steps
     half = cr.cost_weight({"!SCRIPT": conf, "WD": "30", "SIGMA3": "35", "C_BOND": "40", "T_BOND": "4"})

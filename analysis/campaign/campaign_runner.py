@@ -684,6 +684,11 @@ UCS_OVER_BOND_STRENGTH = 1.75
 # the fit leaves a scatter of exp(±0.32) (set 045: 84 min for 35 predicted), so the deadline
 # margin stays.  Direct-tension tests vary much less (±0.2 in ln, no clear trend) and keep weight 1.
 COMPRESSION_SCENES = ("uniaxial_compression.py", "confined_compression.py")
+# the rotational bound on the time step over the translational one, at the real inertia: scaling
+# the inertia by 1.7 lengthens the step 1.285 times in cost_accuracy (UCS at DS 1, 10 and 100, and
+# DTT, model version 3), after which the translational bound rules.  So a job at the real inertia
+# takes 1.285 times the steps of one at 1.7 (biaxial_cost: 1.30).
+ROTATIONAL_STEP_BOUND = 1 / 1.285
 COST_EXPONENT_K_STAR = 0.30
 COST_EXPONENT_C_OVER_T = 0.25
 COST_PER_PHI_B_DEG = 0.84 / 50.0
@@ -700,7 +705,8 @@ def _number(row: dict, key: str):
 def cost_weight(row: dict) -> float:
     """Relative cost of a job: a specimen of w/d has ~(w/d)² particles and needs ~w/d times more
     steps to load, so (w/d)³, times its scene's SCENE_COST; a slower platen or a lighter specimen
-    than its test's default takes more steps (V_default/V √(DS_default/DS)); a compression test
+    than its test's default takes more steps (V_default/V √(DS_default/DS)), and so does one with
+    less rotational inertia while that bounds the time step (_step_gain); a compression test
     takes longer the stiffer its shear, the weaker its tension against its cohesion and the more
     frictional its broken joints (_micro_cost), a confined test the higher its σ3
     (CONFINED_COST_PER_SIGMA3).  Jobs without a WD column weigh the same."""
@@ -718,6 +724,9 @@ def cost_weight(row: dict) -> float:
             weight *= float(own["V_PLATEN"]) / v
         if ds:
             weight *= math.sqrt(float(own["DENSITY_SCALING"]) / ds)
+        inertia = _number(row, "INERTIA_SCALING")
+        if inertia:
+            weight *= _step_gain(float(own["INERTIA_SCALING"])) / _step_gain(inertia)
         if scene in COMPRESSION_SCENES:
             weight *= _micro_cost(row, own)
         sigma3 = _number(row, "SIGMA3")
@@ -726,6 +735,13 @@ def cost_weight(row: dict) -> float:
             t = _number(row, "T_BOND") or float(own["T_BOND"])
             weight *= 1.0 + CONFINED_COST_PER_SIGMA3 * sigma3 / (UCS_OVER_BOND_STRENGTH * min(c, 10.0 * t))
     return weight
+
+
+def _step_gain(inertia_scaling: float) -> float:
+    """The time step with the rotational inertia scaled by ``inertia_scaling``, over the
+    translational bound: min(1, ROTATIONAL_STEP_BOUND √I) (the step is the smaller of the two
+    bounds, and the rotational one grows as √I)."""
+    return min(1.0, ROTATIONAL_STEP_BOUND * math.sqrt(inertia_scaling))
 
 
 def _micro_cost(row: dict, own: dict) -> float:
