@@ -495,3 +495,33 @@ def test_locally_what_the_core_watch_says_is_printed_with_the_steps():
     assert ws.run_lanes(plan, fake.state, lanes.start, echo=lines.append, sleep=lanes.sleep,
                         watch=lambda: next(said, None)) == 0
     assert sum("cores free for 130 s" in line for line in lines) == 1
+
+
+def test_the_plan_s_rate_of_a_kind_is_borrowed_while_its_campaign_has_few_records(tmp_path):
+    """The envelope sweep's one record (φb 60°) is no rate for the rocks' envelopes: until it has
+    MIN_RECORDS_PER_SCENE, the plan takes the confined scene's rate from the other campaigns (as the
+    campaign runner does), not the pooled rate of that one record."""
+    import json
+    from analysis.campaign import campaign_runner as cr, records
+    (tmp_path / "campaigns").mkdir()
+    conf = ws.SCENE_OF_KIND["confined"]
+
+    def campaign(name, scene, walls):
+        folder, jobs = tmp_path / "results" / name, []
+        folder.mkdir(parents=True)
+        for i, wall in enumerate(walls):
+            out = folder / f"j{i}.json"
+            out.write_text(json.dumps(dict(wall_time_s=wall, model_version=records.MODEL_VERSION)))
+            jobs.append({"description": f"j{i}", "!SCRIPT": scene, "OUT": str(out), "WD": 20})
+        cr.write_table(str(tmp_path / "campaigns" / f"{name}.table"), jobs)
+    for name in set(ws.RATE_CAMPAIGN.values()) - {ws.ENVELOPE_SWEEP}:
+        campaign(name, ws.SCENE_OF_KIND["ucs"], [100.0, 100.0, 100.0])
+    campaign(ws.ENVELOPE_SWEEP, conf, [5000.0])
+    campaign("biaxial_cost", conf, [200.0, 300.0, 400.0])
+    weight = cr.cost_weight({"!SCRIPT": conf, "WD": 20})
+    assert ws.read_rates(str(tmp_path))["confined"] * weight == pytest.approx(300.0)
+    # with records enough of its own, the campaign's own rate rules
+    import shutil
+    shutil.rmtree(tmp_path / "results" / ws.ENVELOPE_SWEEP)
+    campaign(ws.ENVELOPE_SWEEP, conf, [500.0, 600.0, 700.0])
+    assert ws.read_rates(str(tmp_path))["confined"] * weight == pytest.approx(600.0)

@@ -507,12 +507,14 @@ def rock_steps_estimate(rocks: list, state: State, rates: dict) -> dict:
 
 
 def read_rates(root: str = REPO) -> dict:
-    """Seconds per unit of cost of each kind of run, from its campaign's finished records."""
+    """Seconds per unit of cost of each kind of run, from its campaign's finished records of its
+    scene; while the campaign has fewer than MIN_RECORDS_PER_SCENE of them, the other campaigns'
+    (as the campaign runner estimates a job: one envelope-sweep record at φb 60° is no rate)."""
     out = {}
     for kind, campaign in RATE_CAMPAIGN.items():
         table = os.path.join(root, "campaigns", f"{campaign}.table")
-        out[kind] = cr.scene_rate(table, SCENE_OF_KIND[kind]) or cr.seconds_per_cost(
-            [r for r in cr.read_table(table) if cr.finished(r)])
+        rates = cr.scene_rates([r for r in cr.read_table(table) if cr.finished(r)], cr.borrowed_rates([table]))
+        out[kind] = rates.get(SCENE_OF_KIND[kind], rates[None])
     return out
 
 
