@@ -20,7 +20,7 @@ PARAM_ENV = $(foreach p,$(PARAM_NAMES),FJM_$(p)='$($(p))') FJM_OUT='$(OUT)'
 CLAIM := $(PY) -m analysis.campaign.core_slots --
 QUIET_YADE := grep -v -E "^(Welcome to Yade|Using python version|TCP python prompt|XMLRPC info provider|Running script)" || true
 
-.PHONY: setup ucs biaxial brazilian dtt envelope biaxial-cost envelope-sweep brazilian-rate bts-ratio bts-rocks findings test clean-cache cost-accuracy benchmark benchmark-body-order sensitivity wd-sweep regression calibrate validate \
+.PHONY: setup ucs biaxial brazilian dtt envelope biaxial-cost envelope-sweep envelope-resolution brazilian-rate bts-ratio bts-rocks findings test clean-cache cost-accuracy benchmark benchmark-body-order sensitivity wd-sweep regression calibrate validate \
         model-change stop-rule g0-rule crack-thresholds slurm-local benchmark-executors regression-design study carving results-summary \
         campaign-costs campaigns
 JOBS ?= 2
@@ -175,6 +175,13 @@ biaxial-cost: setup
 envelope-sweep: setup
 	$(RUNNER) campaigns/envelope_sweep.table
 	$(PY) -m analysis.studies.envelope_sweep
+
+## envelope-resolution: whether the envelopes' w/d resolves the confined strength: the base at sigma3 = 36 MPa,
+##   w/d 20 (6 seeds), 30 and 45 (3 seeds), unconfined at w/d 20 (resumable); results/envelope_resolution/ table,
+##   chosen envelope w/d (make study waits for it before the envelopes), report
+envelope-resolution: setup
+	$(RUNNER) campaigns/envelope_resolution.table
+	$(PY) -m analysis.studies.envelope_resolution
 
 ## brazilian-rate: the Brazilian test's loading settings at the base x 3 seeds (w/d 45; resumable); results/brazilian_rate/
 brazilian-rate: setup

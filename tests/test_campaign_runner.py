@@ -134,7 +134,8 @@ def test_smoke_sensitivity_and_wd_sweep_campaigns(tmp_path):
 
 
 @pytest.mark.parametrize("name", ["cost_accuracy", "sensitivity", "sensitivity_fixed_speed", "wd_sweep", "regression",
-                                  "biaxial_cost", "envelope_sweep", "brazilian_rate", "bts_ratio"])
+                                  "biaxial_cost", "envelope_sweep", "envelope_resolution", "brazilian_rate",
+                                  "bts_ratio"])
 def test_committed_campaign_tables_are_what_their_specs_generate(tmp_path, name):
     from analysis.campaign import campaign_tables as ct
     make, comment = ct.CAMPAIGNS[name]

@@ -19,7 +19,8 @@ STUDY_TARGETS = {"cost-accuracy": "cost_accuracy", "brazilian-rate": "brazilian_
                  "model-change": "model_change", "stop-rule": "stop_rule", "g0-rule": "g0_rule", "carving": "carving",
                  "crack-thresholds": "crack_thresholds",
                  "sensitivity": "sensitivity", "wd-sweep": "wd_sweep", "regression": "regression",
-                 "bts-ratio": "bts_ratio", "envelope-sweep": "envelope_sweep"}
+                 "bts-ratio": "bts_ratio", "envelope-sweep": "envelope_sweep",
+                 "envelope-resolution": "envelope_resolution"}
 
 
 def target_recipe(target: str) -> tuple[list[str], list[str]]:

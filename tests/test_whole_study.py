@@ -15,7 +15,7 @@ class FakeStudy:
     """A repository's state that each make call moves on, as the real targets would."""
 
     def __init__(self, complete=(), fail=(), stop_at=None, chosen_differs=(), keep_defaults=False,
-                 check_differs=None):
+                 check_differs=None, envelope_wd_differs=()):
         names = set(ws.CAMPAIGNS)
         self.complete = {n: n in complete for n in names}
         # the loading defaults' re-check: done (and agreeing) where its campaign is given as complete
@@ -24,6 +24,9 @@ class FakeStudy:
         # the scenes' re-checks (SCENE_CHECKS): done and agreeing where their campaign is given as complete
         self.checks = {c: [] if c in complete else None for c in ws.SCENE_CHECKS}
         self.check_differs = dict(check_differs or {})
+        # the envelopes' w/d check: confirmed where its campaign is given as complete
+        self.envelope_wd = [] if ws.ENVELOPE_RESOLUTION in complete else None
+        self.envelope_wd_differs = list(envelope_wd_differs)
         self.rocks = {name: ws.Rock(name, m_i, False, False) for name, m_i in ROCKS}
         self.brazilian = False
         self.calls = []
@@ -31,7 +34,7 @@ class FakeStudy:
 
     def state(self):
         return ws.State(dict(self.complete), [ws.Rock(**vars(r)) for r in self.rocks.values()], self.brazilian,
-                        self.defaults, self.keep_defaults, dict(self.checks))
+                        self.defaults, self.keep_defaults, dict(self.checks), envelope_wd=self.envelope_wd)
 
     def execute(self, args):
         self.calls.append(args)
@@ -53,6 +56,8 @@ class FakeStudy:
                     r.micro = f"{r.name}-{'envelope' if r.envelope else 'four'}"
         elif target == "calibrate":
             self.brazilian = True
+        elif target == "envelope-resolution":
+            self.envelope_wd = list(self.envelope_wd_differs)
         elif target == "cost-accuracy":
             self.defaults = list(self.chosen_differs)
         elif target in [t for _, t in ws.SCENE_CHECKS.values()]:
@@ -82,10 +87,12 @@ def test_from_nothing_every_step_runs_once_its_inputs_are_complete_and_in_depend
     # nothing reads the sensitivity: it runs with the other campaigns, after what the rocks need
     assert calls.index("campaigns TABLES=" + " ".join(ws.LAST)) > calls.index("validate")
     assert calls.index("sensitivity") > calls.index("campaigns TABLES=" + " ".join(ws.LAST))
-    # the four-property calibrations first; the rock without m_i has its envelope measured at once
+    # the four-property calibrations first; the rock without m_i has its envelope measured as soon as
+    # the envelopes' w/d is checked (the resolution campaign runs with the sweep, its analysis first)
     first_validate = calls.index("validate")
-    assert calls.index("envelope ROCK=coal") > first_validate
-    assert calls.index("envelope ROCK=coal") < calls.index("campaigns TABLES=envelope_sweep FILL=wd_sweep")
+    envelopes = calls.index("campaigns TABLES=envelope_resolution envelope_sweep FILL=wd_sweep")
+    assert first_validate < envelopes < calls.index("envelope-resolution") < calls.index("envelope-sweep")
+    assert calls.index("envelope ROCK=coal") > calls.index("envelope-resolution")
     # the rocks with m_i: calibrated again with the envelope once the sweep is fitted, then measured
     second_validate = len(calls) - 1 - calls[::-1].index("validate")
     assert calls.index("envelope-sweep") < second_validate
@@ -140,7 +147,7 @@ def test_a_step_stopped_for_the_deadline_lets_the_later_steps_use_the_time_left_
     fake = FakeStudy(complete=ws.FIRST + (ws.DEFAULTS_CAMPAIGN,), stop_at="validate")
     assert run(fake) == ws.DEADLINE_EXIT
     calls = targets(fake)
-    assert calls.index("campaigns TABLES=envelope_sweep FILL=wd_sweep") > calls.index("validate")
+    assert calls.index("campaigns TABLES=envelope_resolution envelope_sweep FILL=wd_sweep") > calls.index("validate")
     # nothing that needs validate's rocks ran
     assert not any(c.startswith("envelope ROCK") or c == "bts-rocks" for c in calls)
     fake.stop_at, fake.calls = None, []
@@ -154,7 +161,7 @@ def test_a_failed_step_holds_back_only_what_needs_it():
     calls = targets(fake)
     assert not any(c.startswith("envelope ROCK") or c == "bts-rocks" for c in calls)
     assert "calibrate ROCK=granite TS_TEST=brazilian ENVELOPE=0" in calls      # needs only the regression
-    assert "campaigns TABLES=envelope_sweep FILL=wd_sweep" in calls and calls[-1] == "results-summary"
+    assert "campaigns TABLES=envelope_resolution envelope_sweep FILL=wd_sweep" in calls and calls[-1] == "results-summary"
 
 
 def test_on_slurm_the_filling_campaigns_are_submitted_with_the_others():
@@ -246,7 +253,7 @@ def test_confined_and_brazilian_records_wait_for_their_scenes_own_defaults_check
     calls = targets(fake)
     checks = calls.index("campaigns TABLES=biaxial_cost brazilian_rate FILL=wd_sweep")
     assert checks < calls.index("biaxial-cost") and checks < calls.index("brazilian-rate")
-    for c in ("campaigns TABLES=envelope_sweep FILL=wd_sweep", "envelope ROCK=coal", "envelope ROCK=granite"):
+    for c in ("campaigns TABLES=envelope_resolution envelope_sweep FILL=wd_sweep", "envelope ROCK=coal", "envelope ROCK=granite"):
         assert calls.index(c) > calls.index("biaxial-cost")
     for c in ("calibrate ROCK=granite TS_TEST=brazilian ENVELOPE=0", "bts-rocks"):
         assert calls.index(c) > calls.index("brazilian-rate")
@@ -410,7 +417,7 @@ def test_locally_the_campaigns_run_beside_the_rocks_steps_and_the_findings_come_
         assert all(a[1] <= b[0] for a, b in zip(mine, mine[1:]))
     assert {e["lane"] for e in lanes.spans if e["args"][0] in ("validate", "envelope", "bts-rocks", "calibrate")} == {"rocks"}
     # the rocks with m_i are calibrated again once the envelope sweep is complete, and measured after
-    sweep = lanes.named("campaigns TABLES=envelope_sweep FILL=wd_sweep")[0]
+    sweep = lanes.named("campaigns TABLES=envelope_resolution envelope_sweep FILL=wd_sweep")[0]
     second = [e for e in lanes.named("validate") if e["start"] >= sweep["end"]]
     assert second and lanes.named("envelope ROCK=granite")[0]["start"] >= second[0]["end"]
     assert lanes.named("envelope ROCK=coal")[0]["start"] >= validate["end"]
@@ -525,3 +532,35 @@ def test_the_plan_s_rate_of_a_kind_is_borrowed_while_its_campaign_has_few_record
     shutil.rmtree(tmp_path / "results" / ws.ENVELOPE_SWEEP)
     campaign(ws.ENVELOPE_SWEEP, conf, [500.0, 600.0, 700.0])
     assert ws.read_rates(str(tmp_path))["confined"] * weight == pytest.approx(600.0)
+
+
+def test_the_envelopes_wait_for_their_w_d_check_and_stop_where_it_chose_another():
+    """envelope_resolution's chosen w/d must be parameters.ENVELOPE_WD before the sweep's fit (the
+    envelope calibrations' first guess) and any rock's envelope: otherwise they wait, naming both."""
+    fake = FakeStudy(complete=ws.FIRST + (ws.DEFAULTS_CAMPAIGN, *ws.SCENE_CHECKS), envelope_wd_differs=[(30.0, 20.0)])
+    for r in fake.rocks.values():
+        r.calibrated, r.micro = True, f"{r.name}-four"
+    plan = ws.steps([n for n, _ in ROCKS])
+    state = fake.state()
+    assert not state.envelope_wd_confirmed() and not state.relationship()
+    text = "\n".join(ws.describe(plan, state))
+    assert "waits  envelope of coal: the envelopes' w/d checked on the current model" in text
+    assert run(fake) == 0
+    calls = targets(fake)
+    assert "envelope-resolution" in calls
+    assert not any(c.startswith("envelope ROCK=") for c in calls) and "envelope-sweep" not in calls
+    assert not any(r.envelope for r in fake.rocks.values())       # no envelope calibration either
+    assert "chose w/d 30 where parameters.ENVELOPE_WD is 20" in ws._envelope_wd_wait(fake.state())
+    # KEEP_DEFAULTS=1 goes on at the current w/d
+    fake.keep_defaults = True
+    assert fake.state().envelope_wd_confirmed() and fake.state().relationship()
+
+
+def test_the_envelope_w_d_check_reads_a_complete_campaign_of_the_current_model_only():
+    from analysis.campaign import records
+    ok = {"model_version": records.MODEL_VERSION, "campaign": {"complete": True}, "envelope_wd": 20.0}
+    assert ws.envelope_wd_check(ok, 20.0) == []
+    assert ws.envelope_wd_check(dict(ok, envelope_wd=45.0), 20.0) == [(45.0, 20.0)]
+    assert ws.envelope_wd_check(dict(ok, campaign={"complete": False}), 20.0) is None
+    assert ws.envelope_wd_check(dict(ok, model_version=records.MODEL_VERSION - 1), 20.0) is None
+    assert ws.envelope_wd_check(None, 20.0) is None

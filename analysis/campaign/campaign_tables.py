@@ -381,10 +381,11 @@ def biaxial_cost() -> list[dict]:
 
 # What controls the envelope (issue: confined compression): φb and μ swept at the Table 4 base, and
 # broken interfaces without their rotation limit, each at the same four confinements (0 to about
-# half the base UCS), three seeds, at the envelopes' w/d (parameters.ENVELOPE_WD, from biaxial_cost).
+# half the base UCS), three seeds, at w/d 20 (biaxial_cost's; a trend study, so it stays at 20 even
+# if envelope_resolution moves the envelopes' own w/d, parameters.ENVELOPE_WD).
 ENVELOPE_SWEEP_SIGMA3 = (0.0, 12.0, 24.0, 36.0)
 ENVELOPE_SWEEP_SEEDS = (1, 2, 3)
-ENVELOPE_SWEEP_WD = parameters.ENVELOPE_WD
+ENVELOPE_SWEEP_WD = 20.0
 # ten points (120 runs, some 12 core-hours at w/d 20: the σ3 = 36 MPa runs fail at 2-4 % strain).  A
 # point of k* and two of t/c (0.2 and 0.4 against the base's 0.1: the version-1 calibrations put
 # granite at 0.22 and the sandstone at 0.38) let the calibration's m_i relationship (issue 18) test
@@ -408,6 +409,27 @@ def envelope_sweep() -> list[dict]:
                                  **micro, WD=ENVELOPE_SWEEP_WD, SIGMA3=s3, SEED=seed, MAX_STRAIN=0.08,
                                  PICTURE=1 if seed == 1 else 0))
     return jobs
+
+
+# Whether the envelopes' w/d resolves the confined strength: the base at the sweep's top confinement
+# at w/d 20, 30 and 45 (the calibrations' w/d), the current loading defaults.  On biaxial_cost's
+# real-inertia runs w/d 30 gave σ1 +11.0 ± 6.2 % over w/d 20: within two standard errors, yet large,
+# and the top confinement is where a re-hardening peak forms at a few % strain.  Six seeds at w/d 20
+# (three are the envelope sweep's base runs, copied, not run again; three more cost some 6 min each)
+# and three at w/d 30 and 45 (about 20 and 70 min each); the w/d 20 unconfined runs (the sweep's too)
+# give the σci that turns a change of σ1 into one of m_i.
+ENVELOPE_RESOLUTION_SIGMA3 = max(ENVELOPE_SWEEP_SIGMA3)
+ENVELOPE_RESOLUTION_SEEDS = {20.0: (1, 2, 3, 4, 5, 6), 30.0: (1, 2, 3), 45.0: (1, 2, 3)}
+ENVELOPE_RESOLUTION_UNCONFINED_SEEDS = (1, 2, 3)
+
+
+def envelope_resolution() -> list[dict]:
+    def job(wd, sigma3, seed):
+        return _job(BIAXIAL, "biaxial", f"wd{wd:g}_s3-{sigma3:g}_seed{seed}", "envelope_resolution", WD=wd,
+                    SIGMA3=sigma3, SEED=seed, MAX_STRAIN=0.08, PICTURE=1 if seed == 1 else 0)
+    wd0 = min(ENVELOPE_RESOLUTION_SEEDS)
+    return ([job(wd0, 0.0, seed) for seed in ENVELOPE_RESOLUTION_UNCONFINED_SEEDS]
+            + [job(wd, ENVELOPE_RESOLUTION_SIGMA3, seed) for wd, seeds in ENVELOPE_RESOLUTION_SEEDS.items() for seed in seeds])
 
 
 # The Brazilian test (issue: Brazilian test): its loading, at the base, w/d 45, seeds 1-3 ...
@@ -493,6 +515,9 @@ CAMPAIGNS = {
                   "seeds 1-3, w/d 45"),
     "envelope_sweep": (envelope_sweep, "What controls the envelope: phi_b, mu, k*, t/c and the broken interfaces' "
                        f"rotation limit around the base, four confinements x three seeds, w/d {ENVELOPE_SWEEP_WD:g}"),
+    "envelope_resolution": (envelope_resolution, "Whether the envelopes' w/d resolves the confined strength: the base "
+                            f"at sigma3 = {ENVELOPE_RESOLUTION_SIGMA3:g} MPa, w/d 20 (seeds 1-6), 30 and 45 (seeds 1-3), "
+                            "and unconfined at w/d 20 (seeds 1-3)"),
 }
 
 

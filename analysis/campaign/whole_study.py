@@ -26,6 +26,10 @@ runs such tests (the envelope sweep and the rocks' envelopes; the BTS ratio, the
 calibration and the rocks' Brazilian tests) waits for its scene's chosen settings to be that
 scene's defaults, as every lab test waits for the UCS and DTT ones; until then these campaigns
 fill the cores in the envelope sweep's place.
+The envelopes' w/d (``parameters.ENVELOPE_WD``) is checked by a campaign of its own, run with the
+envelope sweep (``make envelope-resolution``: the base at σ3 = 36 MPa, w/d 20, 30 and 45): the sweep's
+fit (the envelope calibrations' first guess) and every rock's envelope wait until its chosen w/d is
+``ENVELOPE_WD`` (``KEEP_DEFAULTS=1`` goes on with it).
 The base tests (``make ucs``, ``make dtt``: README's Table 4 base) run again whenever either
 record is not of the current model and loading. Then the calibration path (the regression, the w/d sweep and the envelope sweep, or the scenes'
 re-checks before it, filling the cores), then the calibrations and what is measured on the calibrated
@@ -77,13 +81,17 @@ CONFINED_CAMPAIGN, BRAZILIAN_CAMPAIGN = "biaxial_cost", "brazilian_rate"
 SCENE_CHECKS = {CONFINED_CAMPAIGN: ("biaxial", "biaxial-cost"), BRAZILIAN_CAMPAIGN: ("brazilian", "brazilian-rate")}
 SCENE_NAMES = {"biaxial": "confined", "brazilian": "Brazilian"}
 # the campaigns that run a checked scene's tests
-NEEDS_CHECK = {"envelope_sweep": CONFINED_CAMPAIGN, "bts_ratio": BRAZILIAN_CAMPAIGN}
+NEEDS_CHECK = {"envelope_sweep": CONFINED_CAMPAIGN, "envelope_resolution": CONFINED_CAMPAIGN, "bts_ratio": BRAZILIAN_CAMPAIGN}
 # the calibration path: the regression, whose fit every calibration starts from (the paper runs its
 # sensitivity study first, but nothing here reads it: it runs with the other campaigns, so that the
 # calibrated rocks, and all that is measured on them, come about 19 core-hours sooner)
 FIRST = ("regression",)
 # the envelope calibrations' path (issue 18)
 ENVELOPE_SWEEP = "envelope_sweep"
+# whether the envelopes' w/d resolves the confined strength: its chosen w/d must be
+# parameters.ENVELOPE_WD before the envelope relationship is fitted and any rock's envelope runs
+ENVELOPE_RESOLUTION = "envelope_resolution"
+ENVELOPE_RESOLUTION_CHOSEN = os.path.join("results", ENVELOPE_RESOLUTION, "chosen.json")
 # campaigns that fill the cores beside the first ones, near a stop or beside their last jobs
 FILL = (ENVELOPE_SWEEP, "wd_sweep")
 # everything else, in the order a core takes their jobs: the two the Brazilian test and the outlines
@@ -92,10 +100,10 @@ FILL = (ENVELOPE_SWEEP, "wd_sweep")
 LAST = ("bts_ratio", "carving", "sensitivity", "sensitivity_fixed_speed", "wd_sweep", "model_change",
         "stop_rule", "g0_rule")
 # every campaign of the study
-CAMPAIGNS = tuple(sorted({DEFAULTS_CAMPAIGN, *SCENE_CHECKS, *FIRST, *FILL, *LAST}))
+CAMPAIGNS = tuple(sorted({DEFAULTS_CAMPAIGN, *SCENE_CHECKS, *FIRST, *FILL, *LAST, ENVELOPE_RESOLUTION}))
 # the make target that analyses each campaign (sensitivity's two tables share one)
 ANALYSIS = {"sensitivity": ("sensitivity", "sensitivity_fixed_speed"), "regression": ("regression",),
-            "envelope-sweep": (ENVELOPE_SWEEP,), "wd-sweep": ("wd_sweep",), "cost-accuracy": ("cost_accuracy",),
+            "envelope-sweep": (ENVELOPE_SWEEP,), "envelope-resolution": (ENVELOPE_RESOLUTION,), "wd-sweep": ("wd_sweep",), "cost-accuracy": ("cost_accuracy",),
             "biaxial-cost": ("biaxial_cost",), "brazilian-rate": ("brazilian_rate",), "bts-ratio": ("bts_ratio",),
             "model-change": ("model_change",), "stop-rule": ("stop_rule",), "g0-rule": ("g0_rule",),
             "carving": ("carving",)}
@@ -134,6 +142,8 @@ class State:
     # the scenes' re-checks (SCENE_CHECKS campaign -> as ``defaults``; a campaign left out is confirmed)
     checks: dict = field(default_factory=dict)
     base: bool = True       # the base tests (BASE_TESTS) are of the current model and loading
+    # the envelopes' w/d check (envelope_wd_check): None before it, [] confirmed, else what differs
+    envelope_wd: list | None = field(default_factory=list)
 
     def defaults_confirmed(self) -> bool:
         return self.defaults is not None and (not self.defaults or self.keep_defaults)
@@ -143,13 +153,17 @@ class State:
         differs = self.checks.get(campaign, [])
         return differs is not None and (not differs or self.keep_defaults)
 
+    def envelope_wd_confirmed(self) -> bool:
+        """The envelopes run at the w/d envelope_resolution chose (or KEEP_DEFAULTS=1 goes on with theirs)."""
+        return self.envelope_wd is not None and (not self.envelope_wd or self.keep_defaults)
+
     def done(self, *campaigns) -> bool:
         return all(self.complete.get(c, False) for c in campaigns)
 
     def relationship(self) -> bool:
-        """The envelope calibrations' first guess can be made (the sweep is complete; the step that
-        fits it runs before any calibration)."""
-        return self.done(ENVELOPE_SWEEP)
+        """The envelope calibrations' first guess can be made (the sweep is complete and the
+        envelopes' w/d confirmed; the step that fits it runs before any calibration)."""
+        return self.done(ENVELOPE_SWEEP) and self.envelope_wd_confirmed()
 
     def final(self, rock: Rock) -> bool:
         """A rock whose calibration stays: calibrated, with its envelope where the table gives m_i (its
@@ -191,6 +205,25 @@ def defaults_check(chosen: dict | None, defaults: Callable[[str], dict], tests=D
         out += [(test, k, setting[k], default[k]) for k in knobs
                 if k in setting and abs(float(setting[k]) - float(default[k])) > 1e-9 * abs(float(default[k]))]
     return out
+
+
+def envelope_wd_check(chosen: dict | None, envelope_wd: float) -> list | None:
+    """The envelopes' w/d (parameters.ENVELOPE_WD) against envelope_resolution's choice (its
+    chosen.json, as a dict): None before the campaign is complete on the current model version,
+    [] where they agree, else [(chosen, envelope_wd)]."""
+    if not chosen or chosen.get("model_version") != records.MODEL_VERSION \
+            or not (chosen.get("campaign") or {}).get("complete"):
+        return None
+    return [] if abs(float(chosen["envelope_wd"]) - float(envelope_wd)) < 1e-9 else [(float(chosen["envelope_wd"]), float(envelope_wd))]
+
+
+def _envelope_wd_wait(state: State) -> str:
+    if state.envelope_wd is None:
+        return (f"the envelopes' w/d checked on the current model ({ENVELOPE_RESOLUTION} complete, "
+                "make envelope-resolution)")
+    (chosen, current), = state.envelope_wd
+    return (f"the envelopes' w/d: make envelope-resolution chose w/d {chosen:g} where parameters.ENVELOPE_WD is "
+            f"{current:g} (change it in analysis/model/parameters.py, or run with KEEP_DEFAULTS=1)")
 
 
 def _defaults_wait(state: State, check: str | None = None) -> str:
@@ -260,9 +293,12 @@ def steps(rock_names: list, local: bool = True) -> list[Step]:
                 lambda s: _pool(_incomplete(s, FIRST), _fills(s), local),
                 lambda s: bool(_incomplete(s, FIRST)), "nothing (runs while its campaigns are incomplete)",
                 deadline=True)]
-    for target in ("sensitivity", "regression", "envelope-sweep"):
+    for target in ("sensitivity", "regression", "envelope-resolution"):
         out.append(Step(f"analysis: {target}", lambda s, t=target: [t], lambda s, t=target: s.done(*ANALYSIS[t]),
                         f"campaign(s) {', '.join(ANALYSIS[target])} complete"))
+    # the sweep's fit is the envelope calibrations' first guess: it waits for the envelopes' w/d too
+    out.append(Step("analysis: envelope-sweep", lambda s: ["envelope-sweep"], lambda s: s.relationship(),
+                    lambda s: f"campaign(s) {ENVELOPE_SWEEP} complete" if not s.done(ENVELOPE_SWEEP) else _envelope_wd_wait(s)))
     out.append(Step("validate: calibrate every rock", lambda s: ["validate"], lambda s: s.done("regression"),
                     "the regression campaign complete",
                     key=lambda s: s.relationship(), deadline=True))
@@ -272,8 +308,11 @@ def steps(rock_names: list, local: bool = True) -> list[Step]:
                               "the regression campaign complete (and runs once)"), deadline=True))
     for name in rock_names:
         out.append(Step(f"envelope of {name}", lambda s, n=name: ["envelope", f"ROCK={n}"],
-                        *_checked(CONFINED_CAMPAIGN, lambda s, n=name: s.final(_rock(s, n)),
-                                  f"{name}'s final calibration (with its envelope where rocks.csv gives m_i)"),
+                        *_checked(CONFINED_CAMPAIGN, lambda s, n=name: s.final(_rock(s, n)) and s.envelope_wd_confirmed(),
+                                  lambda s, n=name: "; ".join(
+                                      ([] if s.final(_rock(s, n)) else
+                                       [f"{n}'s final calibration (with its envelope where rocks.csv gives m_i)"])
+                                      + ([] if s.envelope_wd_confirmed() else [_envelope_wd_wait(s)]))),
                         key=lambda s, n=name: _rock(s, n).micro, deadline=True))
     out.append(Step("bts-rocks: Brazilian tests of the calibrated rocks", lambda s: ["bts-rocks"],
                     *_checked(BRAZILIAN_CAMPAIGN, lambda s: bool(s.rocks) and all(s.final(r) for r in s.rocks),
@@ -283,9 +322,11 @@ def steps(rock_names: list, local: bool = True) -> list[Step]:
                     lambda s: _pool(_incomplete(s, SCENE_CHECKS), _incomplete(s, ["wd_sweep"]), local),
                     lambda s: bool(_incomplete(s, SCENE_CHECKS)), "nothing (runs while its campaigns are incomplete)",
                     deadline=True))
-    out.append(Step("campaigns: envelope sweep", lambda s: _pool([ENVELOPE_SWEEP], _incomplete(s, ["wd_sweep"]), local),
-                    *_checked(CONFINED_CAMPAIGN, lambda s: not s.done(ENVELOPE_SWEEP),
-                              "nothing (runs while the sweep is incomplete)"),
+    # the resolution check's w/d 45 runs take a core first (longest first), and its answer comes soonest
+    out.append(Step("campaigns: envelope sweep and resolution",
+                    lambda s: _pool(_incomplete(s, [ENVELOPE_RESOLUTION, ENVELOPE_SWEEP]), _incomplete(s, ["wd_sweep"]), local),
+                    *_checked(CONFINED_CAMPAIGN, lambda s: bool(_incomplete(s, [ENVELOPE_RESOLUTION, ENVELOPE_SWEEP])),
+                              "nothing (runs while the sweep or the resolution check is incomplete)"),
                     deadline=True))
     out.append(Step("campaigns: the others", lambda s: _pool(_runnable(s, LAST), [], local),
                     lambda s: bool(_runnable(s, LAST)),
@@ -293,7 +334,7 @@ def steps(rock_names: list, local: bool = True) -> list[Step]:
                                         if n in NEEDS_CHECK)
                     or "nothing (runs while they are incomplete)", deadline=True))
     for target, campaigns in ANALYSIS.items():
-        if target not in ("sensitivity", "regression", "envelope-sweep", "cost-accuracy") \
+        if target not in ("sensitivity", "regression", "envelope-resolution", "envelope-sweep", "cost-accuracy") \
                 and target not in [t for _, t in SCENE_CHECKS.values()]:
             out.append(Step(f"analysis: {target}", lambda s, t=target: [t], lambda s, c=campaigns: s.done(*c),
                             f"campaign(s) {', '.join(campaigns)} complete"))
@@ -566,6 +607,7 @@ def read_state(root: str = REPO, keep_defaults: bool = False) -> State:
     folder = os.path.join(root, "results", "calibration")
     brazilian = os.path.join(folder, f"{BRAZILIAN_ROCK}_brazilian.json")
     chosen = os.path.join(root, DEFAULTS_CHOSEN)
+    resolution = os.path.join(root, ENVELOPE_RESOLUTION_CHOSEN)
 
     def check(campaign):
         path = os.path.join(root, "results", campaign, "chosen.json")
@@ -575,7 +617,8 @@ def read_state(root: str = REPO, keep_defaults: bool = False) -> State:
                  read_rocks(os.path.join(root, "campaigns", "rocks.csv"), folder),
                  os.path.exists(brazilian) and records.current(records.read(brazilian)),
                  defaults_check(records.read(chosen) if os.path.exists(chosen) else None, parameters.defaults),
-                 keep_defaults, {c: check(c) for c in SCENE_CHECKS}, all(base_current(p, root) for p in BASE_TESTS.values()))
+                 keep_defaults, {c: check(c) for c in SCENE_CHECKS}, all(base_current(p, root) for p in BASE_TESTS.values()),
+                 envelope_wd_check(records.read(resolution) if os.path.exists(resolution) else None, parameters.ENVELOPE_WD))
 
 
 def base_current(path: str, root: str = REPO) -> bool:
@@ -692,6 +735,9 @@ def main(argv=None) -> int:
     differ = [c for c, d in state.checks.items() if d] if not state.keep_defaults else []
     if status == 0 and differ:
         print("error: the study waits for " + "; ".join(_defaults_wait(state, c) for c in differ), file=sys.stderr)
+        return 1
+    if status == 0 and state.envelope_wd and not state.keep_defaults:
+        print(f"error: the study waits for {_envelope_wd_wait(state)}", file=sys.stderr)
         return 1
     return status
 

@@ -172,7 +172,13 @@ def resolution_table(runs: pd.DataFrame, setting: str = "default") -> pd.DataFra
         return pd.DataFrame()
     props = [p for p in PROPERTIES["biaxial"] if p in runs]
     groups = [(float(base["WD"].iloc[0]), base)] + [(float(g["WD"].iloc[0]), g) for _, g in other.groupby("setting")]
-    ref = groups[0][1]
+    return welch_differences(groups, groups[0][1], props)
+
+
+def welch_differences(groups: list, ref: pd.DataFrame, props) -> pd.DataFrame:
+    """One row per (w/d, runs) of ``groups``: seeds, mean steps and wall time, and per property the
+    mean, sd and the difference of the mean from ``ref``'s (%) with its standard error (Welch's:
+    different specimens, so unpaired)."""
     rows = []
     for wd, g in groups:
         row = {"WD": wd, "seeds": len(g), "steps": float(g["steps"].mean()), "wall_time_s": float(g["wall_time_s"].mean())}

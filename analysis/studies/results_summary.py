@@ -37,6 +37,7 @@ STUDIES = [("cost_accuracy", "loading defaults: what accuracy costs", "make cost
            ("regression", "regressions (Eqs 15-20)", "make regression"),
            ("biaxial_cost", "confined test: what accuracy costs", "make biaxial-cost"),
            ("envelope_sweep", "what sets the envelope (φb, μ, k*, t/c)", "make envelope-sweep"),
+           ("envelope_resolution", "the envelopes' w/d (σ1 at w/d 20, 30, 45)", "make envelope-resolution"),
            ("brazilian_rate", "Brazilian test: loading", "make brazilian-rate"),
            ("bts_ratio", "BTS against direct tension", "make bts-ratio"),
            ("model_change", "old model against new at the base", "make model-change"),

@@ -1,0 +1,125 @@
+"""Whether the envelopes' w/d resolves the confined strength (``make envelope-resolution``).
+
+Reads ``results/envelope_resolution/runs.csv`` (campaign ``envelope_resolution``: the Table 4 base
+at the envelope sweep's top confinement, σ3 = 36 MPa, about half its UCS, at w/d 20, 30 and 45, and
+unconfined at w/d 20).  Per w/d: the seeds' mean and sd of σ1 at the peak, of the first peak, E, ν,
+steps and wall time, and each mean's difference from the smallest w/d's with its standard error
+(other specimens at each w/d: an unpaired comparison, Welch's).
+
+What a change of σ1 means for an envelope: the two-point Hoek–Brown m_i through the unconfined
+strength σci (the w/d 20 unconfined runs; UCS changes by about 1 % from w/d 20 to 45 in the w/d
+sweep) and (σ3, σ1), m_i = ((σ1 − σ3)² / σci² − 1) σci / σ3, at each w/d.
+
+The decision (``chosen.json``, read by ``make study``): the envelopes' w/d (parameters.ENVELOPE_WD)
+is the smallest w/d from which σ1 at the peak of no larger w/d, alone or all of them pooled, differs
+by more than two standard errors (DECISION_SE): the same rule as the loading settings' (a setting is
+kept unless it can be told apart from the reference).  The report also gives each difference's m_i,
+since three seeds cannot tell a few per cent apart.  Writes ``table.csv``, ``chosen.json`` and
+``report.md``.
+"""
+from __future__ import annotations
+
+import os
+import sys
+
+import numpy as np
+import pandas as pd
+
+from analysis.campaign import records
+from analysis.model import parameters
+from analysis.reporting import markdown_table
+from analysis.studies.cost_accuracy import welch_differences
+
+FOLDER = os.path.join(records.REPO, "results", "envelope_resolution")
+PROPS = ("sigma1_peak_MPa", "sigma1_first_peak_MPa", "E_GPa", "nu")
+DECISION_PROP = "sigma1_peak_MPa"
+DECISION_SE = 2.0
+
+
+def two_point_m_i(sigma_ci: float, sigma3: float, sigma1: float) -> float:
+    """Hoek–Brown m_i through (0, σci) and (σ3, σ1): σ1 = σ3 + σci (m_i σ3/σci + 1)^0.5 solved for m_i."""
+    return float(((sigma1 - sigma3) ** 2 / sigma_ci ** 2 - 1.0) * sigma_ci / sigma3)
+
+
+def resolution(runs: pd.DataFrame) -> dict:
+    """The confined runs' table by w/d (differences from the smallest w/d, and the larger ones
+    pooled), σci, σ3, each w/d's two-point m_i and the w/d the rule chooses."""
+    conf = runs[runs["SIGMA3"].astype(float) > 0]
+    unconf = runs[runs["SIGMA3"].astype(float) == 0]
+    sigma3 = float(conf["SIGMA3"].astype(float).iloc[0])
+    wds = sorted(conf["WD"].astype(float).unique())
+    by_wd = {wd: conf[conf["WD"].astype(float) == wd] for wd in wds}
+    table = welch_differences([(wd, by_wd[wd]) for wd in wds], by_wd[wds[0]], PROPS)
+    sigma_ci = float(unconf["sigma1_peak_MPa"].astype(float).mean()) if len(unconf) else float("nan")
+    table["m_i_two_point"] = [two_point_m_i(sigma_ci, sigma3, s1) for s1 in table[DECISION_PROP]]
+    chosen = wds[-1]
+    for i, wd in enumerate(wds[:-1]):
+        larger = [(w, by_wd[w]) for w in wds[i + 1:]]
+        if len(larger) > 1:
+            larger.append(("pooled", pd.concat([g for _, g in larger])))
+        d = welch_differences(larger, by_wd[wd], (DECISION_PROP,))
+        if (d[f"diff_{DECISION_PROP}_pct"].abs() <= DECISION_SE * d[f"se_diff_{DECISION_PROP}_pct"]).all():
+            chosen = wd
+            break
+    larger = conf[conf["WD"].astype(float) > wds[0]]
+    pooled = welch_differences([(f"> {wds[0]:g}", larger)], by_wd[wds[0]], (DECISION_PROP,)) if len(larger) else None
+    return {"table": table, "pooled": pooled, "sigma3": sigma3, "sigma_ci": sigma_ci, "envelope_wd": float(chosen)}
+
+
+def chosen_json(res: dict, complete: bool, planned: int, ran: int) -> dict:
+    return {"model_version": records.MODEL_VERSION, "campaign": {"complete": complete, "planned": planned, "runs": ran},
+            "envelope_wd": res["envelope_wd"], "rule": f"smallest w/d whose {DECISION_PROP} no larger w/d (alone or "
+            f"pooled) differs from by more than {DECISION_SE:g} standard errors", "sigma3_MPa": res["sigma3"]}
+
+
+def report(res: dict, complete: bool) -> str:
+    t, wd0 = res["table"], res["table"].index[0]
+    lines = [f"# Resolution of the confined strength (base, σ3 = {res['sigma3']:g} MPa)", "",
+             "Made by `make envelope-resolution` from `results/envelope_resolution/runs.csv`: the Table 4 base at the "
+             f"current loading defaults, σ3 = {res['sigma3']:g} MPa (the envelope sweep's top confinement), at each w/d "
+             f"below; differences from w/d {wd0:g}'s mean with their standard errors (Welch: other specimens at each "
+             "w/d). `m_i_two_point` is the Hoek–Brown m_i through the unconfined strength σci = "
+             f"{res['sigma_ci']:.1f} MPa (w/d {wd0:g}) and the mean (σ3, σ1).", "",
+             markdown_table(t), ""]
+    if res["pooled"] is not None:
+        p = res["pooled"].iloc[0]
+        lines += [f"All larger w/d pooled ({int(p['seeds'])} runs): σ1 at the peak {p[f'diff_{DECISION_PROP}_pct']:+.1f} ± "
+                  f"{p[f'se_diff_{DECISION_PROP}_pct']:.1f} % of w/d {wd0:g}'s.", ""]
+    top = t.index[-1]
+    lines += ["## Decision", ""]
+    if not complete:
+        lines += ["The campaign is not complete: no decision yet (`make study` waits for it before the envelopes)."]
+    else:
+        m0, m1 = t.loc[wd0, "m_i_two_point"], t.loc[top, "m_i_two_point"]
+        lines += [f"- The envelopes' w/d by the rule (no larger w/d's σ1, alone or pooled, more than {DECISION_SE:g} "
+                  f"standard errors from it): **{res['envelope_wd']:g}** (parameters.ENVELOPE_WD is "
+                  f"{parameters.ENVELOPE_WD:g}).",
+                  f"- σ1 at w/d {top:g} is {t.loc[top, f'diff_{DECISION_PROP}_pct']:+.1f} ± "
+                  f"{t.loc[top, f'se_diff_{DECISION_PROP}_pct']:.1f} % of w/d {wd0:g}'s; the two-point m_i "
+                  f"{m0:.1f} at w/d {wd0:g} against {m1:.1f} at w/d {top:g} ({100 * (m0 / m1 - 1):+.0f} %), where a "
+                  "calibration's m_i tolerance is 10 %.",
+                  f"- One run costs {t.loc[top, 'steps'] / t.loc[wd0, 'steps']:.2g} times the steps and "
+                  f"{t.loc[top, 'wall_time_s'] / t.loc[wd0, 'wall_time_s']:.2g} times the wall time at w/d {top:g} "
+                  f"as at w/d {wd0:g}."]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    from analysis.campaign import campaign_runner as cr
+    runs = records.read_runs(os.path.join(FOLDER, "runs.csv"))
+    rows = cr.read_table(os.path.join(records.REPO, "campaigns", "envelope_resolution.table"))
+    complete = all(cr.finished(r) for r in rows)
+    if not (runs["SIGMA3"].astype(float) > 0).any():
+        print("envelope-resolution: no confined run yet; nothing written")
+        return 0
+    res = resolution(runs)
+    res["table"].to_csv(os.path.join(FOLDER, "table.csv"), float_format="%.5g")
+    records.write_text(os.path.join(FOLDER, "chosen.json"), records.fit_json(chosen_json(res, complete, len(rows), len(runs))))
+    text = report(res, complete)
+    records.write_text(os.path.join(FOLDER, "report.md"), text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,56 @@
+"""The envelopes' resolution check (analysis.studies.envelope_resolution), on synthetic runs."""
+import numpy as np
+import pandas as pd
+import pytest
+
+from analysis.studies import envelope_resolution as er
+
+
+def runs(shift_by_wd: dict, scatter=0.04, sigma3=36.0, sigma_ci=70.0, seeds=None):
+    """σ1 at the peak of the base at ``sigma3`` by w/d (w/d 20's 250 MPa times 1 + shift), each seed
+    off by ±scatter in turn, and three unconfined runs at w/d 20 around ``sigma_ci``."""
+    rows, offsets = [], [-1.0, 0.0, 1.0, -0.5, 0.5, 0.0]
+    for wd, shift in shift_by_wd.items():
+        for i in range((seeds or {}).get(wd, 6 if wd == 20 else 3)):
+            s1 = 250.0 * (1 + shift) * (1 + scatter * offsets[i])
+            rows.append(dict(WD=wd, SIGMA3=sigma3, SEED=i + 1, sigma1_peak_MPa=s1, sigma1_first_peak_MPa=s1,
+                             E_GPa=18.0, nu=0.17, steps=1000 * wd, wall_time_s=wd ** 3 / 100))
+    for i in range(3):
+        rows.append(dict(WD=20.0, SIGMA3=0.0, SEED=i + 1, sigma1_peak_MPa=sigma_ci * (1 + 0.02 * offsets[i]),
+                         sigma1_first_peak_MPa=sigma_ci, E_GPa=18.0, nu=0.17, steps=1000, wall_time_s=1.0))
+    return pd.DataFrame(rows)
+
+
+def test_a_resolved_strength_keeps_the_smallest_w_d_and_a_size_effect_moves_it():
+    same = er.resolution(runs({20.0: 0.0, 30.0: 0.01, 45.0: -0.01}))
+    assert same["envelope_wd"] == 20.0 and same["sigma3"] == 36.0
+    assert same["sigma_ci"] == pytest.approx(70.0)
+    t = same["table"]
+    assert list(t.index) == [20.0, 30.0, 45.0] and t.loc[20.0, "diff_sigma1_peak_MPa_pct"] == 0.0
+    assert t.loc[45.0, "diff_sigma1_peak_MPa_pct"] == pytest.approx(-1.0)
+    # σ1 12 % higher from w/d 30 on, with 4 % scatter: w/d 20 is told apart, 30 is not from 45
+    grows = er.resolution(runs({20.0: 0.0, 30.0: 0.12, 45.0: 0.12}))
+    assert grows["envelope_wd"] == 30.0
+    assert grows["pooled"].iloc[0]["diff_sigma1_peak_MPa_pct"] == pytest.approx(12.0)
+    # still growing at w/d 45: only the largest is left
+    assert er.resolution(runs({20.0: 0.0, 30.0: 0.12, 45.0: 0.30}))["envelope_wd"] == 45.0
+    # a shift within the scatter of three seeds passes, however large it looks
+    noisy = er.resolution(runs({20.0: 0.0, 30.0: 0.05, 45.0: 0.05}, scatter=0.2))
+    assert noisy["envelope_wd"] == 20.0
+
+
+def test_the_two_point_m_i_inverts_hoek_brown_and_grows_with_sigma1():
+    sigma_ci, sigma3, m_i = 70.0, 36.0, 17.0
+    sigma1 = sigma3 + sigma_ci * np.sqrt(m_i * sigma3 / sigma_ci + 1)
+    assert er.two_point_m_i(sigma_ci, sigma3, sigma1) == pytest.approx(m_i)
+    # 5 % more σ1 at σ3 = UCS/2 is far more than 5 % of m_i
+    assert er.two_point_m_i(sigma_ci, sigma3, 1.05 * sigma1) / m_i > 1.12
+
+
+def test_the_report_says_the_decision_only_once_the_campaign_is_complete():
+    res = er.resolution(runs({20.0: 0.0, 30.0: 0.12, 45.0: 0.12}))
+    assert "no decision yet" in er.report(res, complete=False)
+    text = er.report(res, complete=True)
+    assert "**30**" in text and "m_i" in text
+    chosen = er.chosen_json(res, True, 15, 15)
+    assert chosen["envelope_wd"] == 30.0 and chosen["campaign"]["complete"]
