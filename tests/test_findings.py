@@ -111,3 +111,18 @@ def test_a_campaign_being_re_run_has_no_findings_yet_and_does_not_stop_the_other
     assert "base" not in new and "model_version" not in new
     assert new["studies"]["table5"]["runs"] == 0 and new["studies"]["table5"]["complete"] is False
     assert "size_effect" in new
+
+
+def test_the_base_s_ucs_over_ts_is_reported_once_its_two_runs_are_current_before_the_sweeps_end():
+    paper = findings.paper_findings(PAPER)
+    old = extract(tree(70.0, 2.5, 52.0, version=1))
+    files = tree(72.0, 2.4, 52.0)
+    running = {"campaigns/sensitivity.table": table("sensitivity", 44)}       # 2 of 44 runs
+    new = extract(lambda path: running.get(path, files(path)))
+    assert new["studies"]["table5"]["complete"] is False
+    line = next(l for l in findings.report(old, new, paper, "abc").splitlines() if l.startswith("- old 28.0"))
+    assert "new 30.0 (the base's runs; the sensitivity's sweeps are still running)" in line
+    assert "toward the paper" in line
+    # the Table 5 ranking still waits for the whole study
+    ucs = next(l for l in findings.report(old, new, paper, "abc").splitlines() if l.startswith("| UCS | PHI_B"))
+    assert ucs.split("|")[4].strip() == ""

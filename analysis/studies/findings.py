@@ -250,10 +250,13 @@ def _table5_section(old, new, paper):
 
 
 def _base_section(old, new, paper):
+    # the base's two runs are final once they are of the current model: they need none of the sweeps
     ob, pb = old.get("base", {}), paper["base"]
-    nb = new.get("base", {}) if _complete(new, "table5") else {}
+    current = new.get("model_version") == records.MODEL_VERSION
+    nb = new.get("base", {}) if _complete(new, "table5") or current else {}
+    partial = " (the base's runs; the sensitivity's sweeps are still running)" if nb and not _complete(new, "table5") else ""
     return ["", "## UCS/TS at the Table 4 base", "",
-            f"- old {_fmt(ob.get('UCS_over_TS'), '.1f')}, new {_fmt(nb.get('UCS_over_TS'), '.1f')}, "
+            f"- old {_fmt(ob.get('UCS_over_TS'), '.1f')}, new {_fmt(nb.get('UCS_over_TS'), '.1f')}{partial}, "
             f"paper {pb['UCS_over_TS']:.1f} (its Table 2, Nr = 3: UCS {pb['UCS_MPa']:g}, TS {pb['TS_MPa']:g} MPa): "
             f"{toward(ob.get('UCS_over_TS'), nb.get('UCS_over_TS'), pb['UCS_over_TS']) or 'not comparable'}."]
 
