@@ -233,9 +233,9 @@ def test_a_job_s_cost_grows_with_slower_loading_lighter_specimens_and_confinemen
     assert real / cr.cost_weight({"!SCRIPT": ucs, "WD": "30", "INERTIA_SCALING": "1.7"}) == pytest.approx(1.285)
     assert cr.cost_weight({"!SCRIPT": ucs, "WD": "30", "INERTIA_SCALING": "10"}) == pytest.approx(base)
     unconfined = cr.cost_weight({"!SCRIPT": conf, "WD": "30", "SIGMA3": "0"})
-    # the base (c 40, t 4: UCS about 70 MPa) at σ3 = 35 MPa takes about nine times the steps
+    # the base (c 40, t 4: UCS about 70 MPa) at σ3 = 35 MPa takes about five times the steps
     half = cr.cost_weight({"!SCRIPT": conf, "WD": "30", "SIGMA3": "35", "C_BOND": "40", "T_BOND": "4"})
-    assert unconfined == pytest.approx(base) and 8 < half / unconfined < 10
+    assert unconfined == pytest.approx(base) and 4.5 < half / unconfined < 6
     quarter = cr.cost_weight({"!SCRIPT": conf, "WD": "30", "SIGMA3": "17.5"})
     assert 1 < quarter / unconfined < half / unconfined
 

@@ -670,12 +670,14 @@ def finished_job(line: str, names) -> str | None:
 SCENE_COST = {"uniaxial_compression.py": 1.0, "direct_tension.py": 0.15, "brazilian.py": 0.13,
               "confined_compression.py": 1.0}
 ELASTIC_ONLY_COST = 1 / 6
-# steps of a confined test over the UCS test's, per unit of σ3 over the UCS: 1 + 17 σ3/UCS fits
-# calibrated-granite runs at w/d 15 (σ3 = 0.27 and 0.55 UCS: 4.6 and 10.8 times the UCS test's
-# steps; peaks at 0.8 and 2.4 % strain, the second one re-hardened after its first peak at 1.1 %).
-# The UCS is estimated from the bond strengths as 1.75 min(c, 10 t) (the base: 69 MPa at c 40,
-# t 4; that granite: 176 at c 98, t 22).
-CONFINED_COST_PER_SIGMA3 = 17.0
+# steps of a confined test over the UCS test's, per unit of σ3 over the UCS: 1 + 8.4 σ3/UCS fits the
+# base on model version 3 at w/d 20 (biaxial_cost: σ3 = 10 and 35 MPa, 2.0 and 5.2 times the 87,700
+# steps of the w/d sweep's UCS tests, at the same inertia; the envelope sweep's φb 60° at 36 MPa: 5.4
+# times its UCS estimate).  Model version 2's calibrated granite at w/d 15 gave 17 (σ3 = 0.27 and 0.55
+# UCS: 4.6 and 10.8 times; the second re-hardened after a first peak at 1.1 %): a strong rock's high
+# confinements may take longer, which the deadline margin covers.  The UCS is estimated from the bond
+# strengths as 1.75 min(c, 10 t) (the base: 69 MPa at c 40, t 4; that granite: 176 at c 98, t 22).
+CONFINED_COST_PER_SIGMA3 = 8.4
 UCS_OVER_BOND_STRENGTH = 1.75
 # a compression test's wall time against its micro-parameters, relative to the Table 4 base
 # (k* 2, c/t 10, φb 35°): a least-squares fit of ln(wall time) on ln k*, ln(c/t) and φb over the

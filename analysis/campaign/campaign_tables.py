@@ -336,7 +336,8 @@ def g0_rule() -> list[dict]:
 # the base's envelope (σ3 = 35 MPa, half the base UCS), where the test runs longest, seeds 1-3.  At
 # the real density (the UCS default) a confined test near UCS/2 takes about nine times a UCS test's
 # steps (calibrated granite at w/d 15: 10.8 times at σ3 = 0.55 UCS, its peak re-hardened to 2.4 %
-# strain), so the loading settings are compared at w/d 20 (about 10 core-min a default run), where
+# strain; on model version 3 the base takes 5.2 times), so the loading settings are compared at w/d 20
+# (about 10 core-min a default run), where
 # the same seed's specimen under every setting makes the comparison paired; the loading's rate
 # error depends on the platen speed against the specimen's wave transit, which w/d leaves alone.
 # The settings are relative to the confined test's defaults (the UCS test's,
