@@ -87,3 +87,15 @@ def test_the_envelope_table_gives_each_current_rock_with_its_resolution_and_cost
     assert "  | granite | 20 | 32 | 21.4 [15.0, 27.8] | 48.2 | 30.5 | 15 | 2.5 |" in lines
     assert "  | coal | 20 | — | 21.4 [15.0, 27.8] | 48.2 | 30.5 | 15 | 2.5 |" in lines
     assert not any("| old |" in line for line in lines)
+
+
+def test_a_brazilian_calibration_gets_a_row_and_its_bond_strength_beside_direct_tension_s():
+    def cal(t, ts_err):
+        return {"errors_pct": {"UCS_MPa": -2.8, "TS_MPa": ts_err, "E_GPa": 0.0, "nu": 0.1}, "achieved": {},
+                "target": {"TS_MPa": 13.0}, "simulations": 15, "wall_time_s": 3720.0, "converged": True,
+                "micro_parameters": {"T_BOND": t}}
+    lines = rs.calibration_section({"granite": cal(21.76, 0.4)}, {}, {"granite": cal(19.44, -1.9)})
+    text = "\n".join(lines)
+    assert "| granite (TS read as a BTS) | 15 | 62 min | -2.80 % | -1.90 % |" in text
+    assert "takes t = 19.4 MPa, -11 % of the 21.8 MPa that direct tension takes" in text
+    assert rs.calibration_section({"granite": cal(21.76, 0.4)}, {}) == rs.calibration_section({"granite": cal(21.76, 0.4)}, {}, {})

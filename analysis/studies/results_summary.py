@@ -203,13 +203,17 @@ def regression_section(coefficients: dict) -> list[str]:
     return lines + [""]
 
 
-def calibration_section(cals: dict, rock_rows: dict) -> list[str]:
+def calibration_section(cals: dict, rock_rows: dict, brazilian: dict | None = None) -> list[str]:
+    """The calibrated rocks' table; ``brazilian``: {rock: its calibration with the TS read as a BTS
+    (TS_TEST=brazilian)}, a row each below, and the bond tensile strength it took against the
+    direct-tension calibration's."""
     if not cals:
         return []
     lines = ["- **Calibrated rocks** ([validation](results/calibration/validation.md)):", "",
              "  | rock | simulations | wall time | UCS | TS | E | ν | m_i (lab / ours) |",
              "  | --- | --- | --- | --- | --- | --- | --- | --- |"]
-    for rock, cal in cals.items():
+    rows = list(cals.items()) + [(f"{rock} (TS read as a BTS)", cal) for rock, cal in (brazilian or {}).items()]
+    for rock, cal in rows:
         err = cal["errors_pct"]
         env = cal.get("achieved", {}).get("m_i")
         m_i = (f"{cal['target'].get('m_i', rock_rows.get(rock, {}).get('m_i', '')) or '—'} / "
@@ -217,7 +221,15 @@ def calibration_section(cals: dict, rock_rows: dict) -> list[str]:
         lines.append(f"  | {rock} | {cal['simulations']} | {cal['wall_time_s'] / 60:.0f} min | "
                      + " | ".join(_pct(err[k]) for k in ("UCS_MPa", "TS_MPa", "E_GPa", "nu"))
                      + f" | {m_i} |" + ("" if cal.get("converged") else " not converged"))
-    return lines + [""]
+    lines.append("")
+    for rock, cal in (brazilian or {}).items():
+        direct = cals.get(rock)
+        if direct:
+            t_b, t_d = cal["micro_parameters"]["T_BOND"], direct["micro_parameters"]["T_BOND"]
+            lines += [f"  Read as a BTS (verified with the Brazilian scene), {rock}'s TS of "
+                      f"{cal['target']['TS_MPa']:g} MPa takes t = {t_b:.1f} MPa, {100 * (t_b / t_d - 1):+.0f} % of the "
+                      f"{t_d:.1f} MPa that direct tension takes (`results/calibration/{rock}_brazilian.json`).", ""]
+    return lines
 
 
 def envelope_section(summary: pd.DataFrame) -> list[str]:
@@ -331,7 +343,9 @@ def summary(read) -> str:
     if table is not None:
         rock_rows = {row["name"]: {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()}
                      for _, row in table.iterrows()}
-    body += calibration_section(cals, rock_rows)
+    brazilian = {r: _json(read, f"results/calibration/{r}_brazilian.json") for r in current_cals}
+    brazilian = {r: c for r, c in brazilian.items() if c and records.current(c)}
+    body += calibration_section(cals, rock_rows, brazilian)
     body += envelope_section(_csv(read, "results/envelope/summary.csv", index_col=0))
     bts = _csv(read, "results/bts_rocks/table.csv", index_col=0)
     if bts is not None and all(v == records.MODEL_VERSION for v in cal_versions.values()):
