@@ -27,6 +27,7 @@ class FakeStudy:
         # the envelopes' w/d check: confirmed where its campaign is given as complete
         self.envelope_wd = [] if ws.ENVELOPE_RESOLUTION in complete else None
         self.envelope_wd_differs = list(envelope_wd_differs)
+        self.fitted = False                 # the sweep's m_i relationship, written by make envelope-sweep
         self.rocks = {name: ws.Rock(name, m_i, False, False) for name, m_i in ROCKS}
         self.brazilian = False
         self.calls = []
@@ -34,7 +35,8 @@ class FakeStudy:
 
     def state(self):
         return ws.State(dict(self.complete), [ws.Rock(**vars(r)) for r in self.rocks.values()], self.brazilian,
-                        self.defaults, self.keep_defaults, dict(self.checks), envelope_wd=self.envelope_wd)
+                        self.defaults, self.keep_defaults, dict(self.checks), envelope_wd=self.envelope_wd,
+                        fitted=self.fitted)
 
     def execute(self, args):
         self.calls.append(args)
@@ -49,13 +51,15 @@ class FakeStudy:
                     for t in arg.split("=", 1)[1].split():
                         self.complete[t] = True
         elif target == "validate":
-            sweep = self.complete[ws.ENVELOPE_SWEEP]
+            sweep = self.fitted                 # calibrate_rock reads the relationship file
             for r in self.rocks.values():
                 if not r.calibrated or (r.m_i and sweep and not r.envelope):
                     r.calibrated, r.envelope = True, r.m_i and sweep
                     r.micro = f"{r.name}-{'envelope' if r.envelope else 'four'}"
         elif target == "calibrate":
             self.brazilian = True
+        elif target == "envelope-sweep":
+            self.fitted = True
         elif target == "envelope-resolution":
             self.envelope_wd = list(self.envelope_wd_differs)
         elif target == "cost-accuracy":
@@ -553,7 +557,7 @@ def test_the_envelopes_wait_for_their_w_d_check_and_stop_where_it_chose_another(
     assert "chose w/d 30 where parameters.ENVELOPE_WD is 20" in ws._envelope_wd_wait(fake.state())
     # KEEP_DEFAULTS=1 goes on at the current w/d
     fake.keep_defaults = True
-    assert fake.state().envelope_wd_confirmed() and fake.state().relationship()
+    assert fake.state().envelope_wd_confirmed() and fake.state().sweep_ready()
 
 
 def test_the_envelope_w_d_check_reads_a_complete_campaign_of_the_current_model_only():
@@ -564,3 +568,22 @@ def test_the_envelope_w_d_check_reads_a_complete_campaign_of_the_current_model_o
     assert ws.envelope_wd_check(dict(ok, campaign={"complete": False}), 20.0) is None
     assert ws.envelope_wd_check(dict(ok, model_version=records.MODEL_VERSION - 1), 20.0) is None
     assert ws.envelope_wd_check(None, 20.0) is None
+
+
+def test_the_envelope_calibrations_start_once_the_sweep_s_fit_is_written_not_when_its_campaign_ends():
+    """In two lanes the rocks' lane would otherwise start `make validate` as soon as the sweep's
+    campaign is complete, while the campaigns' lane is still fitting its relationship: calibrate_rock
+    then finds no relationship file and keeps the four-property calibrations, and validate, having
+    run with that key, does not run again in the call."""
+    fake = FakeStudy(complete=ws.FIRST + (ws.DEFAULTS_CAMPAIGN, *ws.SCENE_CHECKS, ws.ENVELOPE_SWEEP,
+                                          ws.ENVELOPE_RESOLUTION))
+    for r in fake.rocks.values():
+        r.calibrated, r.micro = True, f"{r.name}-four"
+    assert fake.state().sweep_ready() and not fake.state().relationship()
+    lanes = FakeLanes(fake)
+    plan = ws.steps([n for n, _ in ROCKS])
+    assert ws.run_lanes(plan, fake.state, lanes.start, echo=lambda s: None, sleep=lanes.sleep) == 0
+    fit = lanes.named("envelope-sweep")[0]
+    validates = lanes.named("validate")
+    assert any(v["start"] >= fit["end"] for v in validates)
+    assert all(r.envelope for r in fake.rocks.values() if r.m_i)

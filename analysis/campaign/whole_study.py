@@ -92,6 +92,8 @@ ENVELOPE_SWEEP = "envelope_sweep"
 # parameters.ENVELOPE_WD before the envelope relationship is fitted and any rock's envelope runs
 ENVELOPE_RESOLUTION = "envelope_resolution"
 ENVELOPE_RESOLUTION_CHOSEN = os.path.join("results", ENVELOPE_RESOLUTION, "chosen.json")
+# the sweep's m_i relationship, the envelope calibrations' first guess (calibrate_rock.ENVELOPE_FITS)
+ENVELOPE_FIT = os.path.relpath(calibrate_rock.ENVELOPE_FITS["m_i"], REPO)
 # campaigns that fill the cores beside the first ones, near a stop or beside their last jobs
 FILL = (ENVELOPE_SWEEP, "wd_sweep")
 # everything else, in the order a core takes their jobs: the two the Brazilian test and the outlines
@@ -144,6 +146,7 @@ class State:
     base: bool = True       # the base tests (BASE_TESTS) are of the current model and loading
     # the envelopes' w/d check (envelope_wd_check): None before it, [] confirmed, else what differs
     envelope_wd: list | None = field(default_factory=list)
+    fitted: bool = False    # the envelope sweep's m_i relationship is written (make envelope-sweep)
 
     def defaults_confirmed(self) -> bool:
         return self.defaults is not None and (not self.defaults or self.keep_defaults)
@@ -160,10 +163,15 @@ class State:
     def done(self, *campaigns) -> bool:
         return all(self.complete.get(c, False) for c in campaigns)
 
-    def relationship(self) -> bool:
-        """The envelope calibrations' first guess can be made (the sweep is complete and the
-        envelopes' w/d confirmed; the step that fits it runs before any calibration)."""
+    def sweep_ready(self) -> bool:
+        """The envelope sweep's fit may be made: the sweep is complete and the envelopes' w/d confirmed."""
         return self.done(ENVELOPE_SWEEP) and self.envelope_wd_confirmed()
+
+    def relationship(self) -> bool:
+        """The envelope calibrations' first guess is there: the sweep's fit made (not only its
+        campaign complete: the rocks' lane would start the calibrations while the campaigns' lane
+        is still fitting it, and calibrate on the four properties only)."""
+        return self.sweep_ready() and self.fitted
 
     def final(self, rock: Rock) -> bool:
         """A rock whose calibration stays: calibrated, with its envelope where the table gives m_i (its
@@ -297,7 +305,7 @@ def steps(rock_names: list, local: bool = True) -> list[Step]:
         out.append(Step(f"analysis: {target}", lambda s, t=target: [t], lambda s, t=target: s.done(*ANALYSIS[t]),
                         f"campaign(s) {', '.join(ANALYSIS[target])} complete"))
     # the sweep's fit is the envelope calibrations' first guess: it waits for the envelopes' w/d too
-    out.append(Step("analysis: envelope-sweep", lambda s: ["envelope-sweep"], lambda s: s.relationship(),
+    out.append(Step("analysis: envelope-sweep", lambda s: ["envelope-sweep"], lambda s: s.sweep_ready(),
                     lambda s: f"campaign(s) {ENVELOPE_SWEEP} complete" if not s.done(ENVELOPE_SWEEP) else _envelope_wd_wait(s)))
     out.append(Step("validate: calibrate every rock", lambda s: ["validate"], lambda s: s.done("regression"),
                     "the regression campaign complete",
@@ -608,6 +616,7 @@ def read_state(root: str = REPO, keep_defaults: bool = False) -> State:
     brazilian = os.path.join(folder, f"{BRAZILIAN_ROCK}_brazilian.json")
     chosen = os.path.join(root, DEFAULTS_CHOSEN)
     resolution = os.path.join(root, ENVELOPE_RESOLUTION_CHOSEN)
+    fit = os.path.join(root, ENVELOPE_FIT)
 
     def check(campaign):
         path = os.path.join(root, "results", campaign, "chosen.json")
@@ -618,7 +627,8 @@ def read_state(root: str = REPO, keep_defaults: bool = False) -> State:
                  os.path.exists(brazilian) and records.current(records.read(brazilian)),
                  defaults_check(records.read(chosen) if os.path.exists(chosen) else None, parameters.defaults),
                  keep_defaults, {c: check(c) for c in SCENE_CHECKS}, all(base_current(p, root) for p in BASE_TESTS.values()),
-                 envelope_wd_check(records.read(resolution) if os.path.exists(resolution) else None, parameters.ENVELOPE_WD))
+                 envelope_wd_check(records.read(resolution) if os.path.exists(resolution) else None, parameters.ENVELOPE_WD),
+                 os.path.exists(fit))
 
 
 def base_current(path: str, root: str = REPO) -> bool:
