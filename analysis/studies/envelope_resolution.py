@@ -109,7 +109,7 @@ def main(argv=None) -> int:
     runs = records.read_runs(os.path.join(FOLDER, "runs.csv"))
     rows = cr.read_table(os.path.join(records.REPO, "campaigns", "envelope_resolution.table"))
     complete = all(cr.finished(r) for r in rows)
-    if not (runs["SIGMA3"].astype(float) > 0).any():
+    if "SIGMA3" not in runs or not (runs["SIGMA3"].astype(float) > 0).any():
         print("envelope-resolution: no confined run yet; nothing written")
         return 0
     res = resolution(runs)
