@@ -115,3 +115,18 @@ def test_the_base_s_thresholds_do_not_depend_on_the_default_loading():
     assert list(check.index) == ["reference", chosen] and (check["seeds"] == 3).all()
     assert abs(check.loc[chosen, "crack_initiation"] - check.loc["reference", "crack_initiation"]) < 0.02
     assert abs(check.loc[chosen, "crack_damage"] - check.loc["reference", "crack_damage"]) < 0.1
+
+
+def test_the_rocks_placed_on_the_fit_are_the_rock_table_s_calibrations_not_their_variants(tmp_path):
+    """granite_brazilian.json (granite's TS read as a BTS) is granite too: one row per rock."""
+    import os
+    import shutil
+    from analysis.studies import crack_thresholds as ct_study
+    folder = os.path.join(ct_study.records.REPO, "results", "calibration")
+    for name in ("granite.json", "granite_brazilian.json"):
+        shutil.copy(os.path.join(folder, name), tmp_path / name)
+    fitted = {r: {"coefficients": {k: {"value": v} for k, v in (("const", 0.5), ("K_STAR", 0.0), ("t_over_c", 0.0),
+                                                                  ("PHI_B", 0.0))}} for r in ct_study.RESPONSES}
+    rocks = ct_study.calibrated_rocks(fitted, str(tmp_path))
+    assert list(rocks.index) == ["granite"]
+    assert rocks.loc["granite", "t_over_c"] > 0.2          # direct tension's t (21.8 of c 99.6), not the BTS one's

@@ -133,12 +133,14 @@ def nu50_agreement(table: pd.DataFrame) -> dict:
 
 
 def calibrated_rocks(fitted: dict, folder: str = CALIBRATIONS) -> pd.DataFrame:
-    """Each rock calibrated on the current model, placed on the fits, with its measured ν50."""
+    """Each rock calibrated on the current model (results/calibration/<rock>.json: not a variant
+    such as <rock>_brazilian.json, the TS read as a BTS), placed on the fits, with its measured ν50."""
     rows = []
     for path in sorted(glob.glob(os.path.join(folder, "*.json"))):
         with open(path) as f:
             result = json.load(f)
-        if "micro_parameters" not in result or not records.current(result):
+        if "micro_parameters" not in result or not records.current(result) \
+                or os.path.basename(path) != f"{result.get('rock')}.json":
             continue
         micro = result["micro_parameters"]
         tc = micro["T_BOND"] / micro["C_BOND"]
