@@ -1,5 +1,6 @@
 """Crack initiation and crack damage read off compression curves (no YADE): the thresholds of
 curves whose answer is known, and what the committed regression records say about the model."""
+import json
 import os
 
 import numpy as np
@@ -130,3 +131,30 @@ def test_the_rocks_placed_on_the_fit_are_the_rock_table_s_calibrations_not_their
     rocks = ct_study.calibrated_rocks(fitted, str(tmp_path))
     assert list(rocks.index) == ["granite"]
     assert rocks.loc["granite", "t_over_c"] > 0.2          # direct tension's t (21.8 of c 99.6), not the BTS one's
+
+
+def test_a_rock_s_own_thresholds_are_read_off_its_envelope_s_unconfined_runs_of_the_same_micro_parameters(tmp_path):
+    """The calibration's UCS curves are not committed; its envelope's are: its σ3 = 0 runs give the
+    rock's measured σci and σcd beside the fit's, but only for the micro-parameters calibrated."""
+    from analysis.campaign import records
+    micro = {"E_STAR": 25.0, "K_STAR": 5.3, "T_BOND": 1.6, "C_BOND": 11.8, "PHI_B": 35.0}
+    (tmp_path / "coal" / "records").mkdir(parents=True)
+    rows = []
+    for seed, (dilation, crack) in enumerate([(0.3, 0.1), (0.3, 0.2)], start=1):   # σcd 0.6, σci 0.1 and 0.2
+        synthetic_curve(dilation_from=dilation, crack_from=crack).to_csv(tmp_path / "coal" / "records" / f"s0_{seed}.csv")
+        rows.append({"job": f"s0_{seed}", "SIGMA3": 0.0, "stopped_by": "post_peak_drop", "curve_csv": f"s0_{seed}.csv"})
+    rows.append({"job": "s10_1", "SIGMA3": 10.0, "stopped_by": "post_peak_drop", "curve_csv": "missing.csv"})
+    pd.DataFrame(rows).to_csv(tmp_path / "coal" / "runs.csv", index=False)
+    envelope = {"rock": "coal", "wd": 20.0, "micro_parameters": dict(micro, MU=0.5),
+                "model_version": records.MODEL_VERSION, "loading_defaults": records.loading_defaults()}
+    (tmp_path / "coal.json").write_text(json.dumps(envelope))
+    seen = study.envelope_unconfined("coal", micro, str(tmp_path))
+    assert seen["measured_seeds"] == 2 and seen["measured_wd"] == 20.0
+    assert seen["crack_damage_measured"] == pytest.approx(0.6, abs=0.01)
+    assert seen["crack_initiation_measured"] == pytest.approx(0.15, abs=0.01)
+    # a rock calibrated again since (another c) or an envelope of an older model is not its measurement
+    for other, env in ((dict(micro, C_BOND=12.5), envelope), (micro, dict(envelope, model_version=records.MODEL_VERSION - 1))):
+        (tmp_path / "coal.json").write_text(json.dumps(env))
+        missed = study.envelope_unconfined("coal", other, str(tmp_path))
+        assert missed["measured_seeds"] == 0 and np.isnan(missed["crack_damage_measured"])
+    assert study.envelope_unconfined("granite", micro, str(tmp_path))["measured_seeds"] == 0

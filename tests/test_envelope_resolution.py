@@ -39,6 +39,19 @@ def test_a_resolved_strength_keeps_the_smallest_w_d_and_a_size_effect_moves_it()
     assert noisy["envelope_wd"] == 20.0
 
 
+def test_a_w_d_of_a_single_run_is_compared_with_the_reference_s_scatter():
+    """A w/d 45 test can outlast a session on two cores: the check decides on what finished."""
+    one = {20.0: 6, 30.0: 3, 45.0: 1}
+    assert er.resolution(runs({20.0: 0.0, 30.0: 0.01, 45.0: 0.0}, seeds=one))["envelope_wd"] == 20.0
+    assert er.resolution(runs({20.0: 0.0, 30.0: 0.12, 45.0: 0.12}, seeds=one))["envelope_wd"] == 30.0
+    alone = er.resolution(runs({20.0: 0.0, 30.0: 0.01, 45.0: 0.0}, seeds=one))["table"]
+    sd20 = 250.0 * 0.04 * np.std([-1.0, 0.0, 1.0, -0.5, 0.5, 0.0], ddof=1)
+    assert alone.loc[45.0, "se_diff_sigma1_peak_MPa_pct"] == pytest.approx(100 * sd20 * np.sqrt(1 / 6 + 1) / 250.0)
+    assert "a single run" in er.report(er.resolution(runs({20.0: 0.0, 30.0: 0.01, 45.0: 0.0}, seeds=one)), True)
+    two = {20.0: 6, 30.0: 3, 45.0: 2}
+    assert er.resolution(runs({20.0: 0.0, 30.0: 0.01, 45.0: 0.0}, seeds=two))["envelope_wd"] == 20.0
+
+
 def test_the_two_point_m_i_inverts_hoek_brown_and_grows_with_sigma1():
     sigma_ci, sigma3, m_i = 70.0, 36.0, 17.0
     sigma1 = sigma3 + sigma_ci * np.sqrt(m_i * sigma3 / sigma_ci + 1)
@@ -54,3 +67,20 @@ def test_the_report_says_the_decision_only_once_the_campaign_is_complete():
     assert "**30**" in text and "m_i" in text
     chosen = er.chosen_json(res, True, 15, 15)
     assert chosen["envelope_wd"] == 30.0 and chosen["campaign"]["complete"]
+
+
+def test_an_envelope_is_told_when_its_w_d_is_unchecked_or_coarser_than_the_check_chose(tmp_path):
+    import json
+    from analysis.campaign import records
+    assert "not checked" in er.wd_note(20.0, str(tmp_path))           # no chosen.json yet
+    chosen = {"model_version": records.MODEL_VERSION, "campaign": {"complete": False}, "envelope_wd": 20.0}
+    (tmp_path / "chosen.json").write_text(json.dumps(chosen))
+    assert "not checked" in er.wd_note(20.0, str(tmp_path))           # the campaign still running
+    (tmp_path / "chosen.json").write_text(json.dumps(dict(chosen, campaign={"complete": True})))
+    assert er.wd_note(20.0, str(tmp_path)) is None
+    (tmp_path / "chosen.json").write_text(json.dumps(dict(chosen, campaign={"complete": True}, envelope_wd=30.0)))
+    assert "chose w/d 30" in er.wd_note(20.0, str(tmp_path))
+    assert er.wd_note(45.0, str(tmp_path)) is None                    # finer than needed: nothing to say
+    (tmp_path / "chosen.json").write_text(json.dumps(dict(chosen, campaign={"complete": True},
+                                                          model_version=records.MODEL_VERSION - 1)))
+    assert "not checked" in er.wd_note(20.0, str(tmp_path))

@@ -58,6 +58,9 @@ class FakeStudy:
                     r.micro = f"{r.name}-{'envelope' if r.envelope else 'four'}"
         elif target == "calibrate":
             self.brazilian = True
+        elif target == "envelope":
+            rock = self.rocks[args[1].split("=", 1)[1]]
+            rock.enveloped = rock.micro
         elif target == "envelope-sweep":
             self.fitted = True
         elif target == "envelope-resolution":
@@ -94,14 +97,21 @@ def test_from_nothing_every_step_runs_once_its_inputs_are_complete_and_in_depend
     # the four-property calibrations first; the rock without m_i has its envelope measured as soon as
     # the envelopes' w/d is checked (the resolution campaign runs with the sweep, its analysis first)
     first_validate = calls.index("validate")
-    envelopes = calls.index("campaigns TABLES=envelope_resolution envelope_sweep FILL=wd_sweep")
+    envelopes = calls.index("campaigns TABLES=envelope_resolution bts_ratio envelope_sweep FILL=wd_sweep")
     assert first_validate < envelopes < calls.index("envelope-resolution") < calls.index("envelope-sweep")
     assert calls.index("envelope ROCK=coal") > calls.index("envelope-resolution")
     # the rocks with m_i: calibrated again with the envelope once the sweep is fitted, then measured
     second_validate = len(calls) - 1 - calls[::-1].index("validate")
     assert calls.index("envelope-sweep") < second_validate
     assert calls.index("envelope ROCK=granite") > second_validate
-    assert calls.index("bts-rocks") > second_validate and calls.count("bts-rocks") == 1
+    # the Brazilian tests of the rocks as first calibrated, and again once the envelope calibrations
+    # moved the rocks with m_i (their records go stale, coal's are kept)
+    first_bts = calls.index("bts-rocks")
+    # the BTS ratio runs in the envelopes' pool, ahead of the sweep, and its analysis comes before the
+    # pools' steps (which run until FINISH_BY): it does not wait for the sweep's fit
+    assert calls.index("bts-ratio") < calls.index("envelope-sweep")
+    assert first_validate < first_bts < calls.index("envelope-sweep")
+    assert len(calls) - 1 - calls[::-1].index("bts-rocks") > second_validate and calls.count("bts-rocks") == 2
     assert calls.count("envelope ROCK=granite") == calls.count("envelope ROCK=coal") == 1
     assert calls.count("calibrate ROCK=granite TS_TEST=brazilian ENVELOPE=0") == 1
     # the rest after the calibration path, then every analysis, the findings and README's block last
@@ -151,7 +161,7 @@ def test_a_step_stopped_for_the_deadline_lets_the_later_steps_use_the_time_left_
     fake = FakeStudy(complete=ws.FIRST + (ws.DEFAULTS_CAMPAIGN,), stop_at="validate")
     assert run(fake) == ws.DEADLINE_EXIT
     calls = targets(fake)
-    assert calls.index("campaigns TABLES=envelope_resolution envelope_sweep FILL=wd_sweep") > calls.index("validate")
+    assert calls.index("campaigns TABLES=envelope_resolution bts_ratio envelope_sweep FILL=wd_sweep") > calls.index("validate")
     # nothing that needs validate's rocks ran
     assert not any(c.startswith("envelope ROCK") or c == "bts-rocks" for c in calls)
     fake.stop_at, fake.calls = None, []
@@ -165,7 +175,7 @@ def test_a_failed_step_holds_back_only_what_needs_it():
     calls = targets(fake)
     assert not any(c.startswith("envelope ROCK") or c == "bts-rocks" for c in calls)
     assert "calibrate ROCK=granite TS_TEST=brazilian ENVELOPE=0" in calls      # needs only the regression
-    assert "campaigns TABLES=envelope_resolution envelope_sweep FILL=wd_sweep" in calls and calls[-1] == "results-summary"
+    assert "campaigns TABLES=envelope_resolution bts_ratio envelope_sweep FILL=wd_sweep" in calls and calls[-1] == "results-summary"
 
 
 def test_on_slurm_the_filling_campaigns_are_submitted_with_the_others():
@@ -257,7 +267,7 @@ def test_confined_and_brazilian_records_wait_for_their_scenes_own_defaults_check
     calls = targets(fake)
     checks = calls.index("campaigns TABLES=biaxial_cost brazilian_rate FILL=wd_sweep")
     assert checks < calls.index("biaxial-cost") and checks < calls.index("brazilian-rate")
-    for c in ("campaigns TABLES=envelope_resolution envelope_sweep FILL=wd_sweep", "envelope ROCK=coal", "envelope ROCK=granite"):
+    for c in ("campaigns TABLES=envelope_resolution bts_ratio envelope_sweep FILL=wd_sweep", "envelope ROCK=coal", "envelope ROCK=granite"):
         assert calls.index(c) > calls.index("biaxial-cost")
     for c in ("calibrate ROCK=granite TS_TEST=brazilian ENVELOPE=0", "bts-rocks"):
         assert calls.index(c) > calls.index("brazilian-rate")
@@ -344,6 +354,10 @@ def test_the_rocks_steps_are_estimated_from_each_rock_s_last_calibration_and_the
     four_done = ws.State({}, [ws.Rock("granite", True, True, False, "x")], brazilian=True)
     h = ws.rock_steps_estimate([granite], four_done, rates)
     assert h["calibrations"] == 0 and h["envelope calibrations"] > 2 * 3 * (one["ucs"] + one["dtt"]) / 3600
+    # its Brazilian tests on the four-property calibration, and again on the envelope one
+    assert h["Brazilian tests"] * 3600 == pytest.approx(2 * 3 * one["brazilian"])
+    tested = ws.rock_steps_estimate([dict(granite, bts_done=True)], four_done, rates)
+    assert tested["Brazilian tests"] * 3600 == pytest.approx(3 * one["brazilian"])
 
 
 def test_a_rock_s_calibration_counts_only_on_the_current_model_and_with_its_envelope_where_it_has_m_i(tmp_path):
@@ -409,7 +423,7 @@ def test_locally_the_campaigns_run_beside_the_rocks_steps_and_the_findings_come_
     core), the campaigns' jobs take the cores the rocks leave; each lane one step at a time, and a
     rock's step still waits for what it needs."""
     fake = FakeStudy(complete=ws.FIRST + (ws.DEFAULTS_CAMPAIGN,))
-    lanes = FakeLanes(fake, longer={"validate": 10})
+    lanes = FakeLanes(fake, longer={"validate": 10, "envelope": 30})   # an envelope outlasts the analyses beside it
     plan = ws.steps([n for n, _ in ROCKS])
     assert ws.run_lanes(plan, fake.state, lanes.start, echo=lambda s: None, sleep=lanes.sleep) == 0
     validate = lanes.named("validate")[0]
@@ -421,7 +435,7 @@ def test_locally_the_campaigns_run_beside_the_rocks_steps_and_the_findings_come_
         assert all(a[1] <= b[0] for a, b in zip(mine, mine[1:]))
     assert {e["lane"] for e in lanes.spans if e["args"][0] in ("validate", "envelope", "bts-rocks", "calibrate")} == {"rocks"}
     # the rocks with m_i are calibrated again once the envelope sweep is complete, and measured after
-    sweep = lanes.named("campaigns TABLES=envelope_resolution envelope_sweep FILL=wd_sweep")[0]
+    sweep = lanes.named("campaigns TABLES=envelope_resolution bts_ratio envelope_sweep FILL=wd_sweep")[0]
     second = [e for e in lanes.named("validate") if e["start"] >= sweep["end"]]
     assert second and lanes.named("envelope ROCK=granite")[0]["start"] >= second[0]["end"]
     assert lanes.named("envelope ROCK=coal")[0]["start"] >= validate["end"]
@@ -431,6 +445,10 @@ def test_locally_the_campaigns_run_beside_the_rocks_steps_and_the_findings_come_
     assert all(fake.complete.values()) and all(fake.state().final(r) for r in fake.state().rocks)
     for target in ws.ANALYSIS:
         assert len(lanes.named(target)) == 1, target
+    # the crack thresholds read the envelopes' unconfined runs too: made again after the last envelope
+    # landed, although the campaigns' lane reached them while the rocks' lane was still measuring
+    envelopes = [e for e in lanes.spans if e["args"][0] == "envelope"]
+    assert max(e["end"] for e in lanes.named("crack-thresholds")) > max(e["end"] for e in envelopes)
 
 
 def test_locally_no_step_starts_after_the_deadline_and_the_running_ones_end():

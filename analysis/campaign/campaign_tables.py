@@ -417,10 +417,15 @@ def envelope_sweep() -> list[dict]:
 # real-inertia runs w/d 30 gave σ1 +11.0 ± 6.2 % over w/d 20: within two standard errors, yet large,
 # and the top confinement is where a re-hardening peak forms at a few % strain.  Six seeds at w/d 20
 # (three are the envelope sweep's base runs, copied, not run again; three more cost some 6 min each)
-# and three at w/d 30 and 45 (about 20 and 70 min each); the w/d 20 unconfined runs (the sweep's too)
-# give the σci that turns a change of σ1 into one of m_i.
+# and three at w/d 30 (about 30 min each); the w/d 20 unconfined runs (the sweep's too) give the σci
+# that turns a change of σ1 into one of m_i.  w/d 45 has one seed: its first two runs (planned at 70
+# min from the w/d 20 rate scaled by (w/d)³) took over two hours each, the cost of a step doubling as
+# half the bonds broke, and seed 2 re-hardened past 3 % strain without meeting the stop rule before
+# the session's end (stopped, no record: docs/confined_compression.md).  A run that long cannot be
+# scheduled inside a session's stop window here, so seed 1 alone stands for w/d 45, compared with
+# w/d 20's scatter (envelope_resolution.single_run_se) and pooled with w/d 30.
 ENVELOPE_RESOLUTION_SIGMA3 = max(ENVELOPE_SWEEP_SIGMA3)
-ENVELOPE_RESOLUTION_SEEDS = {20.0: (1, 2, 3, 4, 5, 6), 30.0: (1, 2, 3), 45.0: (1, 2, 3)}
+ENVELOPE_RESOLUTION_SEEDS = {20.0: (1, 2, 3, 4, 5, 6), 30.0: (1, 2, 3), 45.0: (1,)}
 ENVELOPE_RESOLUTION_UNCONFINED_SEEDS = (1, 2, 3)
 
 
@@ -517,7 +522,7 @@ CAMPAIGNS = {
     "envelope_sweep": (envelope_sweep, "What controls the envelope: phi_b, mu, k*, t/c and the broken interfaces' "
                        f"rotation limit around the base, four confinements x three seeds, w/d {ENVELOPE_SWEEP_WD:g}"),
     "envelope_resolution": (envelope_resolution, "Whether the envelopes' w/d resolves the confined strength: the base "
-                            f"at sigma3 = {ENVELOPE_RESOLUTION_SIGMA3:g} MPa, w/d 20 (seeds 1-6), 30 and 45 (seeds 1-3), "
+                            f"at sigma3 = {ENVELOPE_RESOLUTION_SIGMA3:g} MPa, w/d 20 (seeds 1-6), 30 (seeds 1-3) and 45 (seed 1), "
                             "and unconfined at w/d 20 (seeds 1-3)"),
 }
 

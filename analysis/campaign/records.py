@@ -156,6 +156,13 @@ def loading_tests(result: dict) -> set | None:
     return None
 
 
+def decided(chosen: dict | None) -> bool:
+    """Whether a study's chosen.json (as a dict) is a decision: made on its complete campaign and of
+    the current model version (the loading defaults', the w/d check's; a partial one is a progress note)."""
+    return bool(chosen) and chosen.get("model_version") == MODEL_VERSION \
+        and bool((chosen.get("campaign") or {}).get("complete"))
+
+
 def current(result: dict) -> bool:
     """Whether a result made from lab tests is of the current model version and, when it keeps
     them, of today's loading defaults for the tests it ran (a changed default makes it stale as it

@@ -4,8 +4,8 @@
 
 Every committed result comes from a campaign or a calibration, and several wait on others: the
 five calibrations on the regression's fit (Eqs 15-20), the envelope calibrations (issue 18) on the
-envelope sweep's m_i relationship, a rock's envelope and its Brazilian tests on the rock's final
-calibration. One call runs, in the order of ``STEPS``, every step whose inputs are complete on the
+envelope sweep's m_i relationship, a rock's envelope on the rock's final calibration, its
+Brazilian tests on its calibration of the moment. One call runs, in the order of ``STEPS``, every step whose inputs are complete on the
 current model version, and looks again at what is complete after each step, so that a step that
 becomes ready (the regression fitted once its last run ends) runs in the same call. A step whose
 inputs are not complete is left for a later call; every step is resumable (campaigns skip their
@@ -36,8 +36,9 @@ re-checks before it, filling the cores), then the calibrations and what is measu
 rocks, then the other campaigns (the sensitivity among them), then the analyses of every complete
 campaign, ``make findings`` and README's results block. A rock with an m_i in
 ``campaigns/rocks.csv`` is calibrated on the four properties first (φb = 35°, as the paper) and
-again with its envelope once the m_i relationship is fitted; its envelope and Brazilian tests wait
-for that second calibration, so they are measured once, on the micro-parameters that stay.
+again with its envelope once the m_i relationship is fitted; its envelope waits for that second
+calibration, so that it is measured once, on the micro-parameters that stay. Its Brazilian tests
+(short) do not wait: they run on the first calibration and again on the second.
 
 Locally the steps run in two lanes at once (``run_lanes``): the rocks' steps, and the campaigns'
 steps with the analyses, sharing JOBS cores (core_slots) with the rocks' runs first, so that a core
@@ -92,23 +93,28 @@ ENVELOPE_SWEEP = "envelope_sweep"
 # parameters.ENVELOPE_WD before the envelope relationship is fitted and any rock's envelope runs
 ENVELOPE_RESOLUTION = "envelope_resolution"
 ENVELOPE_RESOLUTION_CHOSEN = os.path.join("results", ENVELOPE_RESOLUTION, "chosen.json")
+# BTS against direct tension (issue 19): short runs, in the envelopes' pool between the resolution check
+# and the sweep, so that the Brazilian studies do not wait for the sweep and every other campaign
+BTS_RATIO = "bts_ratio"
+ENVELOPE_POOL = (ENVELOPE_RESOLUTION, BTS_RATIO, ENVELOPE_SWEEP)
 # the sweep's m_i relationship, the envelope calibrations' first guess (calibrate_rock.ENVELOPE_FITS)
 ENVELOPE_FIT = os.path.relpath(calibrate_rock.ENVELOPE_FITS["m_i"], REPO)
 # campaigns that fill the cores beside the first ones, near a stop or beside their last jobs
 FILL = (ENVELOPE_SWEEP, "wd_sweep")
-# everything else, in the order a core takes their jobs: the two the Brazilian test and the outlines
-# need (issue 19), the sensitivity (Table 5, Fig 8), the size effect and the studies behind the
-# defaults and the model
-LAST = ("bts_ratio", "carving", "sensitivity", "sensitivity_fixed_speed", "wd_sweep", "model_change",
+# everything else, in the order a core takes their jobs: the outlines' check (issue 19), the
+# sensitivity (Table 5, Fig 8), the size effect and the studies behind the defaults and the model
+LAST = ("carving", "sensitivity", "sensitivity_fixed_speed", "wd_sweep", "model_change",
         "stop_rule", "g0_rule")
 # every campaign of the study
-CAMPAIGNS = tuple(sorted({DEFAULTS_CAMPAIGN, *SCENE_CHECKS, *FIRST, *FILL, *LAST, ENVELOPE_RESOLUTION}))
+CAMPAIGNS = tuple(sorted({DEFAULTS_CAMPAIGN, *SCENE_CHECKS, *FIRST, *FILL, *LAST, *ENVELOPE_POOL}))
 # the make target that analyses each campaign (sensitivity's two tables share one)
 ANALYSIS = {"sensitivity": ("sensitivity", "sensitivity_fixed_speed"), "regression": ("regression",),
             "envelope-sweep": (ENVELOPE_SWEEP,), "envelope-resolution": (ENVELOPE_RESOLUTION,), "wd-sweep": ("wd_sweep",), "cost-accuracy": ("cost_accuracy",),
             "biaxial-cost": ("biaxial_cost",), "brazilian-rate": ("brazilian_rate",), "bts-ratio": ("bts_ratio",),
             "model-change": ("model_change",), "stop-rule": ("stop_rule",), "g0-rule": ("g0_rule",),
             "carving": ("carving",)}
+# the analyses the plan takes before the pools (the envelope sweep's, gated, comes right after them)
+EARLY_ANALYSES = ("sensitivity", "regression", "envelope-resolution", "bts-ratio")
 # the single base tests README's results block shows (Table 4 base, w/d 45, seed 1): their make
 # targets and records
 BASE_TESTS = {"ucs": os.path.join("results", "ucs", "ucs_wd45_seed1.json"),
@@ -130,6 +136,7 @@ class Rock:
     calibrated: bool        # results/calibration/<name>.json of the current model version
     envelope: bool          # ... and calibrated with the envelope target
     micro: str = ""         # its micro-parameters (a rock recalibrated is measured again)
+    enveloped: str = ""     # the micro-parameters of its current envelope (results/envelope/<name>.json)
 
 
 @dataclass
@@ -199,8 +206,7 @@ def defaults_check(chosen: dict | None, defaults: Callable[[str], dict], tests=D
     its test, skip ("WD",)) chose (its chosen.json, as a dict): None if it has not chosen on the
     current model version with its campaign complete, else the list of (test, knob, chosen, default)
     where they differ ([] : the defaults are confirmed)."""
-    if not chosen or chosen.get("model_version") != records.MODEL_VERSION \
-            or not (chosen.get("campaign") or {}).get("complete"):
+    if not records.decided(chosen):
         return None
     from analysis.studies.cost_accuracy import KNOBS
     knobs = [k for k in KNOBS if k not in skip]
@@ -219,8 +225,7 @@ def envelope_wd_check(chosen: dict | None, envelope_wd: float) -> list | None:
     """The envelopes' w/d (parameters.ENVELOPE_WD) against envelope_resolution's choice (its
     chosen.json, as a dict): None before the campaign is complete on the current model version,
     [] where they agree, else [(chosen, envelope_wd)]."""
-    if not chosen or chosen.get("model_version") != records.MODEL_VERSION \
-            or not (chosen.get("campaign") or {}).get("complete"):
+    if not records.decided(chosen):
         return None
     return [] if abs(float(chosen["envelope_wd"]) - float(envelope_wd)) < 1e-9 else [(float(chosen["envelope_wd"]), float(envelope_wd))]
 
@@ -301,7 +306,8 @@ def steps(rock_names: list, local: bool = True) -> list[Step]:
                 lambda s: _pool(_incomplete(s, FIRST), _fills(s), local),
                 lambda s: bool(_incomplete(s, FIRST)), "nothing (runs while its campaigns are incomplete)",
                 deadline=True)]
-    for target in ("sensitivity", "regression", "envelope-resolution"):
+    # before the pools: a pool's step runs until FINISH_BY, and an analysis after it would wait a call
+    for target in EARLY_ANALYSES:
         out.append(Step(f"analysis: {target}", lambda s, t=target: [t], lambda s, t=target: s.done(*ANALYSIS[t]),
                         f"campaign(s) {', '.join(ANALYSIS[target])} complete"))
     # the sweep's fit is the envelope calibrations' first guess: it waits for the envelopes' w/d too
@@ -322,19 +328,24 @@ def steps(rock_names: list, local: bool = True) -> list[Step]:
                                        [f"{n}'s final calibration (with its envelope where rocks.csv gives m_i)"])
                                       + ([] if s.envelope_wd_confirmed() else [_envelope_wd_wait(s)]))),
                         key=lambda s, n=name: _rock(s, n).micro, deadline=True))
+    # on the rocks as calibrated now, and again for each rock an envelope calibration moves (its records
+    # go stale; the others are kept): about 0.2 core-hours a rock, and the Brazilian study is not held
+    # back by the envelope sweep and the envelope calibrations
     out.append(Step("bts-rocks: Brazilian tests of the calibrated rocks", lambda s: ["bts-rocks"],
-                    *_checked(BRAZILIAN_CAMPAIGN, lambda s: bool(s.rocks) and all(s.final(r) for r in s.rocks),
-                              "every rock's final calibration"),
+                    *_checked(BRAZILIAN_CAMPAIGN, lambda s: bool(s.rocks) and all(r.calibrated for r in s.rocks),
+                              "every rock calibrated on the current model"),
                     key=lambda s: tuple(r.micro for r in s.rocks), deadline=True))
     out.append(Step("campaigns: the scenes' loading defaults",
                     lambda s: _pool(_incomplete(s, SCENE_CHECKS), _incomplete(s, ["wd_sweep"]), local),
                     lambda s: bool(_incomplete(s, SCENE_CHECKS)), "nothing (runs while its campaigns are incomplete)",
                     deadline=True))
-    # the resolution check's w/d 45 runs take a core first (longest first), and its answer comes soonest
-    out.append(Step("campaigns: envelope sweep and resolution",
-                    lambda s: _pool(_incomplete(s, [ENVELOPE_RESOLUTION, ENVELOPE_SWEEP]), _incomplete(s, ["wd_sweep"]), local),
-                    *_checked(CONFINED_CAMPAIGN, lambda s: bool(_incomplete(s, [ENVELOPE_RESOLUTION, ENVELOPE_SWEEP])),
-                              "nothing (runs while the sweep or the resolution check is incomplete)"),
+    # a pool takes its campaigns in order: the resolution check's w/d 45 runs take a core first, then
+    # the BTS ratio's short runs, then the sweep; each campaign once its scene's loading is checked
+    out.append(Step("campaigns: envelope resolution, BTS ratio, envelope sweep",
+                    lambda s: _pool(_runnable(s, ENVELOPE_POOL), _incomplete(s, ["wd_sweep"]), local),
+                    lambda s: bool(_runnable(s, ENVELOPE_POOL)),
+                    lambda s: "; ".join(f"{n}: {_defaults_wait(s, NEEDS_CHECK[n])}" for n in _incomplete(s, ENVELOPE_POOL))
+                    or "nothing (runs while the resolution check, the BTS ratio or the sweep is incomplete)",
                     deadline=True))
     out.append(Step("campaigns: the others", lambda s: _pool(_runnable(s, LAST), [], local),
                     lambda s: bool(_runnable(s, LAST)),
@@ -342,13 +353,15 @@ def steps(rock_names: list, local: bool = True) -> list[Step]:
                                         if n in NEEDS_CHECK)
                     or "nothing (runs while they are incomplete)", deadline=True))
     for target, campaigns in ANALYSIS.items():
-        if target not in ("sensitivity", "regression", "envelope-resolution", "envelope-sweep", "cost-accuracy") \
+        if target not in (*EARLY_ANALYSES, "envelope-sweep", "cost-accuracy") \
                 and target not in [t for _, t in SCENE_CHECKS.values()]:
             out.append(Step(f"analysis: {target}", lambda s, t=target: [t], lambda s, c=campaigns: s.done(*c),
                             f"campaign(s) {', '.join(campaigns)} complete"))
-    # reads the regression's curves and places the calibrated rocks on its fit: again whenever a rock moves
+    # reads the regression's curves, places the calibrated rocks on its fit and beside their envelopes'
+    # unconfined runs: again whenever a rock moves or an envelope lands
     out.append(Step("analysis: crack-thresholds", lambda s: ["crack-thresholds"], lambda s: s.done("regression", "cost_accuracy"),
-                    "campaign(s) regression, cost_accuracy complete", key=lambda s: tuple(r.micro for r in s.rocks)))
+                    "campaign(s) regression, cost_accuracy complete",
+                    key=lambda s: tuple((r.micro, r.enveloped) for r in s.rocks)))
     # the findings and README's block only read what is committed: they do not wait for the defaults
     return (first + [_gated(step) for step in out]
             + [Step("findings", lambda s: ["findings"], lambda s: True, ""),
@@ -550,8 +563,9 @@ def rock_steps_estimate(rocks: list, state: State, rates: dict) -> dict:
             hours["envelopes"] += ENVELOPE_SEEDS * sum(
                 run_seconds("confined", micro, parameters.ENVELOPE_WD, rates, s3)
                 for s3 in fits.confinements(float(rock["UCS_MPa"]), ENVELOPE_LEVELS)) / 3600
-        if not state.final(have) or not rock.get("bts_done"):
-            hours["Brazilian tests"] += seeds * sec["brazilian"] / 3600
+        # measured on the calibration there is, and again on the envelope calibration of a rock with m_i
+        times = (not rock.get("bts_done")) + bool(rock["m_i"] and not have.envelope)
+        hours["Brazilian tests"] += times * seeds * sec["brazilian"] / 3600
     return hours
 
 
@@ -603,9 +617,13 @@ def read_rocks(rocks_csv: str, folder: str) -> list[Rock]:
             path = os.path.join(folder, f"{row['name']}.json")
             result = records.read(path) if os.path.exists(path) else {}
             current = bool(result) and records.current(result)
+            envelope = os.path.join(os.path.dirname(folder), "envelope", f"{row['name']}.json")
+            measured = records.read(envelope) if os.path.exists(envelope) else {}
             out.append(Rock(row["name"], bool((row.get("m_i") or "").strip()), current,
                             current and "envelope" in result,
-                            json.dumps(result.get("micro_parameters"), sort_keys=True) if current else ""))
+                            json.dumps(result.get("micro_parameters"), sort_keys=True) if current else "",
+                            json.dumps(measured.get("micro_parameters"), sort_keys=True)
+                            if measured and records.current(measured) else ""))
     return out
 
 

@@ -32,6 +32,7 @@ from analysis.reporting import markdown_table, rank_correlation
 FOLDER = os.path.join(records.REPO, "results", "crack_thresholds")
 SOURCE = os.path.join(records.REPO, "results", "regression")
 CALIBRATIONS = os.path.join(records.REPO, "results", "calibration")
+ENVELOPES = os.path.join(records.REPO, "results", "envelope")
 TERMS = ["K_STAR", "t_over_c", "PHI_B"]
 # E* and c set the scale of stiffness and strength; at a given t/c they should not move a ratio of
 # stresses: the fit is checked with them added
@@ -132,9 +133,10 @@ def nu50_agreement(table: pd.DataFrame) -> dict:
             "disagree_jobs": sorted(table.index[~same].tolist())}
 
 
-def calibrated_rocks(fitted: dict, folder: str = CALIBRATIONS) -> pd.DataFrame:
+def calibrated_rocks(fitted: dict, folder: str = CALIBRATIONS, envelopes: str = ENVELOPES) -> pd.DataFrame:
     """Each rock calibrated on the current model (results/calibration/<rock>.json: not a variant
-    such as <rock>_brazilian.json, the TS read as a BTS), placed on the fits, with its measured ν50."""
+    such as <rock>_brazilian.json, the TS read as a BTS), placed on the fits, with its measured ν50
+    and, where its envelope is committed, the thresholds of that envelope's unconfined runs."""
     rows = []
     for path in sorted(glob.glob(os.path.join(folder, "*.json"))):
         with open(path) as f:
@@ -151,8 +153,37 @@ def calibrated_rocks(fitted: dict, folder: str = CALIBRATIONS) -> pd.DataFrame:
         moduli = result.get("moduli") or {}
         row["nu"] = moduli.get("nu", {}).get("mean", np.nan)
         row["nu50"] = moduli.get("nu50", {}).get("mean", np.nan)
+        row.update(envelope_unconfined(result["rock"], micro, envelopes))
         rows.append(row)
     return pd.DataFrame(rows).set_index("rock") if rows else pd.DataFrame()
+
+
+MEASURED = {"crack_initiation": "crack_initiation_measured", "crack_damage": "crack_damage_measured"}
+
+
+def envelope_unconfined(rock: str, micro: dict, folder: str = ENVELOPES) -> dict:
+    """The rock's own σci/σc and σcd/σc, read off the unconfined runs of its envelope (``make envelope``:
+    results/envelope/<rock>.json and its committed curves, the calibration's verification curves are
+    not committed) when that envelope is current and of these very micro-parameters; NaN otherwise.
+    Its w/d (``measured_wd``) is the envelope's, not the calibration's."""
+    none = {**{v: np.nan for v in MEASURED.values()}, "measured_seeds": 0, "measured_wd": np.nan}
+    path = os.path.join(folder, f"{rock}.json")
+    if not os.path.exists(path):
+        return none
+    with open(path) as f:
+        env = json.load(f)
+    same = set(env.get("micro_parameters", {})) >= set(micro) and all(
+        np.isclose(float(env["micro_parameters"][k]), float(v), rtol=1e-9) for k, v in micro.items())
+    runs_csv = os.path.join(folder, rock, "runs.csv")
+    if not (same and records.current(env) and os.path.exists(runs_csv)):
+        return none
+    runs = records.read_runs(runs_csv)
+    unconfined = runs[(runs["SIGMA3"].astype(float) == 0.0) & regression.reached_peak(runs)]
+    found = [ct.thresholds(pd.read_csv(os.path.join(folder, rock, "records", c))) for c in unconfined["curve_csv"]]
+    if not found:
+        return none
+    return {**{v: float(np.mean([t[k] for t in found])) for k, v in MEASURED.items()},
+            "measured_seeds": len(found), "measured_wd": float(env["wd"])}
 
 
 def plot(table: pd.DataFrame, rocks: pd.DataFrame, path: str):
@@ -168,14 +199,19 @@ def plot(table: pd.DataFrame, rocks: pd.DataFrame, path: str):
                             vmin=0.0, vmax=0.5, label="regression sets (w/d 45)")
         if len(rocks):
             ax.scatter(rocks["K_STAR"], rocks[response + "_fit"], marker="*", s=140, color="C3",
-                       edgecolor="k", linewidth=0.5, zorder=3, label="calibrated rocks (fit)")
+                       edgecolor="k", linewidth=0.5, zorder=3, label="rocks, by the fit")
             for rock, r in rocks.iterrows():
                 ax.annotate(rock, (r["K_STAR"], r[response + "_fit"]), fontsize=7, xytext=(4, 4),
                             textcoords="offset points")
+            seen = rocks[rocks["measured_seeds"] > 0] if "measured_seeds" in rocks else rocks.iloc[:0]
+            if len(seen):
+                ax.scatter(seen["K_STAR"], seen[MEASURED[response]], marker="D", s=40, facecolor="none",
+                           edgecolor="C3", zorder=3, label="rocks, their envelope's σ3 = 0")
         ax.set_xlabel("k* = kn / ks")
         ax.set_ylabel(LABELS[response])
         ax.set_ylim(0, 1.05)
-        ax.legend(fontsize=7, loc="lower left")
+    # one legend where no set lies (high k*, late thresholds); lower left hid the sets of high k*
+    axes[1].legend(fontsize=7, loc="upper right", bbox_to_anchor=(1.0, 0.76))
     fig.colorbar(points, ax=axes, label="t / c")
     tmp = path + ".tmp.png"
     fig.savefig(tmp, dpi=110)
@@ -219,6 +255,16 @@ def loading_lines(check: pd.DataFrame) -> list[str]:
             f"gives σci/σc {pair('crack_initiation')} and σcd/σc {pair('crack_damage')} under the careful `{ref}` "
             f"loading ({scatter('crack_initiation')} and {scatter('crack_damage')}). The base's σci is {where('crack_initiation')} "
             f"the lab's range and its σcd {where('crack_damage')} it."]
+
+
+def measured_says(rock: pd.Series) -> str:
+    """The envelope's measurement beside the fit's, in words ('' without one)."""
+    if not rock.get("measured_seeds", 0):
+        return ""
+    fit, seen = rock["crack_damage_fit"], rock["crack_damage_measured"]
+    return (f"; measured on its envelope's {int(rock['measured_seeds'])} unconfined runs (w/d {rock['measured_wd']:g}): "
+            f"σcd {seen:.2f} σc ({seen - fit:+.2f} from the fit, {ct.lab_side('crack_damage', seen)} the lab's range), "
+            f"σci {rock['crack_initiation_measured']:.2f} σc")
 
 
 def report(table: pd.DataFrame, fitted: dict, rocks: pd.DataFrame, check: pd.DataFrame = None) -> str:
@@ -275,9 +321,13 @@ def report(table: pd.DataFrame, fitted: dict, rocks: pd.DataFrame, check: pd.Dat
                 "straddles the reversal)" if agree["disagree_jobs"] else "") + ".",
              "", "## The calibrated rocks", ""]
     if len(rocks):
-        shown = rocks[["wd", "K_STAR", "t_over_c", "crack_initiation_fit", "crack_damage_fit", "nu", "nu50"]]
-        lines += ["σci/σc and σcd/σc from the fits at each rock's micro-parameters (their own curves are not "
-                  "committed), beside the ν and ν50 of its final UCS tests (`validation.md`):", "",
+        shown = rocks[["wd", "K_STAR", "t_over_c", "crack_initiation_fit", "crack_damage_fit", "nu", "nu50",
+                       "measured_wd", *MEASURED.values()]]
+        lines += ["σci/σc and σcd/σc from the fits at each rock's micro-parameters (the calibration's own UCS "
+                  "curves are not committed), beside the ν and ν50 of its final UCS tests (`validation.md`), and, "
+                  "where the rock's envelope is committed (`make envelope`, `results/envelope/`), both thresholds "
+                  "measured on that envelope's unconfined runs (`_measured`, at the envelope's w/d, `measured_wd`, "
+                  "mean of its seeds):", "",
                   markdown_table(shown, digits=3), ""]
         for rock, r in rocks.iterrows():
             dilates_early = ct.lab_side("crack_damage", r["crack_damage_fit"]) == "below"
@@ -285,7 +335,7 @@ def report(table: pd.DataFrame, fitted: dict, rocks: pd.DataFrame, check: pd.Dat
                          "ν50 < 1: it still compacts at half its strength")
             lines.append(f"- {rock}: σcd ≈ {r['crack_damage_fit']:.2f} σc "
                          + ("(below the lab's range)" if dilates_early else "(within or above the lab's range)")
-                         + f"; {nu50_says}.")
+                         + f"; {nu50_says}" + measured_says(r) + ".")
         early = rocks[rocks["crack_damage_fit"] < ct.LAB_RANGES["crack_damage"][0]]
         if len(early):
             lines += ["", f"{' and '.join(early.index)} (k* {', '.join(f'{k:.2f}' for k in early['K_STAR'])}, "

@@ -41,6 +41,18 @@ def two_point_m_i(sigma_ci: float, sigma3: float, sigma1: float) -> float:
     return float(((sigma1 - sigma3) ** 2 / sigma_ci ** 2 - 1.0) * sigma_ci / sigma3)
 
 
+def single_run_se(table: pd.DataFrame, ref: pd.DataFrame, props) -> pd.DataFrame:
+    """Welch's standard error where a w/d has a single run (a w/d 45 test can outlast a session on two
+    cores): that run taken with the reference's scatter, sd_ref √(1/n_ref + 1)."""
+    table = table.copy()
+    for prop in props:
+        r = ref[prop].astype(float)
+        alone = (table["seeds"] == 1) & table[f"se_diff_{prop}_pct"].isna()
+        if alone.any() and len(r) > 1:
+            table.loc[alone, f"se_diff_{prop}_pct"] = float(100.0 * r.std(ddof=1) * np.sqrt(1.0 / len(r) + 1.0) / abs(r.mean()))
+    return table
+
+
 def resolution(runs: pd.DataFrame) -> dict:
     """The confined runs' table by w/d (differences from the smallest w/d, and the larger ones
     pooled), σci, σ3, each w/d's two-point m_i and the w/d the rule chooses."""
@@ -49,7 +61,7 @@ def resolution(runs: pd.DataFrame) -> dict:
     sigma3 = float(conf["SIGMA3"].astype(float).iloc[0])
     wds = sorted(conf["WD"].astype(float).unique())
     by_wd = {wd: conf[conf["WD"].astype(float) == wd] for wd in wds}
-    table = welch_differences([(wd, by_wd[wd]) for wd in wds], by_wd[wds[0]], PROPS)
+    table = single_run_se(welch_differences([(wd, by_wd[wd]) for wd in wds], by_wd[wds[0]], PROPS), by_wd[wds[0]], PROPS)
     sigma_ci = float(unconf["sigma1_peak_MPa"].astype(float).mean()) if len(unconf) else float("nan")
     table["m_i_two_point"] = [two_point_m_i(sigma_ci, sigma3, s1) for s1 in table[DECISION_PROP]]
     chosen = wds[-1]
@@ -57,7 +69,7 @@ def resolution(runs: pd.DataFrame) -> dict:
         larger = [(w, by_wd[w]) for w in wds[i + 1:]]
         if len(larger) > 1:
             larger.append(("pooled", pd.concat([g for _, g in larger])))
-        d = welch_differences(larger, by_wd[wd], (DECISION_PROP,))
+        d = single_run_se(welch_differences(larger, by_wd[wd], (DECISION_PROP,)), by_wd[wd], (DECISION_PROP,))
         if (d[f"diff_{DECISION_PROP}_pct"].abs() <= DECISION_SE * d[f"se_diff_{DECISION_PROP}_pct"]).all():
             chosen = wd
             break
@@ -72,6 +84,21 @@ def chosen_json(res: dict, complete: bool, planned: int, ran: int) -> dict:
             f"pooled) differs from by more than {DECISION_SE:g} standard errors", "sigma3_MPa": res["sigma3"]}
 
 
+def wd_note(wd: float, folder: str = FOLDER) -> str | None:
+    """What a user running an envelope at ``wd`` should know of the w/d check (None when it chose ``wd``
+    or a coarser one): that it has not answered yet on the current model, or that it chose a finer w/d."""
+    path = os.path.join(folder, "chosen.json")
+    chosen = records.read(path) if os.path.exists(path) else {}
+    if not records.decided(chosen):
+        return (f"note: whether w/d {wd:g} resolves the confined strength is not checked on model version "
+                f"{records.MODEL_VERSION} yet (make envelope-resolution); the envelope may differ at the "
+                "calibration's w/d 45")
+    if float(wd) < float(chosen["envelope_wd"]) - 1e-9:
+        return (f"note: make envelope-resolution found w/d {wd:g} too coarse for the confined strength and "
+                f"chose w/d {float(chosen['envelope_wd']):g} (results/envelope_resolution/report.md): WD= sets it")
+    return None
+
+
 def report(res: dict, complete: bool) -> str:
     t, wd0 = res["table"], res["table"].index[0]
     lines = [f"# Resolution of the confined strength (base, σ3 = {res['sigma3']:g} MPa)", "",
@@ -81,6 +108,12 @@ def report(res: dict, complete: bool) -> str:
              "w/d). `m_i_two_point` is the Hoek–Brown m_i through the unconfined strength σci = "
              f"{res['sigma_ci']:.1f} MPa (w/d {wd0:g}) and the mean (σ3, σ1).", "",
              markdown_table(t), ""]
+    single = [wd for wd, n in t["seeds"].items() if n == 1]
+    if single:
+        lines += [f"w/d {', '.join(f'{wd:g}' for wd in single)}: a single run; its standard error takes w/d {wd0:g}'s "
+                  "scatter, σ_ref √(1/n_ref + 1). A run at this confinement and w/d that outlasts a session on two "
+                  "cores cannot be scheduled here: why the table has one seed there is in "
+                  "docs/confined_compression.md.", ""]
     if res["pooled"] is not None:
         p = res["pooled"].iloc[0]
         lines += [f"All larger w/d pooled ({int(p['seeds'])} runs): σ1 at the peak {p[f'diff_{DECISION_PROP}_pct']:+.1f} ± "

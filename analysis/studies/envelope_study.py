@@ -323,6 +323,10 @@ def main(argv=None) -> int:
     except (EnvelopeStudyError, parameters.ParameterError, cr.CampaignError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    from analysis.studies.envelope_resolution import wd_note
+    note = wd_note(study["wd"])
+    if note:
+        print(note)
     import pandas as pd
     if study["ucs"] is None:         # measure the UCS first: the σ3 = 0 tests of the envelope
         runs_csv = run_campaign(study, jobs(study, [0.0]), opts, "_ucs")
