@@ -48,6 +48,11 @@ def test_a_w_d_of_a_single_run_is_compared_with_the_reference_s_scatter():
     sd20 = 250.0 * 0.04 * np.std([-1.0, 0.0, 1.0, -0.5, 0.5, 0.0], ddof=1)
     assert alone.loc[45.0, "se_diff_sigma1_peak_MPa_pct"] == pytest.approx(100 * sd20 * np.sqrt(1 / 6 + 1) / 250.0)
     assert "a single run" in er.report(er.resolution(runs({20.0: 0.0, 30.0: 0.01, 45.0: 0.0}, seeds=one)), True)
+    # while only the w/d 45 run has finished, the pooled line has that run's standard error too
+    partial = er.resolution(runs({20.0: 0.0, 45.0: 0.0}, seeds={20.0: 6, 45.0: 1}))
+    assert partial["pooled"].iloc[0]["se_diff_sigma1_peak_MPa_pct"] == pytest.approx(
+        alone.loc[45.0, "se_diff_sigma1_peak_MPa_pct"])
+    assert "± nan" not in er.report(partial, False)
     two = {20.0: 6, 30.0: 3, 45.0: 2}
     assert er.resolution(runs({20.0: 0.0, 30.0: 0.01, 45.0: 0.0}, seeds=two))["envelope_wd"] == 20.0
 

@@ -74,7 +74,8 @@ def resolution(runs: pd.DataFrame) -> dict:
             chosen = wd
             break
     larger = conf[conf["WD"].astype(float) > wds[0]]
-    pooled = welch_differences([(f"> {wds[0]:g}", larger)], by_wd[wds[0]], (DECISION_PROP,)) if len(larger) else None
+    pooled = (single_run_se(welch_differences([(f"> {wds[0]:g}", larger)], by_wd[wds[0]], (DECISION_PROP,)),
+                            by_wd[wds[0]], (DECISION_PROP,)) if len(larger) else None)
     return {"table": table, "pooled": pooled, "sigma3": sigma3, "sigma_ci": sigma_ci, "envelope_wd": float(chosen)}
 
 
