@@ -679,6 +679,13 @@ ELASTIC_ONLY_COST = 1 / 6
 # strengths as 1.75 min(c, 10 t) (the base: 69 MPa at c 40, t 4; that granite: 176 at c 98, t 22).
 CONFINED_COST_PER_SIGMA3 = 8.4
 UCS_OVER_BOND_STRENGTH = 1.75
+# a confined test's cost grows faster with w/d than the UCS test's (w/d)³ (model version 3, the base at
+# σ3 = 35-36 MPa): w/d 30 took 4.5 times w/d 20's wall time (biaxial_cost: 3 seeds each) and w/d 45
+# 15.2 times (envelope_resolution: 1 seed against 2), against 3.4 and 11.4 by (w/d)³: its steps grow
+# about as (w/d)^0.7 and its time per particle and step about as (w/d)^0.6 (UCS tests: flat), so in all
+# about (w/d)^3.5.  The extra (w/d / 20)^0.5 keeps w/d 20, where the σ3 rate above was fitted.
+CONFINED_WD_EXPONENT = 0.5
+CONFINED_REFERENCE_WD = 20.0
 # a compression test's wall time against its micro-parameters, relative to the Table 4 base
 # (k* 2, c/t 10, φb 35°): a least-squares fit of ln(wall time) on ln k*, ln(c/t) and φb over the
 # 46 UCS tests of the regression on model version 2 (w/d 45).  Frictional broken joints keep the
@@ -711,7 +718,8 @@ def cost_weight(row: dict) -> float:
     less rotational inertia while that bounds the time step (_step_gain); a compression test
     takes longer the stiffer its shear, the weaker its tension against its cohesion and the more
     frictional its broken joints (_micro_cost), a confined test the higher its σ3
-    (CONFINED_COST_PER_SIGMA3).  Jobs without a WD column weigh the same."""
+    (CONFINED_COST_PER_SIGMA3) and, at a σ3 above 0, somewhat faster with w/d (CONFINED_WD_EXPONENT).
+    Jobs without a WD column weigh the same."""
     wd = _number(row, "WD")
     weight = wd ** 3 if wd is not None else 1.0
     scene = os.path.basename(str(row.get("!SCRIPT", "")))
@@ -736,6 +744,8 @@ def cost_weight(row: dict) -> float:
             c = _number(row, "C_BOND") or float(own["C_BOND"])
             t = _number(row, "T_BOND") or float(own["T_BOND"])
             weight *= 1.0 + CONFINED_COST_PER_SIGMA3 * sigma3 / (UCS_OVER_BOND_STRENGTH * min(c, 10.0 * t))
+            if wd is not None:
+                weight *= (wd / CONFINED_REFERENCE_WD) ** CONFINED_WD_EXPONENT
     return weight
 
 
