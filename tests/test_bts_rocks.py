@@ -83,6 +83,22 @@ def test_the_ratio_is_paired_per_seed_and_set_beside_the_published_one(calibrate
     assert (out / "campaigns" / "bts_rocks.table").exists()
 
 
+def test_a_rock_whose_discs_crack_diffusely_before_they_split_is_named_with_its_scatter(tmp_path):
+    """The fraction of bonds broken at the split is read from each disc's curve at its BTS's strain;
+    a rock whose BTS varies by more than 10 % over its seeds is named, with that fraction."""
+    curve = pd.DataFrame({"axial_strain": [0.0, 0.0005, 0.001, 0.002], "cracked_fraction": [0.0, 0.01, 0.03, 0.2]})
+    curve.to_csv(tmp_path / "disc_curve.csv", index=False)
+    run = pd.Series({"curve_csv": "disc_curve.csv", "strain_at_peak": 0.00098})
+    assert bts_rocks.cracked_at_split(run, str(tmp_path)) == pytest.approx(0.03)
+    assert pd.isna(bts_rocks.cracked_at_split(pd.Series({"strain_at_peak": 0.001}), str(tmp_path)))
+    table = pd.DataFrame({"BTS_MPa": [14.3, 3.7], "BTS_sd_MPa": [0.5, 1.3], "cracked_at_split": [0.03, 0.09]},
+                         index=["granite", "transjurane"])
+    note = " ".join(bts_rocks.scatter_note(table))
+    assert "transjurane (9 % broken, BTS ± 35 %) varies over the seeds by more than 10 %" in note
+    assert "against granite (3 % broken, BTS ± 3 %)" in note
+    assert bts_rocks.scatter_note(table.loc[["granite"]]) == []
+
+
 def test_bad_jobs_is_refused_naming_it(calibrated, capsys):
     assert bts_rocks.main(["ROCKS=granite", f"CALIBRATION_DIR={calibrated}", "JOBS=0", "FIT_ONLY=1"]) == 2
     assert "JOBS=0 is out of range" in capsys.readouterr().err

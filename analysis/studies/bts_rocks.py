@@ -108,9 +108,24 @@ def jobs(rocks: list[dict], results: str) -> list[dict]:
     return out
 
 
-def pair_table(rocks: list[dict], runs: pd.DataFrame) -> pd.DataFrame:
+def cracked_at_split(run: pd.Series, records_dir: str) -> float:
+    """The fraction of the disc's bonds broken when it split (the curve's row at the BTS's strain,
+    ``strain_at_peak``); NaN without a curve.  A disc that cracks diffusely before it splits (the
+    rocks of high k*) carries load on, past small drops, to a strength that scatters from seed to seed."""
+    name = run.get("curve_csv")
+    path = os.path.join(records_dir, str(name)) if isinstance(name, str) and name else ""
+    strain = pd.to_numeric(run.get("strain_at_peak"), errors="coerce")
+    if not path or not os.path.exists(path) or not np.isfinite(strain):
+        return np.nan
+    curve = pd.read_csv(path)
+    at = (curve["axial_strain"] - strain).abs().idxmin()
+    return float(curve.loc[at, "cracked_fraction"])
+
+
+def pair_table(rocks: list[dict], runs: pd.DataFrame, records_dir: str = "") -> pd.DataFrame:
     """Per rock: mean BTS and direct TS, the ratio paired per seed (mean, sd), the published ratio
-    for its class, and where the first cracks formed."""
+    for its class, where the first cracks formed and how much of the disc had cracked when it
+    split (``cracked_at_split``, the mean over the seeds; NaN without the records' curves)."""
     rows = []
     for rock in rocks:
         bts = runs[runs["job"].str.startswith(f"brazilian_{rock['name']}_seed")].copy()
@@ -135,6 +150,7 @@ def pair_table(rocks: list[dict], runs: pd.DataFrame) -> pd.DataFrame:
                      "cracks_on_diameter": float(bts.loc[seeds, "first_cracks_on_diameter_fraction"].mean())
                      if seeds and "first_cracks_on_diameter_fraction" in bts else np.nan,
                      "cracks_in_tension": float(bts_ratio.cracks_in_tension(bts.loc[seeds]).mean()) if seeds else np.nan,
+                     "cracked_at_split": _mean_or_nan([cracked_at_split(bts.loc[k], records_dir) for k in seeds]),
                      "ts_from": "calibration" if rock["ts_direct"] is not None else "dtt"})
     return pd.DataFrame(rows).set_index("rock")
 
@@ -165,7 +181,43 @@ def report(table: pd.DataFrame, base: dict | None) -> str:
                  f"{r['rock_class']} rocks")
         lines.append(f"- {rock}: BTS {r['BTS_MPa']:.2f} MPa against TS {r['TS_MPa']:.2f} MPa, BTS/TS "
                      f"{r['BTS_over_TS']:.2f} ± {r['BTS_over_TS_sd']:.2f}; {where}.")
+    lines += scatter_note(table)
     return "\n".join(lines) + "\n"
+
+
+def _mean_or_nan(values) -> float:
+    finite = [v for v in values if np.isfinite(v)]
+    return float(np.mean(finite)) if finite else np.nan
+
+
+# a rock's BTS scatters widely over its seeds above this coefficient of variation (the Table 4 base's is
+# about 2 %, granite's 3 %)
+WIDE_BTS_COV = 0.10
+
+
+def scatter_note(table: pd.DataFrame) -> list[str]:
+    """Where some rock's BTS scatters widely over its seeds: which, and how much of the disc had
+    cracked when it split, against the rocks whose BTS does not."""
+    if "cracked_at_split" not in table or not table["cracked_at_split"].notna().any():
+        return []
+    table = table[table["BTS_sd_MPa"].notna()]
+    cov = table["BTS_sd_MPa"] / table["BTS_MPa"]
+    wide, narrow = table[cov > WIDE_BTS_COV], table[~(cov > WIDE_BTS_COV)]
+    if wide.empty:
+        return []
+
+    def listed(t):
+        return ", ".join(f"{rock} ({100 * c:.0f} % broken, BTS ± {100 * s / b:.0f} %)"
+                         for rock, c, s, b in zip(t.index, t["cracked_at_split"], t["BTS_sd_MPa"], t["BTS_MPa"]))
+    lines = ["", f"Scatter: the BTS of {listed(wide)} varies over the seeds by more than {100 * WIDE_BTS_COV:g} % "
+             "(in brackets, the mean fraction of the disc's bonds broken at the split, and the BTS's "
+             "coefficient of variation)"]
+    if not narrow.empty:
+        lines[-1] += f", against {listed(narrow)}"
+    lines[-1] += (". A disc that cracks diffusely before it splits carries the load on past small drops, to a "
+                  "split whose strength varies from seed to seed: such a rock's BTS/TS is known only roughly "
+                  "from three seeds.")
+    return lines
 
 
 def plot(table: pd.DataFrame, base: dict | None, path: str):
@@ -212,7 +264,7 @@ def main(argv=None) -> int:
         slurm = cr.slurm_options_from(opts) if opts.get("EXECUTOR", "local") == "slurm" else None
         cr.run(table_path, jobs=jobs_n, collect_to=runs_csv, executor=opts.get("EXECUTOR", "local"), slurm=slurm,
                finish_by=cr.parse_finish_by(opts.get("FINISH_BY", "")))
-    table = pair_table(rocks, records.read_runs(runs_csv))
+    table = pair_table(rocks, records.read_runs(runs_csv), os.path.join(results, "records"))
     base = base_row(os.path.join(root, "results", "bts_ratio", "table.csv"))
     text = report(table, base)
     table.to_csv(os.path.join(results, "table.csv"), float_format="%.5g")
