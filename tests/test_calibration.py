@@ -240,3 +240,15 @@ def test_a_verification_starts_the_costliest_runs_first_and_keeps_each_kinds_see
                             str(tmp_path), jobs=1, kinds=("ucs", "dtt"))
     assert started == [("ucs", 1), ("ucs", 2), ("ucs", 3), ("dtt", 1), ("dtt", 2), ("dtt", 3)]
     assert achieved["UCS_MPa"]["values"] == [101.0, 102.0, 103.0] and achieved["TS_MPa"]["values"] == [11.0, 12.0, 13.0]
+
+
+def test_a_calibration_resumed_without_its_runs_curves_keeps_its_figure(tmp_path):
+    """In a fresh clone only the verification runs' records are committed, not their curves: the
+    resumed calibration must not draw over the committed figure with empty axes."""
+    from analysis.calibration import calibrate_rock
+    result = {"final_records": str(tmp_path / "iter1"), "seeds": [1, 2], "rock": "granite",
+              "target": {"UCS_MPa": 192.0, "TS_MPa": 13.0}}
+    figure = tmp_path / "granite_curves.png"
+    figure.write_bytes(b"the committed figure")
+    calibrate_rock.plot_curves(result, str(figure))
+    assert figure.read_bytes() == b"the committed figure"

@@ -715,11 +715,19 @@ def add_envelope(result: dict, final: dict, envelope, fit):
         result["not_reached"].append(kind)
 
 def plot_curves(result: dict, path: str):
+    """The final runs' stress-strain curves beside the lab strengths (and the envelope).  The
+    verification runs' curves are not committed, only their records: a calibration resumed from
+    those in a fresh clone has none to draw, and then keeps the figure it already has."""
+    folder = result["final_records"]
+    curves = [records.curve_path(os.path.join(folder, f"{kind}_seed{seed}.json"))
+              for seed in result["seeds"] for kind in ("ucs", "dtt")]
+    if os.path.exists(path) and not any(os.path.exists(c) for c in curves):
+        print(f"note: the final runs' curves are not here (only their records are committed): kept {path}")
+        return
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import pandas as pd
-    folder = result["final_records"]
     envelope = result.get("envelope")
     fig, axes = plt.subplots(1, 3 if envelope else 2, figsize=(15 if envelope else 10, 4))
     a, b = axes[0], axes[1]
