@@ -1,6 +1,7 @@
 """Calibration maths with the paper's own coefficients: the paper's Table 7 is the first guess."""
 import json
 import math
+import os
 
 import pytest
 
@@ -119,6 +120,9 @@ def test_calibration_loop_runs_real_simulations_and_logs_each_iteration(tmp_path
     runs = [line for line in said if line.strip().startswith(("elastic seed", "ucs seed", "dtt seed"))]
     assert len(runs) == result["simulations"]
     assert any("dtt seed 1: TS_MPa" in line for line in runs)
+    # where its final runs are, relative to the repository: a clone elsewhere writes the same result
+    assert not os.path.isabs(result["final_records"])
+    assert os.path.isdir(os.path.join(cr.REPO, result["final_records"]))
 
 
 def test_command_line_refusals_before_any_simulation(capsys):

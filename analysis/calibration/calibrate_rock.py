@@ -643,8 +643,9 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         "simulations": sum(runs.values()), "simulations_by_kind": runs,
         "wall_time_s": round(time.time() - start, 1),   # this call (a resumed one reuses finished runs)
         "simulation_time_s": round(sim_seconds, 1),
-        "final_records": os.path.join(work, f"iter{len(full) - 1}" if modulus == "initial"
-                                      else f"{modulus}_iter{len(full) - 1}"),
+        # relative to the repository, so that a clean clone anywhere writes the same result
+        "final_records": os.path.relpath(os.path.join(work, f"iter{len(full) - 1}" if modulus == "initial"
+                                                      else f"{modulus}_iter{len(full) - 1}"), REPO),
     }
     if envelope is not None:
         add_envelope(result, final, envelope, envelope_fit)
@@ -718,7 +719,7 @@ def plot_curves(result: dict, path: str):
     """The final runs' stress-strain curves beside the lab strengths (and the envelope).  The
     verification runs' curves are not committed, only their records: a calibration resumed from
     those in a fresh clone has none to draw, and then keeps the figure it already has."""
-    folder = result["final_records"]
+    folder = os.path.join(REPO, result["final_records"])     # (absolute in results written before)
     curves = [records.curve_path(os.path.join(folder, f"{kind}_seed{seed}.json"))
               for seed in result["seeds"] for kind in ("ucs", "dtt")]
     if os.path.exists(path) and not any(os.path.exists(c) for c in curves):
