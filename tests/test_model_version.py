@@ -106,6 +106,9 @@ def test_a_result_is_stale_only_when_the_loading_of_a_test_it_ran_changed(monkey
         monkeypatch.setattr(parameters, "TEST_DEFAULTS", changed)
     change("biaxial", INERTIA_SCALING=2.5)
     assert records.current(four) and records.current(brazilian)
+    # a result keeps the stamp of the tests it ran only, and is judged on them
+    trimmed = dict(four, loading_defaults=records.loading_defaults(records.loading_tests(four)))
+    assert set(trimmed["loading_defaults"]) == {"ucs", "dtt"} and records.current(trimmed)
     assert not records.current(enveloped) and not records.current(envelope)
     change("brazilian", V_PLATEN=0.005)
     assert records.current(four) and not records.current(brazilian) and records.current(envelope)

@@ -865,7 +865,7 @@ def main(argv=None) -> int:
         return command_line.stopped_for_deadline()
     result["source"] = source
     result["model_version"] = records.MODEL_VERSION
-    result["loading_defaults"] = records.loading_defaults()
+    result["loading_defaults"] = records.loading_defaults(records.loading_tests(result))
     result["coefficients"] = os.path.relpath(path, REPO)
     result["coefficients_sha256"] = o["coefficients_sha256"]
     result["coefficients_campaign"] = coefficients.get("campaign")   # what the first guess rested on

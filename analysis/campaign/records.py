@@ -134,11 +134,13 @@ def at_least(have, wanted) -> bool:
         return False
 
 
-def loading_defaults() -> dict:
+def loading_defaults(tests=None) -> dict:
     """The lab tests' loading defaults of today (``analysis.model.parameters.TEST_DEFAULTS``), as
-    a result made from lab tests (a calibration, an envelope) keeps them."""
+    a result made from lab tests (a calibration, an envelope) keeps them: of ``tests`` only when
+    given (the tests it ran, so that it does not carry the stamp of a test it never ran)."""
     from analysis.model import parameters
-    return json.loads(json.dumps(parameters.TEST_DEFAULTS))
+    kept = json.loads(json.dumps(parameters.TEST_DEFAULTS))
+    return kept if tests is None else {t: kept[t] for t in sorted(tests) if t in kept}
 
 
 # the lab test (TEST_DEFAULTS key) behind each kind of run a calibration counts (simulations_by_kind)

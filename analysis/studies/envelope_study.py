@@ -186,7 +186,7 @@ def summarize(study: dict, runs) -> dict:
     s3, s1 = p["sigma3"][p["found"]], p["sigma1"][p["found"]]
     result = {"rock": study["name"], "source": study["source"], "wd": study["wd"], "seeds": study["seeds"],
               "micro_parameters": study["micro"], "model_version": records.MODEL_VERSION,
-              "loading_defaults": records.loading_defaults(),
+              "loading_defaults": records.loading_defaults({"biaxial"}),
               "sigma3_MPa": p["sigma3"].tolist(), "sigma1_peak_MPa": p["sigma1"].tolist(), "job": p["job"],
               "peak_found": p["found"].tolist(),
               "by_confinement": [], "m_i_lab": study["m_i_lab"],
