@@ -89,3 +89,28 @@ def test_an_envelope_is_told_when_its_w_d_is_unchecked_or_coarser_than_the_check
     (tmp_path / "chosen.json").write_text(json.dumps(dict(chosen, campaign={"complete": True},
                                                           model_version=records.MODEL_VERSION - 1)))
     assert "not checked" in er.wd_note(20.0, str(tmp_path))
+
+
+def test_the_curves_are_compared_at_fixed_strains_where_each_run_reached_them():
+    """σ1 of a w/d 45 curve 10 % above w/d 20's from 1 % strain on; the w/d 45 run ends at 2 %."""
+    strain = np.linspace(0.0, 0.03, 301)
+
+    def curve(scale, end=0.03):
+        keep = strain <= end + 1e-12
+        s1 = 1e10 * strain * np.where(strain >= 0.01, scale, 1.0)
+        return pd.DataFrame({"axial_strain": strain[keep], "stress_Pa": s1[keep],
+                             "cracked_fraction": 10 * strain[keep], "volumetric_strain": 0.1 * strain[keep]})
+    table = runs({20.0: 0.0, 45.0: 0.1}, seeds={20.0: 2, 45.0: 1})
+    table["job"] = [f"{wd:g}_{seed}_{s3:g}" for wd, seed, s3 in zip(table["WD"], table["SEED"], table["SIGMA3"])]
+    curves = {"20_1_36": curve(1.0), "20_2_36": curve(1.0), "45_1_36": curve(1.1, end=0.02)}
+    out = er.along_the_curves(table, curves.get)
+    assert out.loc[(20.0, 0.5), "sigma1_MPa"] == pytest.approx(50.0)
+    assert out.loc[(20.0, 1.5), "cracked_fraction"] == pytest.approx(0.15)
+    assert out.loc[(20.0, 2.0), "volumetric_strain_pct"] == pytest.approx(0.2)
+    assert int(out.loc[(20.0, 2.5), "curves"]) == 2 and int(out.loc[(45.0, 2.5), "curves"]) == 0
+    assert np.isnan(out.loc[(45.0, 2.5), "sigma1_MPa"])
+    assert out.loc[(45.0, 0.5), "sigma1_vs_smallest_wd_pct"] == pytest.approx(0.0)
+    assert out.loc[(45.0, 1.5), "sigma1_vs_smallest_wd_pct"] == pytest.approx(10.0)
+    note = er.curves_note(out)[0]
+    assert "w/d 45 against w/d 20" in note and "+10.0 % at 1.5 % strain" in note and "2.5 %" not in note
+    assert "## Along the loading" in er.report(er.resolution(table), False, out)

@@ -14,8 +14,12 @@ The decision (``chosen.json``, read by ``make study``): the envelopes' w/d (para
 is the smallest w/d from which σ1 at the peak of no larger w/d, alone or all of them pooled, differs
 by more than two standard errors (DECISION_SE): the same rule as the loading settings' (a setting is
 kept unless it can be told apart from the reference).  The report also gives each difference's m_i,
-since three seeds cannot tell a few per cent apart.  Writes ``table.csv``, ``chosen.json`` and
-``report.md``.
+since three seeds cannot tell a few per cent apart.
+
+Where along the loading the w/d tells (``along_the_curves``): each w/d's mean σ1, fraction of bonds
+broken and volumetric strain at a few axial strains, read from the runs' curves, so that a difference
+of the peaks can be placed in the elastic, the cracking or the broken, frictional stage.  Writes
+``table.csv``, ``curves.csv``, ``chosen.json`` and ``report.md``.
 """
 from __future__ import annotations
 
@@ -34,6 +38,10 @@ FOLDER = os.path.join(records.REPO, "results", "envelope_resolution")
 PROPS = ("sigma1_peak_MPa", "sigma1_first_peak_MPa", "E_GPa", "nu")
 DECISION_PROP = "sigma1_peak_MPa"
 DECISION_SE = 2.0
+# axial strains at which the curves are compared: the first cracks come near 0.5 %, the peaks at 2-3 %
+CURVE_STRAINS = (0.005, 0.01, 0.015, 0.02, 0.025)
+CURVE_COLUMNS = {"sigma1_MPa": ("stress_Pa", 1e-6), "cracked_fraction": ("cracked_fraction", 1.0),
+                 "volumetric_strain_pct": ("volumetric_strain", 100.0)}
 
 
 def two_point_m_i(sigma_ci: float, sigma3: float, sigma1: float) -> float:
@@ -79,6 +87,42 @@ def resolution(runs: pd.DataFrame) -> dict:
     return {"table": table, "pooled": pooled, "sigma3": sigma3, "sigma_ci": sigma_ci, "envelope_wd": float(chosen)}
 
 
+def along_the_curves(runs: pd.DataFrame, curve_of) -> pd.DataFrame:
+    """Per confined w/d and axial strain (CURVE_STRAINS): the seeds' mean σ1 (MPa), fraction of the
+    bonds broken and volumetric strain (%), interpolated on each run's curve (``curve_of(job)``: its
+    DataFrame, or None when it has none), and σ1 against the smallest w/d's at that strain (%).  A run
+    whose curve ends before a strain is left out there (``curves``: how many runs count)."""
+    conf = runs[runs["SIGMA3"].astype(float) > 0]
+    read = {job: curve_of(job) for job in conf["job"]}
+    rows = []
+    for wd, group in conf.groupby(conf["WD"].astype(float)):
+        curves = [read[job] for job in group["job"] if read[job] is not None]
+        for e in CURVE_STRAINS:
+            reached = [c for c in curves if c["axial_strain"].max() >= e]
+            row = {"WD": wd, "strain_pct": 100 * e, "curves": len(reached)}
+            for m, (column, scale) in CURVE_COLUMNS.items():
+                row[m] = (float(np.mean([np.interp(e, c["axial_strain"], scale * c[column]) for c in reached]))
+                          if reached else np.nan)
+            rows.append(row)
+    out = pd.DataFrame(rows)
+    if out.empty:
+        return out
+    ref = out[out["WD"] == out["WD"].min()].set_index("strain_pct")["sigma1_MPa"]
+    out["sigma1_vs_smallest_wd_pct"] = 100 * (out["sigma1_MPa"] / out["strain_pct"].map(ref) - 1)
+    return out.set_index(["WD", "strain_pct"])
+
+
+def curves_note(curves: pd.DataFrame) -> list[str]:
+    """The report's line on where along the loading the largest w/d departs from the smallest."""
+    if curves.empty or len(curves.index.get_level_values("WD").unique()) < 2:
+        return []
+    wds = curves.index.get_level_values("WD").unique()
+    top = curves.loc[wds[-1]]
+    steps = [f"{d:+.1f} % at {e:g} % strain ({c:.2f} of the bonds broken)"
+             for e, d, c in zip(top.index, top["sigma1_vs_smallest_wd_pct"], top["cracked_fraction"]) if np.isfinite(d)]
+    return [f"σ1 at w/d {wds[-1]:g} against w/d {wds[0]:g}: " + ", ".join(steps) + "."] if steps else []
+
+
 def chosen_json(res: dict, complete: bool, planned: int, ran: int) -> dict:
     return {"model_version": records.MODEL_VERSION, "campaign": {"complete": complete, "planned": planned, "runs": ran},
             "envelope_wd": res["envelope_wd"], "rule": f"smallest w/d whose {DECISION_PROP} no larger w/d (alone or "
@@ -100,7 +144,7 @@ def wd_note(wd: float, folder: str = FOLDER) -> str | None:
     return None
 
 
-def report(res: dict, complete: bool) -> str:
+def report(res: dict, complete: bool, curves: pd.DataFrame | None = None) -> str:
     t, wd0 = res["table"], res["table"].index[0]
     lines = [f"# Resolution of the confined strength (base, σ3 = {res['sigma3']:g} MPa)", "",
              "Made by `make envelope-resolution` from `results/envelope_resolution/runs.csv`: the Table 4 base at the "
@@ -119,6 +163,13 @@ def report(res: dict, complete: bool) -> str:
         p = res["pooled"].iloc[0]
         lines += [f"All larger w/d pooled ({int(p['seeds'])} runs): σ1 at the peak {p[f'diff_{DECISION_PROP}_pct']:+.1f} ± "
                   f"{p[f'se_diff_{DECISION_PROP}_pct']:.1f} % of w/d {wd0:g}'s.", ""]
+    if curves is not None and len(curves):
+        lines += ["## Along the loading", "",
+                  "Each w/d's mean over the seeds' curves at a few axial strains (`curves.csv`): σ1 (MPa), the "
+                  "fraction of the bonds broken, the volumetric strain (%, compression positive) and σ1 against "
+                  f"w/d {wd0:g}'s at the same strain; a run whose curve ends before a strain is left out there.", "",
+                  markdown_table(curves.reset_index().set_index("WD").astype({"curves": str})), ""]
+        lines += curves_note(curves) + [""]
     top = t.index[-1]
     lines += ["## Decision", ""]
     if not complete:
@@ -148,8 +199,14 @@ def main(argv=None) -> int:
         return 0
     res = resolution(runs)
     res["table"].to_csv(os.path.join(FOLDER, "table.csv"), float_format="%.5g")
+
+    def curve_of(job):
+        path = records.curve_path(os.path.join(FOLDER, "records", f"{job}.json"))
+        return pd.read_csv(path) if os.path.exists(path) else None
+    curves = along_the_curves(runs, curve_of)
+    curves.to_csv(os.path.join(FOLDER, "curves.csv"), float_format="%.5g")
     records.write_text(os.path.join(FOLDER, "chosen.json"), records.fit_json(chosen_json(res, complete, len(rows), len(runs))))
-    text = report(res, complete)
+    text = report(res, complete, curves)
     records.write_text(os.path.join(FOLDER, "report.md"), text)
     print(text)
     return 0
