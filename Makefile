@@ -20,7 +20,7 @@ PARAM_ENV = $(foreach p,$(PARAM_NAMES),FJM_$(p)='$($(p))') FJM_OUT='$(OUT)'
 CLAIM := $(PY) -m analysis.campaign.core_slots --
 QUIET_YADE := grep -v -E "^(Welcome to Yade|Using python version|TCP python prompt|XMLRPC info provider|Running script)" || true
 
-.PHONY: setup ucs biaxial brazilian dtt envelope biaxial-cost envelope-sweep envelope-resolution brazilian-rate bts-ratio bts-rocks findings test clean-cache cost-accuracy benchmark benchmark-body-order sensitivity wd-sweep regression calibrate validate \
+.PHONY: setup planner-fit ucs biaxial brazilian dtt envelope biaxial-cost envelope-sweep envelope-resolution brazilian-rate bts-ratio bts-rocks findings test clean-cache cost-accuracy benchmark benchmark-body-order sensitivity wd-sweep regression calibrate validate \
         model-change stop-rule g0-rule crack-thresholds slurm-local benchmark-executors regression-design study carving results-summary \
         campaign-costs campaigns
 JOBS ?= 2
@@ -224,6 +224,11 @@ campaigns: setup
 ## campaign-costs: what every campaign has left and its estimated core-hours and wall time on JOBS cores (runs nothing)
 campaign-costs: setup
 	$(PY) -m analysis.campaign.campaign_runner --estimate -j $(JOBS) campaigns/*.table
+
+## planner-fit: the confined test's cost terms of the planner (campaign_runner.CONFINED_COST_PER_SIGMA3,
+##   CONFINED_WD_EXPONENT) fitted on the finished confined runs, beside the values in use (runs nothing)
+planner-fit: setup
+	$(PY) -m analysis.campaign.planner_fit
 
 ## results-summary: README's results block, from the committed results (a test checks it is up to date)
 results-summary: setup

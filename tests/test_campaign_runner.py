@@ -234,15 +234,16 @@ def test_a_job_s_cost_grows_with_slower_loading_lighter_specimens_and_confinemen
     assert cr.cost_weight({"!SCRIPT": ucs, "WD": "30", "INERTIA_SCALING": "10"}) == pytest.approx(base)
     unconfined = cr.cost_weight({"!SCRIPT": conf, "WD": "30", "SIGMA3": "0"})
     assert unconfined == pytest.approx(base)
-    # the base (c 40, t 4: UCS about 70 MPa) at σ3 = 35 MPa takes about five times the steps (w/d 20)
+    # the base (c 40, t 4: UCS about 70 MPa) at σ3 = 36 MPa took 9.6 times its unconfined run's
+    # wall time (w/d 20, model version 3; the planner's fit, make planner-fit, leaves exp(±0.36))
     at20 = lambda sigma3: cr.cost_weight({"!SCRIPT": conf, "WD": "20", "SIGMA3": sigma3, "C_BOND": "40", "T_BOND": "4"})
-    half = at20("35")
-    assert 4.5 < half / at20("0") < 6
-    assert 1 < at20("17.5") / at20("0") < half / at20("0")
-    # and confined, it grows faster than (w/d)³ with w/d: w/d 30 took 4.5 times w/d 20's wall time,
-    # w/d 45 15.2 times (model version 3, the base at σ3 = 35-36 MPa)
+    half = at20("36")
+    assert 9.6 / 1.5 < half / at20("0") < 9.6 * 1.5
+    assert 1 < at20("18") / at20("0") < half / at20("0")
+    # and confined, it grows faster than (w/d)³ with w/d: w/d 30 took 4.0 times w/d 20's wall time
+    # (4 runs), w/d 45 15.2 times (1 run; the base at σ3 = 35-36 MPa)
     at = lambda wd: cr.cost_weight({"!SCRIPT": conf, "WD": wd, "SIGMA3": "35"})
-    assert 4.0 < at("30") / at("20") < 5.0 and 14.0 < at("45") / at("20") < 18.0
+    assert 3.6 < at("30") / at("20") < 4.6 and 14.0 < at("45") / at("20") < 18.0
 
 
 def test_a_compression_test_s_cost_follows_its_micro_parameters_and_a_dtt_s_does_not():

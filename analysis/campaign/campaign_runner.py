@@ -670,21 +670,20 @@ def finished_job(line: str, names) -> str | None:
 SCENE_COST = {"uniaxial_compression.py": 1.0, "direct_tension.py": 0.15, "brazilian.py": 0.13,
               "confined_compression.py": 1.0}
 ELASTIC_ONLY_COST = 1 / 6
-# steps of a confined test over the UCS test's, per unit of σ3 over the UCS: 1 + 8.4 σ3/UCS fits the
-# base on model version 3 at w/d 20 (biaxial_cost: σ3 = 10 and 35 MPa, 2.0 and 5.2 times the 87,700
-# steps of the w/d sweep's UCS tests, at the same inertia; the envelope sweep's φb 60° at 36 MPa: 5.4
-# times its UCS estimate).  Model version 2's calibrated granite at w/d 15 gave 17 (σ3 = 0.27 and 0.55
-# UCS: 4.6 and 10.8 times; the second re-hardened after a first peak at 1.1 %): a strong rock's high
-# confinements may take longer, which the deadline margin covers.  The UCS is estimated from the bond
-# strengths as 1.75 min(c, 10 t) (the base: 69 MPa at c 40, t 4; that granite: 176 at c 98, t 22).
-CONFINED_COST_PER_SIGMA3 = 8.4
+# a confined test's cost over the UCS test's: 1 + a σ3/UCS_est, times (w/d / 20)^e at σ3 > 0, the UCS
+# estimated from the bond strengths as 1.75 min(c, 10 t) (the base: 69 MPa at c 40, t 4).  a and e are
+# fitted on the finished confined runs of the current model by `make planner-fit`
+# (analysis.campaign.planner_fit): on model version 3, 65 runs of the envelope sweep, the envelope
+# resolution, coal's envelope and the confined loading study (w/d 20, 30, 45; σ3 up to 0.53 UCS_est)
+# gave a = 13.4 ± 2.0 and e = 0.38 ± 0.33, with a scatter of exp(±0.36) about the fit (a run that
+# re-hardens after its first peak goes on far longer), which the deadline margin covers.  Before that
+# fit a was 8.4, from σ3 = 10 and 35 MPa of the loading study alone, and e 0.5: they put a w/d 20 run at
+# σ3 = 36 MPa at 5.3 times its unconfined run, where it took 9.6 times (its time per step grows once
+# bonds break: 0.8 ms at σ3 = 36 MPa against 0.6 unconfined).  With e, a confined test's cost grows
+# about as (w/d)^3.4, against (w/d)^3 in the weight of every test.
+CONFINED_COST_PER_SIGMA3 = 13.4
 UCS_OVER_BOND_STRENGTH = 1.75
-# a confined test's cost grows faster with w/d than the UCS test's (w/d)³ (model version 3, the base at
-# σ3 = 35-36 MPa): w/d 30 took 4.5 times w/d 20's wall time (biaxial_cost: 3 seeds each) and w/d 45
-# 15.2 times (envelope_resolution: 1 seed against 2), against 3.4 and 11.4 by (w/d)³: its steps grow
-# about as (w/d)^0.7 and its time per particle and step about as (w/d)^0.6 (UCS tests: flat), so in all
-# about (w/d)^3.5.  The extra (w/d / 20)^0.5 keeps w/d 20, where the σ3 rate above was fitted.
-CONFINED_WD_EXPONENT = 0.5
+CONFINED_WD_EXPONENT = 0.38
 CONFINED_REFERENCE_WD = 20.0
 # a compression test's wall time against its micro-parameters, relative to the Table 4 base
 # (k* 2, c/t 10, φb 35°): a least-squares fit of ln(wall time) on ln k*, ln(c/t) and φb over the
