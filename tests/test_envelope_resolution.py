@@ -65,6 +65,23 @@ def test_the_two_point_m_i_inverts_hoek_brown_and_grows_with_sigma1():
     assert er.two_point_m_i(sigma_ci, sigma3, 1.05 * sigma1) / m_i > 1.12
 
 
+def test_the_rule_is_also_told_on_the_first_peaks_and_the_report_says_when_they_disagree():
+    """Where the finer specimens are stronger only by re-hardening after their first peak, the
+    first peaks keep the smallest w/d, and the report names the runs the choice rests on."""
+    table = runs({20.0: 0.0, 30.0: 0.12, 45.0: 0.12})
+    finer = table["WD"] > 20
+    table.loc[finer, "sigma1_first_peak_MPa"] = table.loc[finer, "sigma1_peak_MPa"] / 1.12
+    table["rehardened"] = finer & (table["SIGMA3"] > 0)
+    res = er.resolution(table)
+    assert res["envelope_wd"] == 30.0 and res["envelope_wd_first_peak"] == 20.0
+    assert res["rehardened"] == 6 and res["confined_runs"] == 12
+    text = er.report(res, complete=True)
+    assert "w/d **20**: the choice rests on the runs that re-hardened (6 of the 12" in text
+    assert er.chosen_json(res, True, 15, 15)["envelope_wd_first_peak"] == 20.0
+    same = er.resolution(runs({20.0: 0.0, 30.0: 0.12, 45.0: 0.12}))
+    assert same["envelope_wd_first_peak"] == 30.0 and "w/d **30** too." in er.report(same, complete=True)
+
+
 def test_the_report_says_the_decision_only_once_the_campaign_is_complete():
     res = er.resolution(runs({20.0: 0.0, 30.0: 0.12, 45.0: 0.12}))
     assert "no decision yet" in er.report(res, complete=False)

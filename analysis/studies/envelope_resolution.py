@@ -37,6 +37,8 @@ from analysis.studies.cost_accuracy import welch_differences
 FOLDER = os.path.join(records.REPO, "results", "envelope_resolution")
 PROPS = ("sigma1_peak_MPa", "sigma1_first_peak_MPa", "E_GPa", "nu")
 DECISION_PROP = "sigma1_peak_MPa"
+FIRST_PEAK_PROP = "sigma1_first_peak_MPa"
+PEAKS = (DECISION_PROP, FIRST_PEAK_PROP)
 DECISION_SE = 2.0
 # axial strains at which the curves are compared: the first cracks come near 0.5 %, the peaks at 2-3 %
 CURVE_STRAINS = (0.005, 0.01, 0.015, 0.02, 0.025)
@@ -72,19 +74,29 @@ def resolution(runs: pd.DataFrame) -> dict:
     table = single_run_se(welch_differences([(wd, by_wd[wd]) for wd in wds], by_wd[wds[0]], PROPS), by_wd[wds[0]], PROPS)
     sigma_ci = float(unconf["sigma1_peak_MPa"].astype(float).mean()) if len(unconf) else float("nan")
     table["m_i_two_point"] = [two_point_m_i(sigma_ci, sigma3, s1) for s1 in table[DECISION_PROP]]
-    chosen = wds[-1]
+    larger = conf[conf["WD"].astype(float) > wds[0]]
+    pooled = (single_run_se(welch_differences([(f"> {wds[0]:g}", larger)], by_wd[wds[0]], PEAKS),
+                            by_wd[wds[0]], PEAKS) if len(larger) else None)
+    return {"table": table, "pooled": pooled, "sigma3": sigma3, "sigma_ci": sigma_ci,
+            "envelope_wd": choose(by_wd, DECISION_PROP),
+            # the same rule on the intact specimens' first peaks: how much the choice rests on re-hardening
+            "envelope_wd_first_peak": choose(by_wd, FIRST_PEAK_PROP),
+            "rehardened": int(conf["rehardened"].astype(str).str.lower().eq("true").sum()) if "rehardened" in conf else 0,
+            "confined_runs": len(conf)}
+
+
+def choose(by_wd: dict, prop: str) -> float:
+    """The smallest w/d from which no larger w/d's ``prop``, alone or all of them pooled, differs by
+    more than DECISION_SE standard errors (the largest w/d if every smaller one is told apart)."""
+    wds = sorted(by_wd)
     for i, wd in enumerate(wds[:-1]):
         larger = [(w, by_wd[w]) for w in wds[i + 1:]]
         if len(larger) > 1:
             larger.append(("pooled", pd.concat([g for _, g in larger])))
-        d = single_run_se(welch_differences(larger, by_wd[wd], (DECISION_PROP,)), by_wd[wd], (DECISION_PROP,))
-        if (d[f"diff_{DECISION_PROP}_pct"].abs() <= DECISION_SE * d[f"se_diff_{DECISION_PROP}_pct"]).all():
-            chosen = wd
-            break
-    larger = conf[conf["WD"].astype(float) > wds[0]]
-    pooled = (single_run_se(welch_differences([(f"> {wds[0]:g}", larger)], by_wd[wds[0]], (DECISION_PROP,)),
-                            by_wd[wds[0]], (DECISION_PROP,)) if len(larger) else None)
-    return {"table": table, "pooled": pooled, "sigma3": sigma3, "sigma_ci": sigma_ci, "envelope_wd": float(chosen)}
+        d = single_run_se(welch_differences(larger, by_wd[wd], (prop,)), by_wd[wd], (prop,))
+        if (d[f"diff_{prop}_pct"].abs() <= DECISION_SE * d[f"se_diff_{prop}_pct"]).all():
+            return float(wd)
+    return float(wds[-1])
 
 
 def along_the_curves(runs: pd.DataFrame, curve_of) -> pd.DataFrame:
@@ -125,7 +137,7 @@ def curves_note(curves: pd.DataFrame) -> list[str]:
 
 def chosen_json(res: dict, complete: bool, planned: int, ran: int) -> dict:
     return {"model_version": records.MODEL_VERSION, "campaign": {"complete": complete, "planned": planned, "runs": ran},
-            "envelope_wd": res["envelope_wd"], "rule": f"smallest w/d whose {DECISION_PROP} no larger w/d (alone or "
+            "envelope_wd": res["envelope_wd"], "envelope_wd_first_peak": res["envelope_wd_first_peak"], "rule": f"smallest w/d whose {DECISION_PROP} no larger w/d (alone or "
             f"pooled) differs from by more than {DECISION_SE:g} standard errors", "sigma3_MPa": res["sigma3"]}
 
 
@@ -162,7 +174,8 @@ def report(res: dict, complete: bool, curves: pd.DataFrame | None = None) -> str
     if res["pooled"] is not None:
         p = res["pooled"].iloc[0]
         lines += [f"All larger w/d pooled ({int(p['seeds'])} runs): σ1 at the peak {p[f'diff_{DECISION_PROP}_pct']:+.1f} ± "
-                  f"{p[f'se_diff_{DECISION_PROP}_pct']:.1f} % of w/d {wd0:g}'s.", ""]
+                  f"{p[f'se_diff_{DECISION_PROP}_pct']:.1f} % of w/d {wd0:g}'s, at the first peak "
+                  f"{p[f'diff_{FIRST_PEAK_PROP}_pct']:+.1f} ± {p[f'se_diff_{FIRST_PEAK_PROP}_pct']:.1f} %.", ""]
     if curves is not None and len(curves):
         lines += ["## Along the loading", "",
                   "Each w/d's mean over the seeds' curves at a few axial strains (`curves.csv`): σ1 (MPa), the "
@@ -179,6 +192,11 @@ def report(res: dict, complete: bool, curves: pd.DataFrame | None = None) -> str
         lines += [f"- The envelopes' w/d by the rule (no larger w/d's σ1, alone or pooled, more than {DECISION_SE:g} "
                   f"standard errors from it): **{res['envelope_wd']:g}** (parameters.ENVELOPE_WD is "
                   f"{parameters.ENVELOPE_WD:g}).",
+                  f"- The same rule on the first peaks (the intact specimen's failure, before any re-hardening): "
+                  f"w/d **{res['envelope_wd_first_peak']:g}**"
+                  + (" too." if res["envelope_wd_first_peak"] == res["envelope_wd"] else
+                     f": the choice rests on the runs that re-hardened ({res['rehardened']} of the {res['confined_runs']} "
+                     "confined runs), that is on the envelopes' fitting the largest σ1, as the lab reports it."),
                   f"- σ1 at w/d {top:g} is {t.loc[top, f'diff_{DECISION_PROP}_pct']:+.1f} ± "
                   f"{t.loc[top, f'se_diff_{DECISION_PROP}_pct']:.1f} % of w/d {wd0:g}'s; the two-point m_i "
                   f"{m0:.1f} at w/d {wd0:g} against {m1:.1f} at w/d {top:g} ({100 * (m0 / m1 - 1):+.0f} %), where a "
