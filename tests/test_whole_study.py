@@ -326,11 +326,14 @@ def test_plan_on_this_repository_names_every_step_and_runs_nothing(monkeypatch, 
     names = [s.name for s in ws.steps(ws.rock_table_names())]
     assert [line.split(None, 1)[1].split(":")[0] for line in out[:len(names)]] == [n.split(":")[0] for n in names]
     assert all(line.split()[0] in ("ready", "waits") for line in out[:len(names)])
-    assert out[-3].startswith("campaigns left:") and out[-2].startswith("the rocks' steps, roughly")
-    total = float(out[-1].split()[3])
-    parts = [float(x) for x in re.findall(r"(\d+\.\d) core-hours \(make", out[-3])] + \
-        [float(x) for x in re.findall(r" (\d+\.\d)(?:,| core-hours)", out[-2])]
-    assert out[-1].startswith("in all about") and abs(total - sum(parts)) <= 1.0
+    # (then, where the w/d check chose another w/d than parameters.ENVELOPE_WD, what taking it costs)
+    i = next(k for k, line in enumerate(out) if line.startswith("campaigns left:"))
+    assert out[i + 1].startswith("the rocks' steps, roughly") and out[i + 2].startswith("in all about")
+    assert out[i + 3:] == [] or (len(out) == i + 4 and out[-1].startswith("at the w/d make envelope-resolution chose"))
+    total = float(out[i + 2].split()[3])
+    parts = [float(x) for x in re.findall(r"(\d+\.\d) core-hours \(make", out[i])] + \
+        [float(x) for x in re.findall(r" (\d+\.\d)(?:,| core-hours)", out[i + 1])]
+    assert abs(total - sum(parts)) <= 1.0
 
 
 def test_the_rocks_steps_are_estimated_from_each_rock_s_last_calibration_and_the_campaigns_rates():
@@ -358,6 +361,12 @@ def test_the_rocks_steps_are_estimated_from_each_rock_s_last_calibration_and_the
     assert h["Brazilian tests"] * 3600 == pytest.approx(2 * 3 * one["brazilian"])
     tested = ws.rock_steps_estimate([dict(granite, bts_done=True)], four_done, rates)
     assert tested["Brazilian tests"] * 3600 == pytest.approx(3 * one["brazilian"])
+    # at another envelope w/d the confined runs cost more, and an envelope made at w/d 20 is made again
+    made = dict(rock, envelope_done=True, envelope_wd=20.0, bts_done=True)
+    assert ws.rock_steps_estimate([made], done, rates, envelope_wd=20.0)["envelopes"] == 0
+    at30 = ws.rock_steps_estimate([made], done, rates, envelope_wd=30.0)
+    assert at30["envelopes"] > (30 / 20) ** 3 * hours["envelopes"] * 0.99
+    assert ws.rock_steps_estimate([granite], four_done, rates, envelope_wd=30.0)["envelope calibrations"] > h["envelope calibrations"]
 
 
 def test_a_rock_s_calibration_counts_only_on_the_current_model_and_with_its_envelope_where_it_has_m_i(tmp_path):
@@ -605,3 +614,18 @@ def test_the_envelope_calibrations_start_once_the_sweep_s_fit_is_written_not_whe
     validates = lanes.named("validate")
     assert any(v["start"] >= fit["end"] for v in validates)
     assert all(r.envelope for r in fake.rocks.values() if r.m_i)
+
+
+def test_plan_says_what_the_w_d_the_check_chose_would_cost(monkeypatch, capsys):
+    """Where make envelope-resolution chose another w/d than parameters.ENVELOPE_WD, PLAN=1 adds what
+    taking it would cost (the study waits for that choice before any envelope)."""
+    import dataclasses
+    real = ws.read_state
+    monkeypatch.setattr(ws, "read_state", lambda *a, **k: dataclasses.replace(real(*a, **k), envelope_wd=[(30.0, 20.0)]))
+    run = ws.subprocess.run
+    monkeypatch.setattr(ws.subprocess, "run",
+                        lambda cmd, *a, **k: pytest.fail("PLAN=1 ran a step") if cmd and cmd[0] == "make" else run(cmd, *a, **k))
+    assert ws.main(["PLAN=1"]) == 0
+    last = capsys.readouterr().out.splitlines()[-1]
+    assert last.startswith("at the w/d make envelope-resolution chose (30; parameters.ENVELOPE_WD is 20)")
+    assert float(re.search(r"envelopes (\d+\.\d) core-hours", last).group(1)) > 0

@@ -530,17 +530,19 @@ def run_seconds(kind: str, micro: dict, wd: float, rates: dict, sigma3: float = 
     return cr.cost_weight(row) * rates[kind]
 
 
-def rock_steps_estimate(rocks: list, state: State, rates: dict) -> dict:
+def rock_steps_estimate(rocks: list, state: State, rates: dict, envelope_wd: float | None = None) -> dict:
     """Core-hours left in the rocks' steps, if each calibration takes as many runs as the rock's last
     one (``rocks``: dicts of name, UCS_MPa, WD, m_i (bool), last = its last calibration's result or
     None): the four-property calibrations, the envelope calibrations (as many full iterations, each
     adding 3 confined tests per seed, no probes), the Brazilian calibration, the envelopes (5
-    confinements x 3 seeds at w/d 20) and the Brazilian tests of the rocks (one per seed)."""
+    confinements x 3 seeds at ``envelope_wd``, by default parameters.ENVELOPE_WD; an envelope made at
+    another w/d is made again) and the Brazilian tests of the rocks (one per seed)."""
     from analysis.calibration import envelope_target
     from analysis.fits import envelope as fits
     from analysis.model import parameters
     hours = {"calibrations": 0.0, "envelope calibrations": 0.0, "Brazilian calibration": 0.0,
              "envelopes": 0.0, "Brazilian tests": 0.0}
+    env_wd = float(parameters.ENVELOPE_WD if envelope_wd is None else envelope_wd)
     for rock in rocks:
         have = _rock(state, rock["name"])
         last = rock.get("last") or {}
@@ -554,14 +556,15 @@ def rock_steps_estimate(rocks: list, state: State, rates: dict) -> dict:
             hours["calibrations"] += four / 3600
         if rock["name"] == BRAZILIAN_ROCK and not state.brazilian:
             hours["Brazilian calibration"] += (four - runs.get("dtt", 0) * (sec["dtt"] - sec["brazilian"])) / 3600
-        confined = [run_seconds("confined", micro, parameters.ENVELOPE_WD, rates, s3)
+        confined = [run_seconds("confined", micro, env_wd, rates, s3)
                     for s3 in [0.0] + envelope_target.confinements(float(rock["UCS_MPa"]))]
         if rock["m_i"] and not have.envelope:
             iterations = max(1, runs.get("ucs", seeds) // seeds)
             hours["envelope calibrations"] += iterations * seeds * (sec["ucs"] + sec["dtt"] + sum(confined)) / 3600
-        if not state.final(have) or not rock.get("envelope_done"):
+        made_here = rock.get("envelope_done") and abs(float(rock.get("envelope_wd") or env_wd) - env_wd) < 1e-9
+        if not state.final(have) or not made_here:
             hours["envelopes"] += ENVELOPE_SEEDS * sum(
-                run_seconds("confined", micro, parameters.ENVELOPE_WD, rates, s3)
+                run_seconds("confined", micro, env_wd, rates, s3)
                 for s3 in fits.confinements(float(rock["UCS_MPa"]), ENVELOPE_LEVELS)) / 3600
         # measured on the calibration there is, and again on the envelope calibration of a rock with m_i
         times = (not rock.get("bts_done")) + bool(rock["m_i"] and not have.envelope)
@@ -592,9 +595,10 @@ def read_rock_rows(root: str = REPO) -> list:
         for row in csv.DictReader(f):
             path = os.path.join(folder, f"{row['name']}.json")
             env = os.path.join(root, "results", "envelope", f"{row['name']}.json")
+            envelope = records.read(env) if os.path.exists(env) else {}
             out.append({"name": row["name"], "UCS_MPa": row["UCS_MPa"], "WD": row.get("WD") or 45, "m_i": bool((row.get("m_i") or "").strip()),
                         "last": records.read(path) if os.path.exists(path) else None,
-                        "envelope_done": os.path.exists(env) and records.current(records.read(env)),
+                        "envelope_done": bool(envelope) and records.current(envelope), "envelope_wd": envelope.get("wd"),
                         "bts_done": bts_done})
     return out
 
@@ -739,6 +743,13 @@ def main(argv=None) -> int:
               + ", ".join(f"{k} {v:.1f}" for k, v in rocks.items()) + " core-hours")
         total = campaigns + sum(rocks.values())
         print(f"in all about {total:.0f} core-hours, {total / int(opts.get('JOBS', 2)):.0f} h on {opts.get('JOBS', 2)} cores")
+        if state.envelope_wd:       # the w/d check chose another w/d: what taking it would cost
+            (chosen, current), = state.envelope_wd
+            other = rock_steps_estimate(read_rock_rows(), state, read_rates(), envelope_wd=chosen)
+            more = sum(other.values()) - sum(rocks.values())
+            print(f"at the w/d make envelope-resolution chose ({chosen:g}; parameters.ENVELOPE_WD is {current:g}): "
+                  f"envelope calibrations {other['envelope calibrations']:.1f}, envelopes {other['envelopes']:.1f} "
+                  f"core-hours, {more:+.0f} core-hours in all")
         return 0
     passed = [f"{k}={opts[k]}" for k in PASSED if k in opts]
 
