@@ -177,8 +177,8 @@ envelope-sweep: setup
 	$(PY) -m analysis.studies.envelope_sweep
 
 ## envelope-resolution: whether the envelopes' w/d resolves the confined strength: the base at sigma3 = 36 MPa,
-##   w/d 20 (6 seeds), 30 and 45 (3 seeds), unconfined at w/d 20 (resumable); results/envelope_resolution/ table,
-##   chosen envelope w/d (make study waits for it before the envelopes), report
+##   w/d 20 (6 seeds), 30 (3 seeds) and 45 (1 seed), unconfined at w/d 20 (resumable); results/envelope_resolution/
+##   table, the curves compared at fixed strains, chosen envelope w/d (make study waits for it before the envelopes), report
 envelope-resolution: setup
 	$(RUNNER) campaigns/envelope_resolution.table
 	$(PY) -m analysis.studies.envelope_resolution
