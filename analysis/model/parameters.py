@@ -185,6 +185,9 @@ TEST_DEFAULTS["biaxial"] = dict(TEST_DEFAULTS["ucs"])
 # chosen.json, envelope_cost).  At σ3 = 35 MPa w/d 30 gave σ1 +11.0 ± 6.2 % (Welch, 3 seeds each, model
 # version 3; version 2: +9.7 ± 7.8 %) and E +2.1 ± 1.0 % over w/d 20 (results/biaxial_cost/resolution.csv),
 # within two standard errors on σ1; the UCS at w/d 20 is 70.5 MPa over 4 seeds against 69.8 at w/d 45 (results/wd_sweep/).
+# Confirmed by its own campaign (results/envelope_resolution/, 13 runs at σ3 = 36 MPa): w/d 30 +2.6 ± 8.2 %
+# and w/d 45 (one run) +5.6 ± 9.7 % over w/d 20's 6 seeds on the largest σ1, +1.4 ± 4.7 % and +10.2 ± 7.3 %
+# on the first peaks; E +2.2 ± 0.7 % at w/d 30.
 ENVELOPE_WD = 20.0
 # The Brazilian disc splits at the first peak, then carries more load as a cracked structure (w/d 30:
 # split at 3.1 MPa, a 13 % drop, then up to 11.8 MPa): BTS is that peak (loading.SPLIT_DROP; its

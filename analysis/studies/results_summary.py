@@ -248,6 +248,21 @@ def envelope_section(summary: pd.DataFrame) -> list[str]:
     return lines + [""] if len(lines) > 4 else []
 
 
+def resolution_section(chosen: dict, table: pd.DataFrame) -> list[str]:
+    """The envelopes' w/d check: the w/d it kept and each larger w/d's σ1 (largest and first peak)."""
+    if not chosen or table is None or not len(table):
+        return []
+    wd0 = table.index[0]
+    parts = [f"w/d {wd:g} {r['diff_sigma1_peak_MPa_pct']:+.1f} ± {r['se_diff_sigma1_peak_MPa_pct']:.1f} % "
+             f"({int(r['seeds'])} run{'s' if int(r['seeds']) > 1 else ''}; first peak "
+             f"{r['diff_sigma1_first_peak_MPa_pct']:+.1f} ± {r['se_diff_sigma1_first_peak_MPa_pct']:.1f} %)"
+             for wd, r in table.iloc[1:].iterrows()]
+    return [f"- **The envelopes' w/d** ([report](results/envelope_resolution/report.md)): at σ3 = "
+            f"{chosen['sigma3_MPa']:g} MPa, σ1 against w/d {wd0:g}'s {table.loc[wd0, 'sigma1_peak_MPa']:.1f} ± "
+            f"{table.loc[wd0, 'sd_sigma1_peak_MPa']:.1f} MPa ({int(table.loc[wd0, 'seeds'])} seeds): " + "; ".join(parts)
+            + f"; the envelopes run at w/d {chosen['envelope_wd']:g}."]
+
+
 def bts_section(table: pd.DataFrame) -> list[str]:
     if table is None or not len(table):
         return []
@@ -337,6 +352,9 @@ def summary(read) -> str:
                                   _csv(read, "results/brazilian_rate/table.csv", index_col=0),
                                   _csv(read, "results/bts_ratio/table.csv", index_col=0),
                                   _json(read, "results/bts_ratio/relationship.json"))
+    if done("envelope_resolution"):
+        body += resolution_section(_json(read, "results/envelope_resolution/chosen.json"),
+                                   _csv(read, "results/envelope_resolution/table.csv", index_col=0))
     cals = {r: _json(read, f"results/calibration/{r}.json") for r in current_cals}
     rock_rows = {}
     table = _csv(read, "campaigns/rocks.csv")
