@@ -99,3 +99,15 @@ def test_a_brazilian_calibration_gets_a_row_and_its_bond_strength_beside_direct_
     assert "| granite (TS read as a BTS) | 15 | 62 min | -2.80 % | -1.90 % |" in text
     assert "takes t = 19.4 MPa, -11 % of the 21.8 MPa that direct tension takes" in text
     assert rs.calibration_section({"granite": cal(21.76, 0.4)}, {}) == rs.calibration_section({"granite": cal(21.76, 0.4)}, {}, {})
+
+
+def test_the_envelopes_w_d_check_is_summarised_with_each_larger_w_d_and_its_choice():
+    table = pd.DataFrame({"seeds": [6, 3, 1], "sigma1_peak_MPa": [279.5, 286.6, 295.2], "sd_sigma1_peak_MPa": [25.0, 35.5, float("nan")],
+                          "diff_sigma1_peak_MPa_pct": [0.0, 2.56, 5.64], "se_diff_sigma1_peak_MPa_pct": [0.0, 8.19, 9.67],
+                          "diff_sigma1_first_peak_MPa_pct": [0.0, 1.43, 10.17],
+                          "se_diff_sigma1_first_peak_MPa_pct": [0.0, 4.67, 7.33]}, index=pd.Index([20.0, 30.0, 45.0], name="WD"))
+    line, = rs.resolution_section({"sigma3_MPa": 36.0, "envelope_wd": 20.0}, table)
+    assert "w/d 20's 279.5 ± 25.0 MPa (6 seeds)" in line
+    assert "w/d 30 +2.6 ± 8.2 % (3 runs; first peak +1.4 ± 4.7 %)" in line and "w/d 45 +5.6 ± 9.7 % (1 run;" in line
+    assert line.endswith("the envelopes run at w/d 20.")
+    assert rs.resolution_section({}, table) == [] and rs.resolution_section({"envelope_wd": 20.0}, None) == []
