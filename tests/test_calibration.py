@@ -256,3 +256,17 @@ def test_a_calibration_resumed_without_its_runs_curves_keeps_its_figure(tmp_path
     figure.write_bytes(b"the committed figure")
     calibrate_rock.plot_curves(result, str(figure))
     assert figure.read_bytes() == b"the committed figure"
+
+
+def test_a_calibration_replayed_from_its_records_keeps_the_wall_time_of_the_runs():
+    """A clean clone's `make calibrate ROCK=granite` replays the committed calibration from its
+    verification records in seconds: the result must be the committed one, wall time included."""
+    from analysis.calibration import calibrate_rock as cr
+    old = {"micro_parameters": {"K_STAR": 2.5, "C_BOND": 99.6}, "simulations_by_kind": {"ucs": 6, "dtt": 6},
+           "simulation_time_s": 7599.7, "full_iterations": 2, "iterations": [{"micro": {"K_STAR": 2.5}, "values": [1.0, 2.0]}],
+           "wall_time_s": 6577.8}
+    new = dict(old, wall_time_s=0.4, iterations=[{"micro": {"K_STAR": 2.5}, "values": (1.0, 2.0)}])
+    assert cr.replayed(old, new)
+    assert not cr.replayed(old, dict(new, simulation_time_s=7612.0))      # a run made anew
+    assert not cr.replayed(old, dict(new, micro_parameters={"K_STAR": 2.6, "C_BOND": 99.6}))
+    assert not cr.replayed({k: v for k, v in old.items() if k != "wall_time_s"}, new)

@@ -236,6 +236,16 @@ def already_done(path, target, o) -> bool:
             and old.get("ts_test", "direct") == o.get("TS_TEST", "direct"))
 
 
+def replayed(old: dict, new: dict) -> bool:
+    """Whether ``new`` is ``old`` made again from the same verification records, no run made anew:
+    the same micro-parameters, runs and summed run times.  Its wall time is then ``old``'s, the time
+    those runs took (a clean clone's `make calibrate ROCK=granite` replays the committed calibration
+    in seconds and must write the same result)."""
+    keys = ("micro_parameters", "simulations_by_kind", "simulation_time_s", "full_iterations", "iterations")
+    as_written = json.loads(json.dumps({k: new.get(k) for k in keys}))     # as the result file holds it
+    return "wall_time_s" in old and all(old.get(k) == as_written[k] for k in keys)
+
+
 def file_sha256(path: str) -> str:
     import hashlib
     with open(path, "rb") as f:
@@ -641,7 +651,8 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         "first_guess_outside_fitted_domain": extrapolated,
         "iterations": iterations, "full_iterations": len(full),
         "simulations": sum(runs.values()), "simulations_by_kind": runs,
-        "wall_time_s": round(time.time() - start, 1),   # this call (a resumed one reuses finished runs)
+        # this call's (a call that replays an earlier one from its records keeps that one's: replayed())
+        "wall_time_s": round(time.time() - start, 1),
         "simulation_time_s": round(sim_seconds, 1),
         # relative to the repository, so that a clean clone anywhere writes the same result
         "final_records": os.path.relpath(os.path.join(work, f"iter{len(full) - 1}" if modulus == "initial"
@@ -863,6 +874,8 @@ def main(argv=None) -> int:
         print(f"{target.name}: stopped for the deadline ({stop}); its finished runs are kept, and the same "
               "command resumes from them", flush=True)
         return command_line.stopped_for_deadline()
+    if already_done(previous, target, o) and replayed(records.read(previous), result):
+        result["wall_time_s"] = records.read(previous)["wall_time_s"]
     result["source"] = source
     result["model_version"] = records.MODEL_VERSION
     result["loading_defaults"] = records.loading_defaults(records.loading_tests(result))
