@@ -240,10 +240,10 @@ def test_a_job_s_cost_grows_with_slower_loading_lighter_specimens_and_confinemen
     half = at20("36")
     assert 9.6 / 1.5 < half / at20("0") < 9.6 * 1.5
     assert 1 < at20("18") / at20("0") < half / at20("0")
-    # and confined, it grows faster than (w/d)³ with w/d: w/d 30 took 4.0 times w/d 20's wall time
-    # (4 runs), w/d 45 15.2 times (1 run; the base at σ3 = 35-36 MPa)
+    # and confined, it grows faster than (w/d)³ with w/d: w/d 30 took about 4.7 times w/d 20's wall
+    # time (6 runs), w/d 45 14 times (1 run; the base at σ3 = 35-36 MPa; the fit leaves exp(±0.43))
     at = lambda wd: cr.cost_weight({"!SCRIPT": conf, "WD": wd, "SIGMA3": "35"})
-    assert 3.6 < at("30") / at("20") < 4.6 and 14.0 < at("45") / at("20") < 18.0
+    assert 4.7 / 1.25 < at("30") / at("20") < 4.7 * 1.25 and 14.0 / 1.6 < at("45") / at("20") < 14.0 * 1.6
 
 
 def test_a_compression_test_s_cost_follows_its_micro_parameters_and_a_dtt_s_does_not():

@@ -673,17 +673,18 @@ ELASTIC_ONLY_COST = 1 / 6
 # a confined test's cost over the UCS test's: 1 + a σ3/UCS_est, times (w/d / 20)^e at σ3 > 0, the UCS
 # estimated from the bond strengths as 1.75 min(c, 10 t) (the base: 69 MPa at c 40, t 4).  a and e are
 # fitted on the finished confined runs of the current model by `make planner-fit`
-# (analysis.campaign.planner_fit): on model version 3, 65 runs of the envelope sweep, the envelope
+# (analysis.campaign.planner_fit): on model version 3, 91 runs of the envelope sweep, the envelope
 # resolution, coal's envelope and the confined loading study (w/d 20, 30, 45; σ3 up to 0.53 UCS_est)
-# gave a = 13.4 ± 2.0 and e = 0.38 ± 0.33, with a scatter of exp(±0.36) about the fit (a run that
-# re-hardens after its first peak goes on far longer), which the deadline margin covers.  Before that
+# gave a = 13.7 ± 2.2 and e = 0.79 ± 0.36, with a scatter of exp(±0.43) about the fit (a run that
+# re-hardens after its first peak goes on far longer), which the deadline margin covers.  e rests on
+# six w/d 30 runs (about 4.7 times w/d 20's wall time) and one w/d 45 run (14 times, where the fit
+# says 22); 65 of these runs had given 13.4 ± 2.0 and 0.38 ± 0.33.  Before that
 # fit a was 8.4, from σ3 = 10 and 35 MPa of the loading study alone, and e 0.5: they put a w/d 20 run at
 # σ3 = 36 MPa at 5.3 times its unconfined run, where it took 9.6 times (its time per step grows once
-# bonds break: 0.8 ms at σ3 = 36 MPa against 0.6 unconfined).  With e, a confined test's cost grows
-# about as (w/d)^3.4, against (w/d)^3 in the weight of every test.
-CONFINED_COST_PER_SIGMA3 = 13.4
+# bonds break: 0.8 ms at σ3 = 36 MPa against 0.6 unconfined).
+CONFINED_COST_PER_SIGMA3 = 13.7
 UCS_OVER_BOND_STRENGTH = 1.75
-CONFINED_WD_EXPONENT = 0.38
+CONFINED_WD_EXPONENT = 0.79
 CONFINED_REFERENCE_WD = 20.0
 # a compression test's wall time against its micro-parameters, relative to the Table 4 base
 # (k* 2, c/t 10, φb 35°): a least-squares fit of ln(wall time) on ln k*, ln(c/t) and φb over the
