@@ -1,5 +1,6 @@
 """Calibrating m_i (or φ) through φb: the maths on synthetic relationships (no YADE)."""
 import math
+import os
 import time
 
 import numpy as np
@@ -166,11 +167,13 @@ def test_an_envelope_calibration_lands_all_five_properties_and_resumes_after_a_k
     assert result["converged"], result["errors_pct"]
     assert abs(result["envelope"]["error"]) <= 10.0
     assert result["target"]["m_i"] == 32.0 and result["achieved"]["m_i"]["mean"] == pytest.approx(32.0, rel=0.1)
-    # σ3 = 0 and two confinements x two seeds beside each UCS/DTT pair; nothing run twice after the kill
+    # σ3 = 0 and two confinements x two seeds in every iteration, a UCS/DTT pair per seed in the full
+    # ones only; nothing run twice after the kill
     levels = 1 + len(et.CONFINEMENT_FRACTIONS)
-    per_iteration = 2 * (2 + levels)
-    assert result["simulations_by_kind"]["confined"] == 2 * levels * result["full_iterations"]
-    assert killed.calls + lab.calls == per_iteration * result["full_iterations"]
+    n_iter = len([i for i in result["iterations"] if i["stage"] in ("envelope", "full")])
+    assert result["simulations_by_kind"]["confined"] == 2 * levels * n_iter
+    assert result["simulations_by_kind"]["ucs"] == result["simulations_by_kind"]["dtt"] == 2 * result["full_iterations"]
+    assert killed.calls + lab.calls == 2 * levels * n_iter + 2 * 2 * result["full_iterations"]
     # the envelope is measured at the envelopes' w/d, the four properties at the calibration's
     from analysis.campaign import records
     from analysis.model import parameters
@@ -181,6 +184,31 @@ def test_an_envelope_calibration_lands_all_five_properties_and_resumes_after_a_k
     assert result["envelope"]["ucs_MPa"] == result["envelope"]["confined_sigma1_MPa"]["confined_s3-0"]["values"]
     # φb moved off the paper's 35° to reach the envelope
     assert result["micro_parameters"]["PHI_B"] != pytest.approx(35.0, abs=0.5)
+
+
+def test_where_the_confined_tests_miss_the_envelope_the_costly_tests_of_that_iteration_are_not_run(tmp_path, monkeypatch):
+    """The lab's m_i is 1.2 x the relationship's, so the first guess misses m_i by 20 %: that iteration
+    runs its confined tests only, corrects φb, and the next one (m_i now in) runs the UCS tests and
+    DTTs beside its confined tests, which are read back, not run again."""
+    from analysis.calibration import calibrate_rock as cr
+    from analysis.calibration import inversion as cal
+    fit = et.fit_relationship(synthetic_table())
+    lab = SyntheticLab(fit)
+    monkeypatch.setattr(cr.subprocess, "run", lab)
+    target = cal.Target("granite", 192.0, 13.0, 72.0, 0.200)
+    result = cr.calibrate(target, paper_coefficients(), phi_b=35.0, wd=10.0, seeds=(1, 2), max_iter=5, jobs=1,
+                          work=str(tmp_path), echo=lambda s: None, elastic_iter=0,
+                          envelope=et.EnvelopeTarget("m_i", 32.0), envelope_fit=fit)
+    first, second = result["iterations"][:2]
+    assert first["stage"] == "envelope" and first["envelope_error"] == pytest.approx(20.0, abs=3.0)
+    assert sorted(p.name.split("_seed")[0] for p in (tmp_path / "envelope" / "iter0").glob("*.json")) == \
+        sorted(k for k in ["confined_s3-0", "confined_s3-19.2", "confined_s3-48"] for _ in (1, 2))
+    assert second["stage"] == "full" and abs(second["envelope_error"]) <= 10.0
+    assert second["micro"]["PHI_B"] < first["micro"]["PHI_B"]      # the lab's m_i above the relationship's
+    assert (tmp_path / "envelope" / "iter1" / "ucs_seed1.json").exists()
+    assert result["final_records"].endswith(os.path.join("envelope", f"iter{len(result['iterations']) - 1}"))
+    levels = 1 + len(et.CONFINEMENT_FRACTIONS)
+    assert lab.calls == 2 * levels * len(result["iterations"]) + 2 * 2 * result["full_iterations"]
 
 
 def test_without_an_envelope_target_the_calibration_runs_what_it_always_ran(tmp_path, monkeypatch):

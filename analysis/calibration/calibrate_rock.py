@@ -18,7 +18,10 @@ table's ``m_i`` column) makes φb a calibrated micro-parameter too: its first gu
 relationship fitted on real confined runs (ENVELOPE_FIT, default results/envelope_sweep/
 relationship_m_i.json or relationship_phi_deg.json, made by ``make envelope-sweep``), every full
 iteration adds confined tests at σ3 = 0, 0.1 and 0.25 × the target UCS on every seed, and the loop
-stops when m_i is also within 10 % (φ within 2°).  Where a four-property calibration of the same
+stops when m_i is also within 10 % (φ within 2°).  The confined tests of an iteration run first:
+where they miss the envelope, its UCS tests and DTTs are not run (they would verify micro-parameters
+about to change) and φb is corrected at once, c following it (Eq 20 with the last full
+verification's misfit); the last iteration allowed is always a full one.  Where a four-property calibration of the same
 target and options is there (results/calibration/<rock>.json before it is replaced, or
 <rock>_four_properties.json; same regression fit), the envelope calibration starts from it
 instead of the regressions: its micro-parameters corrected from what it measured, φb for the
@@ -607,12 +610,37 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         if cal.converged_elastic(errors):
             break
         micro = cal.correct_elastic(micro, target, mean, coefficients)
-    full = []
+    full, folders = [], []
+    # where c follows a φb moved on the confined tests alone: the last full verification (its
+    # micro-parameters and what they measured), or the warm start's, else the regressions (Eq 20)
+    measured_at = (warm["micro_parameters"], {k: warm["achieved"][k]["mean"] for k in PROPS}) if warm else None
+    confined_kinds = tuple(k for k in kinds if sigma3_of(k) is not None)
     for it in range(max_iter):                 # stage 2: full verification, all four properties
         _log(echo, micro, f"iteration {it}", seeds)
-        achieved, recs = verify(micro, wd, seeds, os.path.join(work, f"iter{it}" if modulus == "initial"
-                                                          else f"{modulus}_iter{it}"), jobs, kinds=kinds, echo=echo,
-                                modulus=modulus, slurm=slurm, finish_by=finish_by, per_cost=deadline_rate())
+        folder = os.path.join(work, f"iter{it}" if modulus == "initial" else f"{modulus}_iter{it}")
+        verify_here = lambda which: verify(micro, wd, seeds, folder, jobs, kinds=which, echo=echo, modulus=modulus,
+                                           slurm=slurm, finish_by=finish_by, per_cost=deadline_rate())
+        if envelope is not None and it < max_iter - 1:
+            # the confined tests first (w/d 20, minutes): where they miss the envelope, the iteration's
+            # UCS and tensile tests at the calibration's w/d (the costly part) would verify
+            # micro-parameters about to change, so they are not run; φb is corrected at once
+            achieved, recs = verify_here(confined_kinds)
+            value = achieved["envelope"][envelope.kind]["mean"]
+            if not et.within_tolerance(envelope, value):
+                runs["confined"] += len(confined_kinds) * len(seeds)
+                sim_seconds += sum(r.get("wall_time_s", 0.0) for r in recs)
+                miss = et.error(envelope, value)
+                iterations.append({"stage": "envelope", "micro": dict(micro), "achieved": achieved,
+                                   "envelope_error": miss})
+                echo(f"  achieved {envelope.kind} {value:.4g} ({miss:+.2f}{' %' if envelope.kind == 'm_i' else '°'}):"
+                     " the UCS and tensile tests wait for the corrected φb")
+                phi_next = et.correct_phi_b(envelope, envelope_fit, micro, value)
+                micro = (cal.correct(measured_at[0], target, measured_at[1], coefficients, phi_b=phi_next)
+                         if measured_at else cal.first_guess(target, coefficients, phi_next))
+                continue
+        # every kind (the confined runs just made are read back, not run again)
+        achieved, recs = verify_here(kinds)
+        folders.append(folder)
         for kind in kinds:
             runs["confined" if sigma3_of(kind) is not None else kind] += len(seeds)
         sim_seconds += sum(r.get("wall_time_s", 0.0) for r in recs)
@@ -631,6 +659,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         if done:
             break
         phi_next = None if envelope is None else et.correct_phi_b(envelope, envelope_fit, micro, value)
+        measured_at = (dict(micro), mean)
         micro = cal.correct(micro, target, mean, coefficients, phi_b=phi_next)
     final = full[-1]
     ok = cal.converged(final["errors_pct"])
@@ -655,8 +684,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         "wall_time_s": round(time.time() - start, 1),
         "simulation_time_s": round(sim_seconds, 1),
         # relative to the repository, so that a clean clone anywhere writes the same result
-        "final_records": os.path.relpath(os.path.join(work, f"iter{len(full) - 1}" if modulus == "initial"
-                                                      else f"{modulus}_iter{len(full) - 1}"), REPO),
+        "final_records": os.path.relpath(folders[-1], REPO),
     }
     if envelope is not None:
         add_envelope(result, final, envelope, envelope_fit)

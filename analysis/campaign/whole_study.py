@@ -534,7 +534,8 @@ def rock_steps_estimate(rocks: list, state: State, rates: dict, envelope_wd: flo
     """Core-hours left in the rocks' steps, if each calibration takes as many runs as the rock's last
     one (``rocks``: dicts of name, UCS_MPa, WD, m_i (bool), last = its last calibration's result or
     None): the four-property calibrations, the envelope calibrations (as many full iterations, each
-    adding 3 confined tests per seed, no probes), the Brazilian calibration, the envelopes (5
+    adding 3 confined tests per seed, no probes; an upper bound, since an iteration whose confined
+    tests miss the envelope runs no UCS test or DTT), the Brazilian calibration, the envelopes (5
     confinements x 3 seeds at ``envelope_wd``, by default parameters.ENVELOPE_WD; an envelope made at
     another w/d is made again) and the Brazilian tests of the rocks (one per seed)."""
     from analysis.calibration import envelope_target
