@@ -179,6 +179,12 @@ def test_an_envelope_calibration_lands_all_five_properties_and_resumes_after_a_k
     from analysis.model import parameters
     final = tmp_path / "envelope" / f"iter{result['full_iterations'] - 1}"
     assert {records.read(str(p))["WD"] for p in final.glob("confined_*.json")} == {parameters.ENVELOPE_WD}
+    # and they stop where `make envelope` and the envelope sweep stop (the relationship's runs)
+    assert {records.read(str(p))["MAX_STRAIN"] for p in final.glob("confined_*.json")} == {parameters.ENVELOPE_MAX_STRAIN}
+    from analysis.campaign import campaign_tables
+    from analysis.studies import envelope_study
+    assert {r["MAX_STRAIN"] for r in campaign_tables.envelope_sweep()} == {parameters.ENVELOPE_MAX_STRAIN}
+    assert envelope_study.ENVELOPE_MAX_STRAIN == parameters.ENVELOPE_MAX_STRAIN
     assert records.read(str(final / "ucs_seed1.json"))["WD"] == 10.0
     assert result["envelope"]["wd"] == parameters.ENVELOPE_WD
     assert result["envelope"]["ucs_MPa"] == result["envelope"]["confined_sigma1_MPa"]["confined_s3-0"]["values"]

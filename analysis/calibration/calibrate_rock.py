@@ -297,8 +297,9 @@ def keep_four_property(path: str, folder: str, stem: str):
 
 def scene_inputs(kind, micro, wd, seed) -> tuple[str, dict]:
     sigma3 = sigma3_of(kind)
-    if sigma3 is not None:     # the envelope is measured where `make envelope` measures it
-        return CONFINED_SCENE, dict(micro, WD=parameters.ENVELOPE_WD, SEED=seed, SIGMA3=sigma3)
+    if sigma3 is not None:     # the envelope is measured where and as `make envelope` measures it
+        return CONFINED_SCENE, dict(micro, WD=parameters.ENVELOPE_WD, SEED=seed, SIGMA3=sigma3,
+                                    MAX_STRAIN=parameters.ENVELOPE_MAX_STRAIN)
     scene, extra = SCENES[kind]
     return scene, dict(micro, WD=wd, SEED=seed, **extra)
 

@@ -407,7 +407,8 @@ def envelope_sweep() -> list[dict]:
         for s3 in ENVELOPE_SWEEP_SIGMA3:
             for seed in ENVELOPE_SWEEP_SEEDS:
                 jobs.append(_job(BIAXIAL, "biaxial", f"{point}_s3-{s3:g}_seed{seed}", "envelope_sweep",
-                                 **micro, WD=ENVELOPE_SWEEP_WD, SIGMA3=s3, SEED=seed, MAX_STRAIN=0.08,
+                                 **micro, WD=ENVELOPE_SWEEP_WD, SIGMA3=s3, SEED=seed,
+                                 MAX_STRAIN=parameters.ENVELOPE_MAX_STRAIN,
                                  PICTURE=1 if seed == 1 else 0))
     return jobs
 
@@ -432,7 +433,7 @@ ENVELOPE_RESOLUTION_UNCONFINED_SEEDS = (1, 2, 3)
 def envelope_resolution() -> list[dict]:
     def job(wd, sigma3, seed):
         return _job(BIAXIAL, "biaxial", f"wd{wd:g}_s3-{sigma3:g}_seed{seed}", "envelope_resolution", WD=wd,
-                    SIGMA3=sigma3, SEED=seed, MAX_STRAIN=0.08, PICTURE=1 if seed == 1 else 0)
+                    SIGMA3=sigma3, SEED=seed, MAX_STRAIN=parameters.ENVELOPE_MAX_STRAIN, PICTURE=1 if seed == 1 else 0)
     wd0 = min(ENVELOPE_RESOLUTION_SEEDS)
     return ([job(wd0, 0.0, seed) for seed in ENVELOPE_RESOLUTION_UNCONFINED_SEEDS]
             + [job(wd, ENVELOPE_RESOLUTION_SIGMA3, seed) for wd, seeds in ENVELOPE_RESOLUTION_SEEDS.items() for seed in seeds])

@@ -189,6 +189,13 @@ TEST_DEFAULTS["biaxial"] = dict(TEST_DEFAULTS["ucs"])
 # and w/d 45 (one run) +5.6 ± 9.7 % over w/d 20's 6 seeds on the largest σ1, +1.4 ± 4.7 % and +10.2 ± 7.3 %
 # on the first peaks; E +2.2 ± 0.7 % at w/d 30.
 ENVELOPE_WD = 20.0
+# Where a confined test stops if it has not peaked (MAX_STRAIN; the UCS test's 3 % default is too short):
+# confined specimens fail at larger strains, and at σ3 = UCS/2 some climb again to a new high after a
+# first failure (envelope_resolution: the largest σ1 at up to 3.9 % strain).  Every confined test that
+# measures an envelope stops there: `make envelope`, the envelope sweep (whose relationship is the
+# envelope calibration's first guess), the w/d check, and the envelope calibration's confined tests,
+# so that a calibrated m_i is the m_i `make envelope` measures.
+ENVELOPE_MAX_STRAIN = 0.08
 # The Brazilian disc splits at the first peak, then carries more load as a cracked structure (w/d 30:
 # split at 3.1 MPa, a 13 % drop, then up to 11.8 MPa): BTS is that peak (loading.SPLIT_DROP; its
 # STOP_FRACTION is recorded but not used).  Loading from its

@@ -43,7 +43,7 @@ from analysis.calibration.calibrate_rock import rock_table
 
 REPO = records.REPO
 SCENE = "yade_scripts/confined_compression.py"
-ENVELOPE_MAX_STRAIN = 0.08
+ENVELOPE_MAX_STRAIN = parameters.ENVELOPE_MAX_STRAIN
 DEFAULT_SEEDS = 3
 DEFAULT_LEVELS = 5
 MICRO_KEYS = ("E_STAR", "K_STAR", "T_BOND", "C_BOND", "PHI_B", "MU")
