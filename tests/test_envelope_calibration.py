@@ -74,6 +74,65 @@ def test_a_systematic_misfit_of_the_relationship_is_taken_out_in_one_correction(
     assert truth(micro) == pytest.approx(24.0, rel=1e-6)
 
 
+def mu_table(n=30, seed=1):
+    """Points whose m_i follows ln m_i = 1.0 + 1.1 tan φb + 1.2 μ exactly (a small noise): both frictions matter."""
+    rng = np.random.default_rng(seed)
+    phi, mu = rng.uniform(0, 60, n), rng.uniform(0.1, 1.0, n)
+    m = np.exp(1.0 + 1.1 * np.tan(np.radians(phi)) + 1.2 * mu) * np.exp(rng.normal(0, 0.01, n))
+    return pd.DataFrame({"PHI_B": phi, "K_STAR": 2.0, "MU": mu, "T_BOND": 4.0, "C_BOND": 40.0, "m_i": m})
+
+
+def test_mu_moves_only_for_what_phi_b_alone_cannot_reach():
+    fit = et.fit_relationship(mu_table())
+    assert et.mu_is_lever(fit) and set(fit["terms"]) == {"tan_phi_b", "mu"}
+    p_lo, p_hi = et.phi_b_bounds(fit)
+    top_at_default = et.predict(fit, dict(BASE, PHI_B=p_hi, MU=et.MU_DEFAULT))
+    # within φb's reach at the default μ: μ stays at its default
+    inside = et.levers_for(et.EnvelopeTarget("m_i", 0.8 * top_at_default), fit, BASE)
+    assert inside["MU"] == et.MU_DEFAULT and p_lo < inside["PHI_B"] < p_hi
+    # beyond it: φb at the top of its range, μ raised to give the rest
+    beyond = et.EnvelopeTarget("m_i", 1.3 * top_at_default)
+    levers = et.levers_for(beyond, fit, BASE)
+    assert levers["PHI_B"] == p_hi and et.MU_DEFAULT < levers["MU"] <= et.mu_bounds(fit)[1]
+    assert et.predict(fit, dict(BASE, **levers)) == pytest.approx(beyond.value, rel=1e-6)
+    # below φb's reach at the default μ: φb at the bottom, μ lowered
+    low_at_default = et.predict(fit, dict(BASE, PHI_B=p_lo, MU=et.MU_DEFAULT))
+    below = et.levers_for(et.EnvelopeTarget("m_i", 0.9 * low_at_default), fit, BASE)
+    assert below["PHI_B"] == p_lo and below["MU"] < et.MU_DEFAULT
+    # beyond both ranges: refused, naming both
+    lo, hi = et.reachable(fit, BASE)
+    assert hi == pytest.approx(et.predict(fit, dict(BASE, PHI_B=p_hi, MU=et.mu_bounds(fit)[1])))
+    with pytest.raises(et.EnvelopeError, match=r"out of reach; with .* <= phi_b <= .* and .* <= mu <= .* gives"):
+        et.check_reachable(et.EnvelopeTarget("m_i", min(59.0, 1.2 * hi)), fit, BASE)
+    # a correction beyond both ranges goes to the nearest corner
+    corner = et.correct_levers(beyond, fit, dict(BASE, **levers), 0.5 * beyond.value)
+    assert corner == {"PHI_B": p_hi, "MU": et.mu_bounds(fit)[1]}
+
+
+def test_an_envelope_calibration_raises_mu_where_phi_b_alone_falls_short(tmp_path, monkeypatch):
+    """The lab's m_i is 1.2 x the relationship's (SyntheticLab); a target above what φb gives at the
+    default μ is reached with φb at the top of its range and μ raised, which every confined run
+    then carries, as the result's micro-parameters do."""
+    from analysis.calibration import calibrate_rock as cr
+    from analysis.calibration import inversion as cal
+    from analysis.campaign import records
+    fit = et.fit_relationship(mu_table())
+    monkeypatch.setattr(cr.subprocess, "run", SyntheticLab(fit))
+    target = cal.Target("granite", 192.0, 13.0, 72.0, 0.200)
+    micro = cal.first_guess(target, paper_coefficients(), 35.0)
+    top = et.predict(fit, dict(micro, PHI_B=et.phi_b_bounds(fit)[1], MU=et.MU_DEFAULT))
+    m_i = round(min(1.25 * top, 0.9 * 1.2 * et.reachable(fit, micro)[1]), 1)
+    assert m_i > 1.2 * top * 1.02
+    result = cr.calibrate(target, paper_coefficients(), phi_b=35.0, wd=10.0, seeds=(1, 2), max_iter=6, jobs=1,
+                          work=str(tmp_path), echo=lambda s: None, elastic_iter=0,
+                          envelope=et.EnvelopeTarget("m_i", m_i), envelope_fit=fit)
+    assert result["converged"] and abs(result["envelope"]["error"]) <= 10.0, (result["errors_pct"], result["envelope"])
+    final = result["micro_parameters"]
+    assert final["PHI_B"] == pytest.approx(et.phi_b_bounds(fit)[1]) and final["MU"] > et.MU_DEFAULT
+    folder = tmp_path / "envelope" / os.path.basename(result["final_records"])
+    assert {records.read(str(p))["MU"] for p in folder.glob("*.json")} == {final["MU"]}
+
+
 def test_a_friction_angle_target_is_corrected_by_an_offset():
     table = synthetic_table()
     table["phi_deg"] = 30 + 20 * np.tan(np.radians(table["PHI_B"]))

@@ -110,9 +110,9 @@ def test_the_envelope_table_says_where_each_calibration_started_and_sets_the_fou
     (tmp_path / "granite_four_properties.json").write_text(json.dumps({"simulations": 15, "simulation_time_s": 9000.0}))
     text = validation.envelope_markdown(t6, str(tmp_path))
     row = next(line for line in text.splitlines() if line.startswith("| granite"))
-    assert "four-property calibration | 15, 150" in row and "| 44 |" in row
+    assert "four-property calibration | 15, 150" in row and "| 44 | 0.5 |" in row
     assert "marble" not in text                         # not calibrated to its envelope
-    assert all(line.count("|") == 11 for line in text.splitlines() if line.startswith("|"))
+    assert all(line.count("|") == 12 for line in text.splitlines() if line.startswith("|"))
 
 
 def test_a_rock_whose_tangent_nu50_exceeds_one_is_said_to_dilate_before_half_its_strength():

@@ -21,7 +21,9 @@ iteration adds confined tests at σ3 = 0, 0.1 and 0.25 × the target UCS on ever
 stops when m_i is also within 10 % (φ within 2°).  The confined tests of an iteration run first:
 where they miss the envelope, its UCS tests and DTTs are not run (they would verify micro-parameters
 about to change) and φb is corrected at once, c following it (Eq 20 with the last full
-verification's misfit); the last iteration allowed is always a full one.  Where a four-property calibration of the same
+verification's misfit); the last iteration allowed is always a full one.  Where the relationship
+keeps μ and φb over its fitted range cannot reach the target at the default μ, μ moves too
+(envelope_target.levers_for) and the micro-parameters carry MU.  Where a four-property calibration of the same
 target and options is there (results/calibration/<rock>.json before it is replaced, or
 <rock>_four_properties.json; same regression fit), the envelope calibration starts from it
 instead of the regressions: its micro-parameters corrected from what it measured, φb for the
@@ -635,9 +637,10 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
                                    "envelope_error": miss})
                 echo(f"  achieved {envelope.kind} {value:.4g} ({miss:+.2f}{' %' if envelope.kind == 'm_i' else '°'}):"
                      " the UCS and tensile tests wait for the corrected φb")
-                phi_next = et.correct_phi_b(envelope, envelope_fit, micro, value)
-                micro = (cal.correct(measured_at[0], target, measured_at[1], coefficients, phi_b=phi_next)
-                         if measured_at else cal.first_guess(target, coefficients, phi_next))
+                levers = et.correct_levers(envelope, envelope_fit, micro, value)
+                micro = with_levers(cal.correct(measured_at[0], target, measured_at[1], coefficients,
+                                                phi_b=levers["PHI_B"]) if measured_at
+                                    else cal.first_guess(target, coefficients, levers["PHI_B"]), levers)
                 continue
         # every kind (the confined runs just made are read back, not run again)
         achieved, recs = verify_here(kinds)
@@ -659,9 +662,9 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
             done = done and et.within_tolerance(envelope, value)
         if done:
             break
-        phi_next = None if envelope is None else et.correct_phi_b(envelope, envelope_fit, micro, value)
+        levers = {} if envelope is None else et.correct_levers(envelope, envelope_fit, micro, value)
         measured_at = (dict(micro), mean)
-        micro = cal.correct(micro, target, mean, coefficients, phi_b=phi_next)
+        micro = with_levers(cal.correct(micro, target, mean, coefficients, phi_b=levers.get("PHI_B")), levers)
     final = full[-1]
     ok = cal.converged(final["errors_pct"])
     result = {
@@ -693,14 +696,23 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
     return result
 
 
+def with_levers(micro: dict, levers: dict) -> dict:
+    """``micro`` (from the four-property maths, which knows φb but not μ) with the envelope's levers:
+    φb, and μ where it is calibrated."""
+    return dict(micro, **levers)
+
+
 def _phi_b_and_c(envelope, fit, micro: dict, step) -> dict:
-    """φb for the envelope target (the relationship at ``micro``) and the micro-parameters
-    ``step(φb)`` gives for it, repeated until they agree, since t/c (a candidate regressor of the
-    relationship) moves with c; refused before any simulation if out of reach."""
+    """The levers for the envelope target (φb, and μ where φb alone cannot reach it: the relationship
+    at ``micro``) and the micro-parameters ``step(φb)`` gives for them, repeated until they agree,
+    since t/c (a candidate regressor of the relationship) moves with c; refused before any
+    simulation if out of reach."""
     try:
         for _ in range(20):
-            nxt = step(et.phi_b_for(envelope, fit, micro))
-            if abs(nxt["PHI_B"] - micro["PHI_B"]) < 1e-6 and abs(nxt["C_BOND"] - micro["C_BOND"]) < 1e-9 * micro["C_BOND"]:
+            levers = et.levers_for(envelope, fit, micro)
+            nxt = with_levers(step(levers["PHI_B"]), levers)
+            if abs(nxt["PHI_B"] - micro["PHI_B"]) < 1e-6 and abs(nxt["C_BOND"] - micro["C_BOND"]) < 1e-9 * micro["C_BOND"] \
+                    and abs(nxt.get("MU", et.MU_DEFAULT) - micro.get("MU", et.MU_DEFAULT)) < 1e-9:
                 return nxt
             micro = nxt
         return micro

@@ -7,8 +7,12 @@ calibrated micro-parameter:
 first guess   a relationship fitted on real confined runs (``fit_relationship``; the response is
               ln m_i or φ, the candidate regressors tan φb, μ, k* and t/c, each kept only if it earns
               its place, as for Eq 20) is inverted for φb at the other micro-parameters
-              (``phi_b_for``), inside the φb range it was fitted on; a target outside what that range
-              gives is refused with the reachable range (``check_reachable``).
+              (``phi_b_for``), inside the φb range it was fitted on.  Where φb alone cannot reach
+              the target and the relationship kept μ, μ moves too (``levers_for``): φb goes to the
+              end of its range nearer the target and μ, from its default, to the value that gives
+              it, inside the μ range fitted.  φb is the first lever, as the bond's own friction; μ,
+              the broken interfaces' friction, moves only for what φb cannot give.  A target outside
+              what both ranges give is refused with the reachable range (``check_reachable``).
 measurement   every verification adds confined tests at σ3 = CONFINEMENT_FRACTIONS × the target
               UCS on every seed; each seed's UCS peak and its confined peaks give that seed's
               Hoek–Brown m_i and Mohr–Coulomb φ (``achieved``; mean and sd over the seeds).
@@ -29,6 +33,7 @@ from scipy.optimize import brentq
 
 from analysis.fits import envelope as env
 from analysis.fits.regression import ALPHA, Relationship, backward_elimination, drop_one_tests
+from analysis.model import parameters
 
 # σ3 of the confined verification tests, as fractions of the target UCS: two levels inside the
 # range Hoek fits m_i on (0 to σci/2), far enough apart to pin the curvature
@@ -37,6 +42,7 @@ TOLERANCE = {"m_i": ("pct", 10.0), "phi_deg": ("abs", 2.0)}
 ALLOWED = {"m_i": (1.0, 60.0), "phi_deg": (5.0, 75.0)}     # what the command line accepts
 CANDIDATE_TERMS = ["tan_phi_b", "mu", "k_star", "t_over_c"]
 RESPONSE = {"m_i": "ln_m_i", "phi_deg": "phi_deg"}
+MU_DEFAULT = parameters.SPECS["MU"].default     # the broken interfaces' friction where μ is not calibrated
 
 
 class EnvelopeError(ValueError):
@@ -65,8 +71,8 @@ def confinements(ucs_target_mpa: float) -> list[float]:
 
 
 def regressors(micro: dict) -> dict:
-    """The candidate regressors of the relationship at micro-parameters (MU defaults to 0.5)."""
-    return {"tan_phi_b": math.tan(math.radians(micro["PHI_B"])), "mu": float(micro.get("MU", 0.5)),
+    """The candidate regressors of the relationship at micro-parameters (MU defaults to the scenes' 0.5)."""
+    return {"tan_phi_b": math.tan(math.radians(micro["PHI_B"])), "mu": float(micro.get("MU", MU_DEFAULT)),
             "k_star": float(micro["K_STAR"]), "t_over_c": float(micro["T_BOND"]) / float(micro["C_BOND"])}
 
 
@@ -83,11 +89,38 @@ def phi_b_bounds(fit: dict) -> tuple[float, float]:
     return float(lo), float(hi)
 
 
+def mu_bounds(fit: dict) -> tuple[float, float]:
+    lo, hi = fit["domain"]["MU"]
+    return float(lo), float(hi)
+
+
+def mu_is_lever(fit: dict) -> bool:
+    """Whether μ can move the envelope: the relationship kept it, over a range of μ."""
+    lo, hi = mu_bounds(fit)
+    return "mu" in fit["terms"] and hi > lo
+
+
+def _corners(fit: dict, micro: dict) -> list[dict]:
+    """The micro-parameters at the ends of the levers' ranges (φb, and μ where it is a lever)."""
+    mus = mu_bounds(fit) if mu_is_lever(fit) else (float(micro.get("MU", MU_DEFAULT)),)
+    return [dict(micro, PHI_B=p, MU=m) for p in phi_b_bounds(fit) for m in mus]
+
+
 def reachable(fit: dict, micro: dict) -> tuple[float, float]:
-    """The m_i (or φ) range the relationship gives over its fitted φb range, other micro-parameters fixed."""
-    lo, hi = phi_b_bounds(fit)
-    values = sorted(predict(fit, dict(micro, PHI_B=p)) for p in (lo, hi))
-    return values[0], values[1]
+    """The m_i (or φ) range the relationship gives over its fitted φb range (and μ range, where μ is a
+    lever), the other micro-parameters fixed.  The relationship is monotone in each lever, so the
+    range's ends lie at the corners."""
+    values = sorted(predict(fit, m) for m in _corners(fit, micro))
+    return values[0], values[-1]
+
+
+def _ranges_text(fit: dict) -> str:
+    p_lo, p_hi = phi_b_bounds(fit)
+    text = f"{p_lo:g}° <= phi_b <= {p_hi:g}°"
+    if mu_is_lever(fit):
+        m_lo, m_hi = mu_bounds(fit)
+        text += f" and {m_lo:g} <= mu <= {m_hi:g}"
+    return text
 
 
 def check_reachable(target: EnvelopeTarget, fit: dict, micro: dict, factor: float = 1.0):
@@ -98,10 +131,9 @@ def check_reachable(target: EnvelopeTarget, fit: dict, micro: dict, factor: floa
     lo, hi = reachable(fit, micro)
     lo, hi = _scaled(target.kind, lo, factor), _scaled(target.kind, hi, factor)
     if not lo <= target.value <= hi:
-        p_lo, p_hi = phi_b_bounds(fit)
         name = "MI" if target.kind == "m_i" else "PHI"
-        raise EnvelopeError(f"{name}={target.value:g}: out of reach; with {p_lo:g}° <= phi_b <= {p_hi:g}° "
-                            f"(the range the relationship was fitted on) the model gives "
+        raise EnvelopeError(f"{name}={target.value:g}: out of reach; with {_ranges_text(fit)} "
+                            f"(the ranges the relationship was fitted on) the model gives "
                             f"{lo:.3g} <= {target.kind} <= {hi:.3g}")
 
 
@@ -110,16 +142,44 @@ def _scaled(kind, value, factor):
     return value * factor if kind == "m_i" else value + factor - 1.0
 
 
+def _solve(target: EnvelopeTarget, fit: dict, micro: dict, factor: float, name: str, lo: float, hi: float):
+    """The value of ``name`` in [lo, hi] at which (the misfit applied to) the relationship gives the
+    target, the others fixed; None if it does not lie in that range."""
+    f = lambda v: _scaled(target.kind, predict(fit, dict(micro, **{name: v})), factor) - target.value
+    f_lo, f_hi = f(lo), f(hi)
+    if f_lo == 0:
+        return lo
+    if f_hi == 0:
+        return hi
+    if f_lo * f_hi > 0:
+        return None
+    return float(brentq(f, lo, hi, xtol=1e-8))
+
+
 def phi_b_for(target: EnvelopeTarget, fit: dict, micro: dict, factor: float = 1.0) -> float:
     """φb at which (the misfit applied to) the relationship gives the target, other micro-parameters fixed."""
+    return levers_for(target, fit, micro, factor)["PHI_B"]
+
+
+def levers_for(target: EnvelopeTarget, fit: dict, micro: dict, factor: float = 1.0) -> dict:
+    """The calibrated levers for the target: {"PHI_B": φb} at the default μ where φb alone reaches it,
+    else, where μ is a lever, {"PHI_B": the end of φb's range nearer the target, "MU": the μ that gives
+    it}; a lever that is not calibrated is not in the answer.  Refused where both ranges fall short."""
     check_reachable(target, fit, micro, factor)
-    lo, hi = phi_b_bounds(fit)
-    f = lambda p: _scaled(target.kind, predict(fit, dict(micro, PHI_B=p)), factor) - target.value
-    if f(lo) == 0:
-        return lo
-    if f(hi) == 0:
-        return hi
-    return float(brentq(f, lo, hi, xtol=1e-8))
+    p_lo, p_hi = phi_b_bounds(fit)
+    if not mu_is_lever(fit):
+        return {"PHI_B": _solve(target, fit, micro, factor, "PHI_B", p_lo, p_hi)}
+    at_default = dict(micro, MU=MU_DEFAULT)
+    phi_b = _solve(target, fit, at_default, factor, "PHI_B", p_lo, p_hi)
+    if phi_b is not None:
+        return {"PHI_B": phi_b, "MU": MU_DEFAULT}
+    gap = lambda p: abs(_scaled(target.kind, predict(fit, dict(at_default, PHI_B=p)), factor) - target.value)
+    end = min((p_lo, p_hi), key=gap)
+    mu = _solve(target, fit, dict(micro, PHI_B=end), factor, "MU", *mu_bounds(fit))
+    if mu is None:     # the default μ outside the fitted range: no path along the edge
+        raise EnvelopeError(f"{target.kind}={target.value:g}: not reached with phi_b at the default mu, nor by mu "
+                            f"at phi_b {end:g}° ({_ranges_text(fit)})")
+    return {"PHI_B": end, "MU": mu}
 
 
 def misfit(kind: str, achieved_value: float, predicted_value: float) -> float:
@@ -131,15 +191,20 @@ def misfit(kind: str, achieved_value: float, predicted_value: float) -> float:
 
 
 def correct_phi_b(target: EnvelopeTarget, fit: dict, micro: dict, achieved_value: float) -> float:
-    """Next φb from one verification: the measured misfit taken out, clipped to the fitted range."""
+    """Next φb from one verification (``correct_levers``' φb)."""
+    return correct_levers(target, fit, micro, achieved_value)["PHI_B"]
+
+
+def correct_levers(target: EnvelopeTarget, fit: dict, micro: dict, achieved_value: float) -> dict:
+    """Next levers (``levers_for``) from one verification: the measured misfit taken out; beyond the
+    ranges after the misfit, the corner nearest the target (the loop decides)."""
     factor = misfit(target.kind, achieved_value, predict(fit, micro))
-    lo, hi = phi_b_bounds(fit)
     try:
-        return phi_b_for(target, fit, micro, factor)
-    except EnvelopeError:   # beyond the range after the misfit: go to the nearer end, the loop decides
-        ends = {p: abs(_scaled(target.kind, predict(fit, dict(micro, PHI_B=p)), factor) - target.value)
-                for p in (lo, hi)}
-        return min(ends, key=ends.get)
+        return levers_for(target, fit, micro, factor)
+    except EnvelopeError:
+        corners = _corners(fit, micro)
+        best = min(corners, key=lambda m: abs(_scaled(target.kind, predict(fit, m), factor) - target.value))
+        return {"PHI_B": best["PHI_B"], **({"MU": best["MU"]} if mu_is_lever(fit) else {})}
 
 
 def error(target: EnvelopeTarget, achieved_value: float) -> float:

@@ -301,9 +301,9 @@ def envelope_markdown(t6: pd.DataFrame, folder: str) -> str:
     if rows.empty:
         return ""
     lines = ["## The failure envelope (rocks calibrated to m_i or φ as well)", "",
-             "| rock | lab m_i | YADE m_i | error | YADE φ (°) | φb (°) | simulations | simulation time (min) | "
+             "| rock | lab m_i | YADE m_i | error | YADE φ (°) | φb (°) | μ | simulations | simulation time (min) | "
              "started from | four-property calibration: simulations, simulation time (min) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for rock, r in rows.iterrows():
         four = os.path.join(folder, f"{rock}_four_properties.json")
         if os.path.exists(four):
@@ -316,13 +316,16 @@ def envelope_markdown(t6: pd.DataFrame, folder: str) -> str:
         result = json.load(open(os.path.join(folder, f"{rock}.json")))
         lines.append(f"| {rock} | {_num(r['lab_m_i'])} | {_num(r['yade_m_i'])} ± {_num(r['sd_m_i'], 2)} | "
                      f"{err:+.1f}{' %' if kind == 'm_i' else '°'} | {_num(r['yade_phi_deg'], 3)} | "
-                     f"{_num(result['micro_parameters']['PHI_B'], 3)} | {r['simulations']} | "
+                     f"{_num(result['micro_parameters']['PHI_B'], 3)} | "
+                     f"{_num(result['micro_parameters'].get('MU', parameters.SPECS['MU'].default), 3)} | {r['simulations']} | "
                      f"{_num(r['simulation_time_min'], 3)} | {result.get('first_guess_from', 'regressions')} | {other} |")
     lines += ["", "m_i within 10 % (φ within 2°) is the envelope's tolerance; each seed's m_i is a Hoek–Brown fit "
               "to its own confined peaks at 0, 0.1 and 0.25 × the target UCS, at the envelopes' w/d "
               f"({parameters.ENVELOPE_WD:g}). A calibration started from the four-property one (its verified "
               "micro-parameters, φb for the target, no elastic probes) costs what the envelope adds to it; "
-              "one started from the regressions costs the whole."]
+              "one started from the regressions costs the whole. μ stays at its default unless φb alone, over the "
+              "range the envelope sweep fitted, cannot reach the target; an iteration whose confined tests miss the "
+              "envelope runs no UCS test or DTT."]
     return "\n".join(lines)
 
 
