@@ -75,6 +75,9 @@ CONFINED_HARD_CASES = {
     "k*=1": dict(K_STAR=1, SIGMA3=10), "k*=20": dict(K_STAR=20, SIGMA3=10),
     "phi_b=0": dict(PHI_B=0, SIGMA3=10), "phi_b=60": dict(PHI_B=60, SIGMA3=10),
     "t,c=0.1MPa": dict(T_BOND=0.1, C_BOND=0.1, SIGMA3=0.05), "t,c=1000MPa": dict(T_BOND=1000, C_BOND=1000, SIGMA3=100),
+    # the envelope calibration's levers at the ends of the sweep's ranges, and their strongest corner
+    "mu=0.1": dict(MU=0.1, SIGMA3=10), "mu=1": dict(MU=1.0, SIGMA3=10),
+    "phi_b=60,mu=1,sigma3=60MPa": dict(PHI_B=60, MU=1.0, SIGMA3=60),
 }
 
 
