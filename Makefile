@@ -144,22 +144,23 @@ regression-design: setup
 	$(PY) -m analysis.studies.regression_design RUNS='$(RUNS)' OLD='$(OLD)'
 
 ## calibrate: micro-parameters for ROCK=<name in campaigns/rocks.csv>, or NAME= UCS= TS= E= NU=
+##   (PLAN=1: the first guess and what each stage would cost, nothing run)
 calibrate: setup
 	$(PY) -m analysis.calibration.calibrate_rock ROCK='$(ROCK)' NAME='$(NAME)' UCS='$(UCS)' TS='$(TS)' E='$(E)' NU='$(NU)' \
 	    PHI_B='$(PHI_B)' SEEDS='$(SEEDS)' MAX_ITER='$(MAX_ITER)' ELASTIC_ITER='$(ELASTIC_ITER)' WD='$(WD)' JOBS='$(JOBS)' MODULUS='$(MODULUS)' \
 	    MI='$(MI)' PHI='$(PHI)' ENVELOPE='$(ENVELOPE)' ENVELOPE_FIT='$(ENVELOPE_FIT)' TS_TEST='$(TS_TEST)' BTS_FIT='$(BTS_FIT)' \
-	    FINISH_BY='$(FINISH_BY)' \
+	    FINISH_BY='$(FINISH_BY)' PLAN='$(PLAN)' \
 	    EXECUTOR='$(EXECUTOR)' PARTITION='$(PARTITION)' ACCOUNT='$(ACCOUNT)' TIME='$(TIME)' \
 	    CPUS_PER_TASK='$(CPUS_PER_TASK)' SBATCH_ARGS='$(SBATCH_ARGS)'
 
 ## envelope: failure envelope of ROCK=<calibrated rock> (or NAME= with micro-parameters, UCS= optional):
 ##   LEVELS confinements from 0 to UCS/2 x SEEDS confined tests (resumable), Mohr-Coulomb and Hoek-Brown fits,
-##   results/envelope/<rock>.json, .png, _failures.png
+##   results/envelope/<rock>.json, .png, _failures.png (PLAN=1: the confinements and the core-hours, nothing run)
 envelope: setup
 	$(PY) -m analysis.studies.envelope_study ROCK='$(if $(NAME),,$(ROCK))' NAME='$(NAME)' UCS='$(UCS)' MI='$(MI)' \
 	    E_STAR='$(E_STAR)' K_STAR='$(K_STAR)' T_BOND='$(T_BOND)' C_BOND='$(C_BOND)' PHI_B='$(PHI_B)' MU='$(MU)' \
 	    WD='$(WD)' SEEDS='$(SEEDS)' LEVELS='$(LEVELS)' JOBS='$(JOBS)' FIT_ONLY='$(FIT_ONLY)' ANY_MODEL='$(ANY_MODEL)' \
-	    FINISH_BY='$(FINISH_BY)' \
+	    FINISH_BY='$(FINISH_BY)' PLAN='$(PLAN)' \
 	    EXECUTOR='$(EXECUTOR)' PARTITION='$(PARTITION)' ACCOUNT='$(ACCOUNT)' TIME='$(TIME)' \
 	    CPUS_PER_TASK='$(CPUS_PER_TASK)' SBATCH_ARGS='$(SBATCH_ARGS)'
 

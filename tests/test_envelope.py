@@ -109,11 +109,35 @@ def test_envelope_study_refuses_bad_input_before_running(tmp_path):
                          (["ROCK=old", f"CALIBRATION_DIR={tmp_path / 'cal'}"], "was calibrated with model version 1"),
                          (["NAME=x", "SEEDS=0"], "SEEDS=0 is out of range"),
                          (["NAME=x", "E_STAR=-3"], "E_STAR=-3 is out of range"),
-                         (["NAME=x", "UCS=5000", "E_STAR=20"], "UCS=5000 MPa: the confinements up to 2500 MPa")):
+                         (["NAME=x", "UCS=5000", "E_STAR=20"], "UCS=5000 MPa: the confinements up to 2500 MPa"),
+                         (["NAME=x", "PLAN=yes"], "PLAN=yes: must be 0 or 1")):
         proc = subprocess.run([sys.executable, "-m", "analysis.studies.envelope_study", *args, f"OUT_DIR={tmp_path}"],
                               cwd=REPO, capture_output=True, text=True)
         assert proc.returncode == 2 and needle in proc.stderr, (args, proc.stderr)
     assert not (tmp_path / "results").exists() and not (tmp_path / "campaigns").exists()
+
+
+def test_the_envelope_plan_prices_the_runs_left_and_writes_nothing(tmp_path):
+    """PLAN=1: the confinements and the runner's estimate of the jobs left; a cheaper envelope (lower
+    UCS, so lower confinements) costs less; no table, record or result is written."""
+    import subprocess
+    import sys
+    from conftest import REPO
+    from analysis.studies import envelope_study as es
+    strong = es.plan(es.resolve({"NAME": "x", "UCS": "80", "OUT_DIR": str(tmp_path)}))
+    weak = es.plan(es.resolve({"NAME": "x", "UCS": "40", "OUT_DIR": str(tmp_path)}))
+    assert strong["confinements_MPa"] == [0.0, 10.0, 20.0, 30.0, 40.0] and strong["ucs_from"] == "given"
+    # the base's unconfined runs at w/d 20 may be the envelope sweep's, copied rather than run
+    assert strong["jobs"] == 15 and strong["done"] == 0 and strong["to_run"] + strong["to_copy"] == 15
+    assert 0 < weak["core_hours"] < strong["core_hours"]
+    assert strong["wall_hours"] >= strong["core_hours"] / 2
+    measured = es.plan(es.resolve({"NAME": "x", "OUT_DIR": str(tmp_path)}))
+    assert measured["ucs_from"].startswith("Eq 20") and measured["ucs_MPa"] > 0
+    proc = subprocess.run([sys.executable, "-m", "analysis.studies.envelope_study", "NAME=x", "UCS=80", "PLAN=1",
+                           f"OUT_DIR={tmp_path}"], cwd=REPO, capture_output=True, text=True)
+    assert proc.returncode == 0 and "x: the plan (PLAN=1: nothing runs" in proc.stdout, proc.stderr
+    assert "15 runs, 0 done" in proc.stdout
+    assert not any(tmp_path.iterdir())
 
 
 def test_envelope_sweep_fits_each_point_and_finds_the_trends():

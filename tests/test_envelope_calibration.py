@@ -572,3 +572,39 @@ def test_the_envelope_calibration_starts_only_from_a_four_property_calibration_o
                   dict(four, model_version=records.MODEL_VERSION - 1), dict(four, target=dict(four["target"], UCS_MPa=150.0))):
         write("kept", other)
         assert cr.four_property_start(both, target, o) is None
+
+
+def test_plan_prices_each_stage_and_runs_nothing(tmp_path, monkeypatch, capsys):
+    """PLAN=1: the first guess and each stage's runs, core-hours and wall time on JOBS cores, from a
+    rate per unit of cost weight; no simulation, no file written."""
+    from analysis.calibration import calibrate_rock as cr
+    from analysis.calibration import inversion as cal
+    from analysis.campaign import campaign_runner
+    fit = et.fit_relationship(synthetic_table())
+    monkeypatch.setattr(cr, "seconds_per_cost", lambda *folders, kind=None: 0.01)
+    monkeypatch.setattr(cr.subprocess, "run", lambda *a, **k: pytest.fail("simulated"))
+    target = cal.Target("granite", 192.0, 13.0, 72.0, 0.200)
+    o = {"SEEDS": 3, "PHI_B": 35.0, "WD": 45.0, "TS_TEST": "direct", "MODULUS": "initial", "ELASTIC_ITER": 3,
+         "JOBS": 2, "MAX_ITER": 6}
+    four = cr.plan(target, paper_coefficients(), o, history=[1, 2])
+    assert four["full"]["runs"] == 6 and four["envelope_only"] is None and four["elastic_probes_max"] == 3
+    ucs_s = four["per_run_s"]["ucs"]
+    scene, inputs = cr.scene_inputs("ucs", four["micro"], 45.0, 1)
+    assert ucs_s == pytest.approx(0.01 * campaign_runner.cost_weight(dict(inputs, **{"!SCRIPT": scene})))
+    assert four["full"]["core_s"] == pytest.approx(3 * (ucs_s + four["per_run_s"]["dtt"]))
+    # two cores: three UCS tests and three DTTs end together, at two UCS tests' time at least
+    assert four["full"]["wall_s"] == pytest.approx(cr.makespan([ucs_s] * 3 + [four["per_run_s"]["dtt"]] * 3, 2))
+    assert four["full"]["core_s"] / 2 <= four["full"]["wall_s"] < four["full"]["core_s"]
+    both = cr.plan(target, paper_coefficients(), o, et.EnvelopeTarget("m_i", 32.0), fit, history=[1, 2])
+    assert both["full"]["runs"] == 3 * (2 + 1 + len(et.CONFINEMENT_FRACTIONS)) and both["envelope_only"]["runs"] == 9
+    assert both["micro"]["PHI_B"] != pytest.approx(35.0, abs=0.5)
+    text = "\n".join(cr.plan_lines("granite", both))
+    assert "nothing runs" in text and "1–2 full iteration(s)" in text and "miss the envelope: 9 runs" in text
+    assert cr.makespan([3.0, 3.0, 2.0, 2.0, 2.0], 2) == pytest.approx(7.0)   # longest first, as verify takes them
+    # from the command line: the plan printed, nothing run, no result written
+    results = os.path.join(cr.REPO, "results", "calibration")
+    before = {n: os.path.getmtime(os.path.join(results, n)) for n in os.listdir(results)}
+    assert cr.main(["ROCK=granite", "PLAN=1", "ENVELOPE=0"]) == 0
+    assert "granite: the plan" in capsys.readouterr().out
+    assert {n: os.path.getmtime(os.path.join(results, n)) for n in os.listdir(results)} == before
+    assert cr.main(["ROCK=granite", "PLAN=2"]) == 2

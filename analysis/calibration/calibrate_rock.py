@@ -150,7 +150,7 @@ def target_from(opts: dict):
 # driver options: name -> (default, lowest, highest), integers; PHI_B and WD are checked by the
 # parameter contract (analysis.model.parameters), PHI_B defaulting to its 35°, WD to the rock table's
 OPTIONS = {"SEEDS": (3, 1, 10), "MAX_ITER": (6, 1, 20), "ELASTIC_ITER": (3, 0, 10), "JOBS": (2, 1, 64),
-           "REUSE": (0, 0, 1), "ENVELOPE": (1, 0, 1)}
+           "REUSE": (0, 0, 1), "ENVELOPE": (1, 0, 1), "PLAN": (0, 0, 1)}
 
 
 def envelope_target_from(opts: dict):
@@ -572,27 +572,13 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
     ``finish_by`` (epoch seconds): a run that would not end before it is not started, and the loop
     raises DeadlineReached once the runs already started have ended (a second call resumes)."""
     start = time.time()
-    if modulus != "initial":
-        elastic_iter = 0   # the probes measure initial moduli only
-    cal.check_reachable(target, coefficients, phi_b)   # before any simulation
     cache = os.path.join(REPO, "results", "calibration", "verification")     # every calibration's runs
-    work = work or os.path.join(cache, target.name)
+    micro, elastic_iter, kinds, work = starting_point(target, coefficients, phi_b, envelope, envelope_fit, warm,
+                                                      ts_test, modulus, elastic_iter, work or os.path.join(cache, target.name))
+    first = micro
 
     def deadline_rate():       # kind -> seconds per unit of cost, for FINISH_BY only
         return None if finish_by is None else (lambda kind: seconds_per_cost(work, cache, kind=kind))
-    micro = first = cal.first_guess(target, coefficients, phi_b)
-    kinds = ("ucs", TS_TESTS[ts_test])
-    if ts_test != "direct":
-        work = os.path.join(work, ts_test)
-    if envelope is not None and warm is not None:
-        # its E* and k* already gave E and ν in full tests, and φb does not move them: no probes
-        micro = first = warm_first_guess(target, coefficients, envelope, envelope_fit, warm)
-        elastic_iter = 0
-    elif envelope is not None:
-        micro = first = envelope_first_guess(target, coefficients, envelope, envelope_fit, micro)
-    if envelope is not None:
-        kinds = kinds + tuple(confined_kind(s) for s in [0.0] + et.confinements(target.UCS_MPa))
-        work = os.path.join(work, "envelope")
     extrapolated = cal.outside_domain(micro, coefficients)
     if extrapolated:
         echo("warning: first guess extrapolates the regressions: " + "; ".join(extrapolated))
@@ -700,6 +686,109 @@ def with_levers(micro: dict, levers: dict) -> dict:
     """``micro`` (from the four-property maths, which knows φb but not μ) with the envelope's levers:
     φb, and μ where it is calibrated."""
     return dict(micro, **levers)
+
+
+def starting_point(target, coefficients, phi_b, envelope, envelope_fit, warm, ts_test, modulus, elastic_iter,
+                   work) -> tuple[dict, int, tuple, str]:
+    """Where a calibration starts (refused before any simulation if the target is out of reach):
+    the first guess, the elastic probes it allows, the kinds of run of each full iteration and its
+    work folder."""
+    if modulus != "initial":
+        elastic_iter = 0   # the probes measure initial moduli only
+    cal.check_reachable(target, coefficients, phi_b)
+    micro = cal.first_guess(target, coefficients, phi_b)
+    kinds = ("ucs", TS_TESTS[ts_test])
+    if ts_test != "direct":
+        work = os.path.join(work, ts_test)
+    if envelope is not None and warm is not None:
+        # its E* and k* already gave E and ν in full tests, and φb does not move them: no probes
+        micro = warm_first_guess(target, coefficients, envelope, envelope_fit, warm)
+        elastic_iter = 0
+    elif envelope is not None:
+        micro = envelope_first_guess(target, coefficients, envelope, envelope_fit, micro)
+    if envelope is not None:
+        kinds = kinds + tuple(confined_kind(s) for s in [0.0] + et.confinements(target.UCS_MPa))
+        work = os.path.join(work, "envelope")
+    return micro, elastic_iter, kinds, work
+
+
+def makespan(seconds: list, jobs: int) -> float:
+    """Wall time of runs taken longest first by ``jobs`` workers, each run going to the first free one
+    (as ``verify`` orders them)."""
+    free = [0.0] * max(1, jobs)
+    for s in sorted(seconds, reverse=True):
+        free[free.index(min(free))] += s
+    return max(free)
+
+
+def plan(target, coefficients, o: dict, envelope=None, envelope_fit=None, warm=None, history=()) -> dict:
+    """What a calibration would cost, before anything runs (``make calibrate ... PLAN=1``): its first
+    guess and, per stage, the runs and their estimated seconds (each run's cost weight times the
+    seconds per unit of cost of the runs of its kind already made here: ``seconds_per_cost``).
+    ``history``: the full iterations the calibrations already made took (for the likely total)."""
+    cache = os.path.join(REPO, "results", "calibration", "verification")
+    seeds = range(1, o["SEEDS"] + 1)
+    micro, probes, kinds, work = starting_point(target, coefficients, o["PHI_B"], envelope, envelope_fit, warm,
+                                                o["TS_TEST"], o["MODULUS"], o["ELASTIC_ITER"],
+                                                os.path.join(cache, target.name))
+
+    def seconds(kind):
+        scene, inputs = scene_inputs(kind, micro, o["WD"], 1)
+        return seconds_per_cost(work, cache, kind=kind) * campaign_runner.cost_weight(dict(inputs, **{"!SCRIPT": scene}))
+    per_run = {kind: seconds(kind) for kind in kinds + (("elastic",) if probes else ())}
+    full = [per_run[k] for k in kinds for _ in seeds]
+    confined = [per_run[k] for k in kinds if sigma3_of(k) is not None for _ in seeds]
+    probe = [per_run["elastic"] for _ in seeds] if probes else []
+    return {"micro": micro, "first_guess_from": "four-property calibration" if warm is not None else "regressions",
+            "seeds": len(seeds), "wd": o["WD"], "jobs": o["JOBS"], "per_run_s": per_run,
+            "elastic_probes_max": probes, "probe": {"runs": len(probe), "core_s": sum(probe), "wall_s": makespan(probe, o["JOBS"])},
+            "full": {"runs": len(full), "core_s": sum(full), "wall_s": makespan(full, o["JOBS"])},
+            "envelope_only": ({"runs": len(confined), "core_s": sum(confined), "wall_s": makespan(confined, o["JOBS"])}
+                              if envelope is not None else None),
+            "max_iter": o["MAX_ITER"], "history": sorted(history)}
+
+
+def plan_lines(name: str, p: dict) -> list:
+    hours = lambda s: f"{s / 3600:.1f}"
+    label = {"ucs": "UCS test", "dtt": "DTT", "brazilian": "Brazilian test", "elastic": "elastic probe"}
+    runs = ", ".join(f"{label.get(k, k.replace('confined_s3-', 'confined σ3 = ') + ' MPa')} {s / 60:.0f} min"
+                     for k, s in p["per_run_s"].items())
+    lines = [f"{name}: the plan (PLAN=1: nothing runs, nothing is written)",
+             f"  first guess (from the {p['first_guess_from']}): "
+             + ", ".join(f"{k}={v:.4g}" for k, v in p["micro"].items()),
+             f"  each run, estimated from the runs of its kind made so far: {runs} "
+             f"({p['seeds']} seeds, w/d {p['wd']:g}; confined tests at w/d {parameters.ENVELOPE_WD:g})"]
+    if p["elastic_probes_max"]:
+        lines.append(f"  elastic probes: at most {p['elastic_probes_max']}, each {p['probe']['runs']} runs, "
+                     f"{hours(p['probe']['core_s'])} core-hours ({hours(p['probe']['wall_s'])} h on {p['jobs']} cores)")
+    f = p["full"]
+    lines.append(f"  a full iteration: {f['runs']} runs, {hours(f['core_s'])} core-hours "
+                 f"({hours(f['wall_s'])} h on {p['jobs']} cores)")
+    if p["envelope_only"]:
+        e = p["envelope_only"]
+        lines.append(f"  an iteration whose confined tests miss the envelope: {e['runs']} runs, {hours(e['core_s'])} "
+                     f"core-hours ({hours(e['wall_s'])} h)")
+    probe_wall = p["probe"]["wall_s"]
+    if p["history"]:
+        lo, hi = p["history"][0], p["history"][-1]
+        lines.append(f"  the calibrations made so far took {lo}–{hi} full iteration(s): about "
+                     f"{hours(lo * f['wall_s'] + probe_wall)}–{hours(hi * f['wall_s'] + probe_wall)} h on {p['jobs']} cores "
+                     f"(at most {p['max_iter']} iterations: {hours(p['max_iter'] * f['wall_s'] + p['elastic_probes_max'] * probe_wall)} h)")
+    else:
+        lines.append(f"  at least {hours(f['wall_s'] + probe_wall)} h on {p['jobs']} cores (one full iteration), "
+                     f"at most {hours(p['max_iter'] * f['wall_s'] + p['elastic_probes_max'] * probe_wall)} h")
+    return lines
+
+
+def full_iterations_so_far(folder: str) -> list:
+    """How many full iterations each calibration of the current model under ``folder`` took."""
+    out = []
+    for name in sorted(os.listdir(folder)) if os.path.isdir(folder) else []:
+        if name.endswith(".json"):
+            r = records.read(os.path.join(folder, name))
+            if isinstance(r, dict) and records.model_version(r) == records.MODEL_VERSION and r.get("full_iterations"):
+                out.append(int(r["full_iterations"]))
+    return out
 
 
 def _phi_b_and_c(envelope, fit, micro: dict, step) -> dict:
@@ -904,6 +993,11 @@ def main(argv=None) -> int:
                 warm = records.read(start_from)
                 print(f"{target.name}: starting from the four-property calibration {os.path.relpath(start_from, REPO)} "
                       "(no elastic probes)", flush=True)
+        if o["PLAN"]:
+            folder = os.path.join(REPO, "results", "calibration")
+            print("\n".join(plan_lines(target.name, plan(target, coefficients, o, envelope, envelope_fit, warm,
+                                                          full_iterations_so_far(folder)))))
+            return 0
         result = calibrate(target, coefficients, phi_b=o["PHI_B"], wd=o["WD"], seeds=tuple(range(1, o["SEEDS"] + 1)),
                            max_iter=o["MAX_ITER"], elastic_iter=o["ELASTIC_ITER"], jobs=o["JOBS"], modulus=o["MODULUS"],
                            slurm=o["SLURM"], envelope=envelope, envelope_fit=envelope_fit, ts_test=o["TS_TEST"],

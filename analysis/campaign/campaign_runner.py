@@ -966,6 +966,12 @@ def estimate(table_path: str, jobs: int = 2) -> dict:
     has few records of; FALLBACK_SECONDS_PER_COST if there are none)."""
     rows = read_table(table_path)
     check(rows, table_path)
+    return estimate_rows(rows, table_path, jobs)
+
+
+def estimate_rows(rows: list, table_path: str, jobs: int = 2) -> dict:
+    """``estimate`` of a campaign's ``rows`` (as its table at ``table_path`` would hold them, the file
+    needing not exist: ``make envelope ... PLAN=1`` prices a table it has not written)."""
     done = [r for r in rows if finished(r)]
     donors = record_reuse.candidates(sorted({os.path.dirname(record_file(r)) for r in rows}))
     # a job another campaign's record serves will be copied, at no cost

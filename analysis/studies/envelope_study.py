@@ -130,8 +130,44 @@ def jobs(study: dict, confinements) -> list[dict]:
     return out
 
 
+def table_path(study: dict, label: str = "") -> str:
+    return os.path.join(study["root"], "campaigns", f"envelope_{study['name']}{label}.table")
+
+
+def plan(study: dict, jobs_: int = 2) -> dict:
+    """What the envelope would cost, before anything runs (PLAN=1): its confinements and the campaign
+    runner's estimate of the jobs left (done and copied ones cost nothing).  Where the UCS is not
+    given it is measured first (the σ3 = 0 runs); the confinements priced are then those of the
+    regressions' UCS (Eq 20) at these micro-parameters, said as an estimate."""
+    ucs = study["ucs"]
+    ucs_from = "the calibration's" if study["source"].startswith("results/calibration") else "given"
+    if ucs is None:
+        from analysis.calibration import inversion
+        coefficients = json.load(open(os.path.join(REPO, "results", "regression", "coefficients.json")))
+        ucs, ucs_from = inversion.predict_macro(study["micro"], coefficients)["UCS_MPa"], "Eq 20's estimate; the envelope measures it first"
+    levels = envelope.confinements(ucs, study["levels"])
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:     # the rows as the written table would hold them
+        scratch = os.path.join(tmp, "plan.table")
+        cr.write_table(scratch, jobs(study, levels), comment="plan")
+        rows = cr.read_table(scratch)
+    est = cr.estimate_rows(rows, table_path(study), jobs_)
+    return {"name": study["name"], "wd": study["wd"], "seeds": study["seeds"], "confinements_MPa": levels,
+            "ucs_MPa": ucs, "ucs_from": ucs_from, **{k: est[k] for k in
+            ("jobs", "done", "to_run", "to_copy", "core_hours", "wall_hours")}, "cores": jobs_}
+
+
+def plan_lines(study: dict, p: dict) -> list:
+    return [f"{p['name']}: the plan (PLAN=1: nothing runs, nothing is written)",
+            f"  {len(p['confinements_MPa'])} confinements (σ3 = {', '.join(f'{s:g}' for s in p['confinements_MPa'])} MPa, "
+            f"from UCS {p['ucs_MPa']:.1f} MPa, {p['ucs_from']}) × {p['seeds']} seeds at w/d {p['wd']:g}: "
+            f"{p['jobs']} runs, {p['done']} done, {p['to_copy']} to copy from identical runs, {p['to_run']} to run",
+            f"  about {p['core_hours']:.1f} core-hours, {p['wall_hours']:.1f} h on {p['cores']} cores "
+            "(each run's cost weight times the seconds per unit of cost of the confined runs made so far)"]
+
+
 def run_campaign(study: dict, job_list: list, opts: dict, label: str) -> str:
-    table = os.path.join(study["root"], "campaigns", f"envelope_{study['name']}{label}.table")
+    table = table_path(study, label)
     os.makedirs(os.path.dirname(table), exist_ok=True)
     cr.write_table(table, job_list, comment=f"Failure envelope of {study['name']} ({study['source']}): confined "
                                             f"compression, {study['seeds']} seeds per confinement, w/d {study['wd']:g}")
@@ -320,6 +356,8 @@ def main(argv=None) -> int:
         if opts.get("EXECUTOR", "local") == "slurm":
             cr.slurm_options_from(opts)          # refused now, before any job, if SLURM is not usable
         cr.parse_finish_by(opts.get("FINISH_BY", ""))
+        if opts.get("PLAN", "0") not in ("0", "1"):
+            raise EnvelopeStudyError(f"PLAN={opts['PLAN']}: must be 0 or 1")
     except (EnvelopeStudyError, parameters.ParameterError, cr.CampaignError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -327,6 +365,9 @@ def main(argv=None) -> int:
     note = wd_note(study["wd"])
     if note:
         print(note)
+    if opts.get("PLAN") == "1":
+        print("\n".join(plan_lines(study, plan(study, _int(opts, "JOBS", 2, 1)))))
+        return 0
     import pandas as pd
     if study["ucs"] is None:         # measure the UCS first: the σ3 = 0 tests of the envelope
         runs_csv = run_campaign(study, jobs(study, [0.0]), opts, "_ucs")
