@@ -270,6 +270,9 @@ def test_where_the_confined_tests_miss_the_envelope_the_costly_tests_of_that_ite
         sorted(k for k in ["confined_s3-0", "confined_s3-19.2", "confined_s3-48"] for _ in (1, 2))
     assert second["stage"] == "full" and abs(second["envelope_error"]) <= 10.0
     assert second["micro"]["PHI_B"] < first["micro"]["PHI_B"]      # the lab's m_i above the relationship's
+    # no full verification yet: k* and E* stay (the elastic stage's), t and c follow Eqs 19-20 at the new φb
+    assert (second["micro"]["K_STAR"], second["micro"]["E_STAR"]) == (first["micro"]["K_STAR"], first["micro"]["E_STAR"])
+    assert second["micro"]["C_BOND"] != first["micro"]["C_BOND"]
     assert (tmp_path / "envelope" / "iter1" / "ucs_seed1.json").exists()
     assert result["final_records"].endswith(os.path.join("envelope", f"iter{len(result['iterations']) - 1}"))
     levels = 1 + len(et.CONFINEMENT_FRACTIONS)

@@ -601,7 +601,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         micro = cal.correct_elastic(micro, target, mean, coefficients)
     full, folders = [], []
     # where c follows a φb moved on the confined tests alone: the last full verification (its
-    # micro-parameters and what they measured), or the warm start's, else the regressions (Eq 20)
+    # micro-parameters and what they measured), or the warm start's, else Eqs 19-20 at k* and E* now
     measured_at = (warm["micro_parameters"], {k: warm["achieved"][k]["mean"] for k in PROPS}) if warm else None
     confined_kinds = tuple(k for k in kinds if sigma3_of(k) is not None)
     for it in range(max_iter):                 # stage 2: full verification, all four properties
@@ -624,9 +624,12 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
                 echo(f"  achieved {envelope.kind} {value:.4g} ({miss:+.2f}{' %' if envelope.kind == 'm_i' else '°'}):"
                      " the UCS and tensile tests wait for the corrected φb")
                 levers = et.correct_levers(envelope, envelope_fit, micro, value)
-                micro = with_levers(cal.correct(measured_at[0], target, measured_at[1], coefficients,
-                                                phi_b=levers["PHI_B"]) if measured_at
-                                    else cal.first_guess(target, coefficients, levers["PHI_B"]), levers)
+                if measured_at:
+                    micro = with_levers(cal.correct(measured_at[0], target, measured_at[1], coefficients,
+                                                    phi_b=levers["PHI_B"]), levers)
+                else:      # no full verification yet: k* and E* as they are (the probes'), t and c by Eqs 19-20
+                    micro = with_levers(dict(micro, **cal.strength_guess(target, micro["K_STAR"], micro["E_STAR"],
+                                                                         levers["PHI_B"], coefficients)), levers)
                 continue
         # every kind (the confined runs just made are read back, not run again)
         achieved, recs = verify_here(kinds)
