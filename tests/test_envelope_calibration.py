@@ -159,7 +159,7 @@ def test_each_seed_envelope_recovers_known_hoek_brown_parameters():
 
 
 def test_verification_confinements_are_fractions_of_the_target_ucs():
-    assert et.confinements(200.0) == [20.0, 50.0]
+    assert et.confinements(200.0) == [50.0, 100.0]
 
 
 # --- the verification loop with a synthetic simulator (no YADE) ------------------------------------
@@ -267,7 +267,7 @@ def test_where_the_confined_tests_miss_the_envelope_the_costly_tests_of_that_ite
     first, second = result["iterations"][:2]
     assert first["stage"] == "envelope" and first["envelope_error"] == pytest.approx(20.0, abs=3.0)
     assert sorted(p.name.split("_seed")[0] for p in (tmp_path / "envelope" / "iter0").glob("*.json")) == \
-        sorted(k for k in ["confined_s3-0", "confined_s3-19.2", "confined_s3-48"] for _ in (1, 2))
+        sorted(k for k in ["confined_s3-0", "confined_s3-48", "confined_s3-96"] for _ in (1, 2))
     assert second["stage"] == "full" and abs(second["envelope_error"]) <= 10.0
     assert second["micro"]["PHI_B"] < first["micro"]["PHI_B"]      # the lab's m_i above the relationship's
     # no full verification yet: k* and E* stay (the elastic stage's), t and c follow Eqs 19-20 at the new φb

@@ -17,7 +17,7 @@ Envelope (issue 18): ``MI=<Hoek–Brown m_i>`` or ``PHI=<friction angle, degrees
 table's ``m_i`` column) makes φb a calibrated micro-parameter too: its first guess inverts the
 relationship fitted on real confined runs (ENVELOPE_FIT, default results/envelope_sweep/
 relationship_m_i.json or relationship_phi_deg.json, made by ``make envelope-sweep``), every full
-iteration adds confined tests at σ3 = 0, 0.1 and 0.25 × the target UCS on every seed, and the loop
+iteration adds confined tests at σ3 = 0, 0.25 and 0.5 × the target UCS on every seed, and the loop
 stops when m_i is also within 10 % (φ within 2°).  The confined tests of an iteration run first:
 where they miss the envelope, its UCS tests and DTTs are not run (they would verify micro-parameters
 about to change) and φb is corrected at once, c following it (Eq 20 with the last full

@@ -35,9 +35,14 @@ from analysis.fits import envelope as env
 from analysis.fits.regression import ALPHA, Relationship, backward_elimination, drop_one_tests
 from analysis.model import parameters
 
-# σ3 of the confined verification tests, as fractions of the target UCS: two levels inside the
-# range Hoek fits m_i on (0 to σci/2), far enough apart to pin the curvature
-CONFINEMENT_FRACTIONS = (0.1, 0.25)
+# σ3 of the confined verification tests, as fractions of the target UCS: with σ3 = 0, three of the
+# five levels `make envelope` fits (0 to σci/2, the range Hoek fits m_i on), so that a calibrated m_i
+# is the m_i of the rock's envelope.  The model's envelopes are straighter than Hoek–Brown's, so m_i
+# depends on the range it is fitted over: on coal's committed envelope (3 seeds) the points at 0,
+# 0.125 and 0.25 UCS give m_i 16.3, those at 0, 0.25 and 0.5 give 21.0, all five 21.9; at the sweep's
+# base the two-point m_i is 11 to 0.18 UCS, 16 to 0.36, 19 to 0.54.  Levels at 0.1 and 0.25 would
+# have calibrated an m_i some 25 % below the one `make envelope` then measures.
+CONFINEMENT_FRACTIONS = (0.25, 0.5)
 TOLERANCE = {"m_i": ("pct", 10.0), "phi_deg": ("abs", 2.0)}
 ALLOWED = {"m_i": (1.0, 60.0), "phi_deg": (5.0, 75.0)}     # what the command line accepts
 CANDIDATE_TERMS = ["tan_phi_b", "mu", "k_star", "t_over_c"]

@@ -320,7 +320,7 @@ def envelope_markdown(t6: pd.DataFrame, folder: str) -> str:
                      f"{_num(result['micro_parameters'].get('MU', parameters.SPECS['MU'].default), 3)} | {r['simulations']} | "
                      f"{_num(r['simulation_time_min'], 3)} | {result.get('first_guess_from', 'regressions')} | {other} |")
     lines += ["", "m_i within 10 % (φ within 2°) is the envelope's tolerance; each seed's m_i is a Hoek–Brown fit "
-              "to its own confined peaks at 0, 0.1 and 0.25 × the target UCS, at the envelopes' w/d "
+              "to its own confined peaks at 0, 0.25 and 0.5 × the target UCS, at the envelopes' w/d "
               f"({parameters.ENVELOPE_WD:g}). A calibration started from the four-property one (its verified "
               "micro-parameters, φb for the target, no elastic probes) costs what the envelope adds to it; "
               "one started from the regressions costs the whole. μ stays at its default unless φb alone, over the "
