@@ -611,3 +611,16 @@ def test_plan_prices_each_stage_and_runs_nothing(tmp_path, monkeypatch, capsys):
     assert "granite: the plan" in capsys.readouterr().out
     assert {n: os.path.getmtime(os.path.join(results, n)) for n in os.listdir(results)} == before
     assert cr.main(["ROCK=granite", "PLAN=2"]) == 2
+
+
+def test_a_confinement_the_scene_cannot_hold_is_refused_before_any_simulation(monkeypatch):
+    """σ3 = UCS/2 beyond 0.05 E* (the small-overlap limit of the confined scene) is refused by the
+    parameter contract at the first guess, naming SIGMA3 and its allowed range."""
+    from analysis.calibration import calibrate_rock as cr
+    from analysis.calibration import inversion as cal
+    fit = et.fit_relationship(synthetic_table())
+    monkeypatch.setattr(cr.subprocess, "run", lambda *a, **k: pytest.fail("simulated"))
+    soft = cal.Target("soft", 200.0, 8.0, 1.5, 0.200)
+    with pytest.raises(cal.CalibrationError, match=r"SIGMA3=100 MPa is beyond what the scene can hold .* allowed range \[0, "):
+        cr.calibrate(soft, paper_coefficients(), seeds=(1,), jobs=1, echo=lambda s: None, elastic_iter=0,
+                     envelope=et.EnvelopeTarget("m_i", 15.0), envelope_fit=fit)

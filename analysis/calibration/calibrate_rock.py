@@ -712,6 +712,12 @@ def starting_point(target, coefficients, phi_b, envelope, envelope_fit, warm, ts
     if envelope is not None:
         kinds = kinds + tuple(confined_kind(s) for s in [0.0] + et.confinements(target.UCS_MPa))
         work = os.path.join(work, "envelope")
+        for kind in kinds:      # a confinement the scene cannot hold is refused now, not in a run
+            if sigma3_of(kind) is not None:
+                try:
+                    parameters.validate(scene_inputs(kind, micro, 45.0, 1)[1], "biaxial")
+                except parameters.ParameterError as err:
+                    raise cal.CalibrationError(f"the envelope's confined tests at the first guess: {err}") from None
     return micro, elastic_iter, kinds, work
 
 
