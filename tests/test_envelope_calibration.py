@@ -624,3 +624,38 @@ def test_a_confinement_the_scene_cannot_hold_is_refused_before_any_simulation(mo
     with pytest.raises(cal.CalibrationError, match=r"SIGMA3=100 MPa is beyond what the scene can hold .* allowed range \[0, "):
         cr.calibrate(soft, paper_coefficients(), seeds=(1,), jobs=1, echo=lambda s: None, elastic_iter=0,
                      envelope=et.EnvelopeTarget("m_i", 15.0), envelope_fit=fit)
+
+
+def test_the_last_confined_tests_of_an_envelope_calibration_are_three_levels_of_the_rock_s_envelope(tmp_path):
+    """make envelope on a rock calibrated to its envelope takes its confinements from the target UCS,
+    so that σ3 = 0, 0.25 and 0.5 UCS are the calibration's own last runs: same scene, inputs (the
+    micro-parameters as the table writes them, w/d, MAX_STRAIN, the seed-1 picture) and seeds; the
+    record-reuse rule then copies them (test_record_reuse)."""
+    import json
+    from analysis.calibration import calibrate_rock as cr
+    from analysis.campaign import campaign_runner, records, record_reuse
+    from analysis.fits import envelope as fits
+    from analysis.model import parameters
+    from analysis.studies import envelope_study
+    micro = {"K_STAR": 2.55, "E_STAR": 82.79883025888095, "T_BOND": 21.85, "C_BOND": 72.25318, "PHI_B": 57.9371, "MU": 0.7123}
+    result = {"model_version": records.MODEL_VERSION, "micro_parameters": micro, "envelope": {"kind": "m_i"},
+              "target": {"UCS_MPa": 192.0}, "achieved": {"UCS_MPa": {"mean": 188.7}}}
+    (tmp_path / "granite.json").write_text(json.dumps(result))
+    study = envelope_study.resolve({"ROCK": "granite", "CALIBRATION_DIR": str(tmp_path), "OUT_DIR": str(tmp_path)})
+    levels = fits.confinements(study["ucs"], study["levels"])
+    table = tmp_path / "envelope.table"
+    campaign_runner.write_table(str(table), envelope_study.jobs(study, levels))
+    rows = {(float(r["SIGMA3"]), int(r["SEED"])): r for r in campaign_runner.read_table(str(table))}
+    served = [0.0] + et.confinements(192.0)
+    assert set(served) <= set(levels) and len(levels) == 5
+    for s3 in served:
+        for seed in (1, 2, 3):
+            scene, inputs = cr.scene_inputs(cr.confined_kind(s3), micro, 45.0, seed)
+            record = dict(parameters.defaults("biaxial"), **inputs, test="confined_compression",
+                          model_version=records.MODEL_VERSION)
+            assert scene == rows[(s3, seed)]["!SCRIPT"]
+            assert record_reuse.serves(record, rows[(s3, seed)]), (s3, seed)
+    # a rock calibrated on the four properties only keeps the specimen's mean UCS (coal's committed envelope)
+    del result["envelope"]
+    (tmp_path / "coal.json").write_text(json.dumps(result))
+    assert envelope_study.resolve({"ROCK": "coal", "CALIBRATION_DIR": str(tmp_path), "OUT_DIR": str(tmp_path)})["ucs"] == 188.7

@@ -143,3 +143,18 @@ def test_the_single_base_test_make_ucs_leaves_serves_the_same_campaign_job(tmp_p
     assert found is not None and found[0] == single
     other_seed = dict(sweep, SEED="2")
     assert record_reuse.donor_for(other_seed, cr.record_file(other_seed), record_reuse.candidates([])) is None
+
+
+def test_a_calibration_s_verification_run_serves_a_job_while_its_files_are_at_hand(tmp_path, monkeypatch):
+    """An envelope calibration's last confined tests are three of the levels of the rock's envelope:
+    the runner copies them from results/calibration/verification/.  Their curves and pictures are not
+    committed, so on a clone (the record alone) the job runs."""
+    results = tmp_path / "results"
+    monkeypatch.setattr(record_reuse, "RESULTS", str(results))
+    verification = results / "calibration" / "verification" / "granite" / "envelope" / "iter1"
+    donor = write_run(str(verification), "ucs_seed1", ucs_record(PICTURE=1))
+    row = row_for(str(results / "envelope" / "granite" / "records" / "a.json"), PICTURE="1")
+    found = record_reuse.donor_for(row, cr.record_file(row), record_reuse.candidates([]))
+    assert found is not None and found[0] == donor
+    os.remove(records.curve_path(donor))              # a clone: the record without its curve
+    assert record_reuse.donor_for(row, cr.record_file(row), record_reuse.candidates([])) is None

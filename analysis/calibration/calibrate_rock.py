@@ -299,9 +299,10 @@ def keep_four_property(path: str, folder: str, stem: str):
 
 def scene_inputs(kind, micro, wd, seed) -> tuple[str, dict]:
     sigma3 = sigma3_of(kind)
-    if sigma3 is not None:     # the envelope is measured where and as `make envelope` measures it
+    if sigma3 is not None:     # the envelope is measured where and as `make envelope` measures it (seed 1
+        # with its failure picture, as there, so that the last iteration's runs serve the rock's envelope)
         return CONFINED_SCENE, dict(micro, WD=parameters.ENVELOPE_WD, SEED=seed, SIGMA3=sigma3,
-                                    MAX_STRAIN=parameters.ENVELOPE_MAX_STRAIN)
+                                    MAX_STRAIN=parameters.ENVELOPE_MAX_STRAIN, PICTURE=1 if seed == 1 else 0)
     scene, extra = SCENES[kind]
     return scene, dict(micro, WD=wd, SEED=seed, **extra)
 

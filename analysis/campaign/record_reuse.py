@@ -68,12 +68,18 @@ def same_run(row: dict, other: dict) -> bool:
 # the single tests ``make ucs`` and ``make dtt`` leave at their default OUT (the Table 4 base, w/d 45,
 # seed 1, with a picture): the w/d sweep's ucs_wd45_seed1 is the same run
 SINGLE_TEST_FOLDERS = ("ucs", "dtt")
+# the calibrations' verification runs: an envelope calibration's last confined tests (σ3 = 0, 0.25 and
+# 0.5 x the target UCS at w/d 20, the calibrated micro-parameters) are three of the five levels of that
+# rock's `make envelope`.  Their curves and pictures are not committed (.gitignore): on a clone such a
+# record serves no job (``files_present``), and the job runs.
+VERIFICATION = os.path.join("calibration", "verification")
 
 
 def candidates(folders: list) -> list:
     """(path, record) of every record of the current model version in ``folders`` (and in the
     campaigns' record folders under RESULTS, and the single tests' folders)."""
     paths = set(glob.glob(os.path.join(RESULTS, "*", "records", "*.json")))
+    paths.update(glob.glob(os.path.join(RESULTS, VERIFICATION, "**", "*.json"), recursive=True))
     for folder in SINGLE_TEST_FOLDERS:
         paths.update(glob.glob(os.path.join(RESULTS, folder, "*.json")))
     for folder in folders:
@@ -90,9 +96,17 @@ def candidates(folders: list) -> list:
     return found
 
 
+def files_present(path: str, record: dict) -> bool:
+    """Whether the curve and picture a record names lie beside it (a copy takes them along)."""
+    folder = os.path.dirname(os.path.abspath(path))
+    return all(os.path.exists(os.path.join(folder, record[k])) for k in ("curve_csv", "picture_png") if record.get(k))
+
+
 def donor_for(row: dict, target: str, donors: list):
-    """The first (path, record) of ``donors`` that serves ``row``, other than its own record."""
-    return next(((p, r) for p, r in donors if p != os.path.abspath(target) and serves(r, row)), None)
+    """The first (path, record) of ``donors`` that serves ``row``, other than its own record, with its
+    curve and picture at hand."""
+    return next(((p, r) for p, r in donors if p != os.path.abspath(target) and serves(r, row)
+                 and files_present(p, r)), None)
 
 
 def _copy_file(source: str, target: str):

@@ -536,8 +536,8 @@ def rock_steps_estimate(rocks: list, state: State, rates: dict, envelope_wd: flo
     None): the four-property calibrations, the envelope calibrations (as many full iterations, each
     adding 3 confined tests per seed, no probes; an upper bound, since an iteration whose confined
     tests miss the envelope runs no UCS test or DTT), the Brazilian calibration, the envelopes (5
-    confinements x 3 seeds at ``envelope_wd``, by default parameters.ENVELOPE_WD; an envelope made at
-    another w/d is made again) and the Brazilian tests of the rocks (one per seed)."""
+    confinements x 3 seeds at ``envelope_wd``, by default parameters.ENVELOPE_WD, less the three a rock's
+    envelope calibration ran; an envelope made at another w/d is made again) and the Brazilian tests of the rocks (one per seed)."""
     from analysis.calibration import envelope_target
     from analysis.fits import envelope as fits
     from analysis.model import parameters
@@ -564,9 +564,12 @@ def rock_steps_estimate(rocks: list, state: State, rates: dict, envelope_wd: flo
             hours["envelope calibrations"] += iterations * seeds * (sec["ucs"] + sec["dtt"] + sum(confined)) / 3600
         made_here = rock.get("envelope_done") and abs(float(rock.get("envelope_wd") or env_wd) - env_wd) < 1e-9
         if not state.final(have) or not made_here:
+            # a rock calibrated to its envelope: three of the levels are its last iteration's runs (copied)
+            served = (set([0.0] + envelope_target.confinements(float(rock["UCS_MPa"])))
+                      if rock["m_i"] and env_wd == float(parameters.ENVELOPE_WD) else set())
             hours["envelopes"] += ENVELOPE_SEEDS * sum(
                 run_seconds("confined", micro, env_wd, rates, s3)
-                for s3 in fits.confinements(float(rock["UCS_MPa"]), ENVELOPE_LEVELS)) / 3600
+                for s3 in fits.confinements(float(rock["UCS_MPa"]), ENVELOPE_LEVELS) if s3 not in served) / 3600
         # measured on the calibration there is, and again on the envelope calibration of a rock with m_i
         times = (not rock.get("bts_done")) + bool(rock["m_i"] and not have.envelope)
         hours["Brazilian tests"] += times * seeds * sec["brazilian"] / 3600

@@ -82,7 +82,10 @@ def resolve(opts: dict) -> dict:
                                      f"give this rock any more; run `make calibrate ROCK={name}` first (ANY_MODEL=1 "
                                      "runs it anyway)")
         micro = dict(cal["micro_parameters"])
-        ucs = float(cal["achieved"]["UCS_MPa"]["mean"])
+        # the confinements' UCS: the target's for a rock calibrated to its envelope (its last confined
+        # tests ran at 0.25 and 0.5 of it: three of these levels, served by those runs), else the
+        # calibrated specimen's mean
+        ucs = float(cal["target"]["UCS_MPa"] if "envelope" in cal else cal["achieved"]["UCS_MPa"]["mean"])
         wd = parameters.ENVELOPE_WD
         row = rocks.get(name, {})
         m_i = float(row["m_i"]) if row.get("m_i") else None
