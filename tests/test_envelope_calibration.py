@@ -84,7 +84,7 @@ def mu_table(n=30, seed=1):
 
 def test_mu_moves_only_for_what_phi_b_alone_cannot_reach():
     fit = et.fit_relationship(mu_table())
-    assert et.mu_is_lever(fit) and set(fit["terms"]) == {"tan_phi_b", "mu"}
+    assert et.mu_is_lever(fit) and {"tan_phi_b", "mu"} <= set(fit["terms"]) and "k_star" not in fit["terms"]
     p_lo, p_hi = et.phi_b_bounds(fit)
     top_at_default = et.predict(fit, dict(BASE, PHI_B=p_hi, MU=et.MU_DEFAULT))
     # within φb's reach at the default μ: μ stays at its default
@@ -135,9 +135,10 @@ def test_an_envelope_calibration_raises_mu_where_phi_b_alone_falls_short(tmp_pat
 
 def test_a_friction_angle_target_is_corrected_by_an_offset():
     table = synthetic_table()
-    table["phi_deg"] = 30 + 20 * np.tan(np.radians(table["PHI_B"]))
+    noise = np.random.default_rng(3).normal(0, 0.05, len(table))       # degrees, as a seed's scatter would
+    table["phi_deg"] = 30 + 20 * np.tan(np.radians(table["PHI_B"])) + noise
     fit = et.fit_relationship(table, "phi_deg")
-    assert fit["terms"] == ["tan_phi_b"] and fit["loo_error_deg"] < 1e-6
+    assert fit["terms"] == ["tan_phi_b"] and fit["loo_error_deg"] < 0.1
     target = et.EnvelopeTarget("phi_deg", 50.0)
     truth = lambda micro: et.predict(fit, micro) - 3.0
     micro = dict(BASE, PHI_B=et.phi_b_for(target, fit, BASE))
@@ -659,3 +660,27 @@ def test_the_last_confined_tests_of_an_envelope_calibration_are_three_levels_of_
     del result["envelope"]
     (tmp_path / "coal.json").write_text(json.dumps(result))
     assert envelope_study.resolve({"ROCK": "coal", "CALIBRATION_DIR": str(tmp_path), "OUT_DIR": str(tmp_path)})["ucs"] == 188.7
+
+
+def test_a_relationship_curved_in_tan_phi_b_is_inverted_on_its_rising_branch():
+    """ln m_i = 2.6 - 0.6 tan φb + 1.2 tan² φb (a minimum near φb 14°): the fit keeps tan² φb, the
+    reachable range's lower end is that minimum (not an end of the φb range), and a target that two
+    φb give is reached on the rising branch."""
+    rng = np.random.default_rng(5)
+    phi = rng.uniform(0, 60, 30)
+    tan = np.tan(np.radians(phi))
+    m = np.exp(2.6 - 0.6 * tan + 1.2 * tan ** 2 + rng.normal(0, 0.01, 30))
+    fit = et.fit_relationship(pd.DataFrame({"PHI_B": phi, "K_STAR": 2.0, "MU": 0.5, "T_BOND": 4.0,
+                                            "C_BOND": 40.0, "m_i": m}))
+    assert {"tan_phi_b", "tan_phi_b_sq"} <= set(fit["terms"])
+    lo, hi = et.reachable(fit, BASE)
+    at_ends = [et.predict(fit, dict(BASE, PHI_B=p)) for p in et.phi_b_bounds(fit)]
+    assert lo < min(at_ends) and hi == pytest.approx(max(at_ends))
+    for m_i in (32.0, 60.0):
+        phi_b = et.phi_b_for(et.EnvelopeTarget("m_i", m_i), fit, BASE)
+        assert et.predict(fit, dict(BASE, PHI_B=phi_b)) == pytest.approx(m_i, rel=1e-6)
+    twice = 0.5 * (lo + at_ends[0])              # given on both sides of the minimum
+    phi_b = et.phi_b_for(et.EnvelopeTarget("m_i", twice), fit, BASE)
+    assert phi_b > 14.0 and et.predict(fit, dict(BASE, PHI_B=phi_b)) == pytest.approx(twice, rel=1e-6)
+    with pytest.raises(et.EnvelopeError, match="out of reach"):
+        et.check_reachable(et.EnvelopeTarget("m_i", 0.95 * lo), fit, BASE)

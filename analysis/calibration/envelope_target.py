@@ -5,7 +5,7 @@ paper's 35°.  When the user gives m_i (``MI=``) or a friction angle (``PHI=``),
 calibrated micro-parameter:
 
 first guess   a relationship fitted on real confined runs (``fit_relationship``; the response is
-              ln m_i or φ, the candidate regressors tan φb, μ, k* and t/c, each kept only if it earns
+              ln m_i or φ, the candidate regressors tan φb, tan² φb, μ, k* and t/c, each kept only if it earns
               its place, as for Eq 20) is inverted for φb at the other micro-parameters
               (``phi_b_for``), inside the φb range it was fitted on.  Where φb alone cannot reach
               the target and the relationship kept μ, μ moves too (``levers_for``): φb goes to the
@@ -45,7 +45,9 @@ from analysis.model import parameters
 CONFINEMENT_FRACTIONS = (0.25, 0.5)
 TOLERANCE = {"m_i": ("pct", 10.0), "phi_deg": ("abs", 2.0)}
 ALLOWED = {"m_i": (1.0, 60.0), "phi_deg": (5.0, 75.0)}     # what the command line accepts
-CANDIDATE_TERMS = ["tan_phi_b", "mu", "k_star", "t_over_c"]
+# tan² φb: whether ln m_i (or φ) curves in tan φb is tested as the other terms are (the partial sweep:
+# ln m_i rises by 1.0 per unit of tan φb from 15° to 35°, by 1.4 from 35° to 60°)
+CANDIDATE_TERMS = ["tan_phi_b", "tan_phi_b_sq", "mu", "k_star", "t_over_c"]
 RESPONSE = {"m_i": "ln_m_i", "phi_deg": "phi_deg"}
 MU_DEFAULT = parameters.SPECS["MU"].default     # the broken interfaces' friction where μ is not calibrated
 
@@ -77,7 +79,8 @@ def confinements(ucs_target_mpa: float) -> list[float]:
 
 def regressors(micro: dict) -> dict:
     """The candidate regressors of the relationship at micro-parameters (MU defaults to the scenes' 0.5)."""
-    return {"tan_phi_b": math.tan(math.radians(micro["PHI_B"])), "mu": float(micro.get("MU", MU_DEFAULT)),
+    tan = math.tan(math.radians(micro["PHI_B"]))
+    return {"tan_phi_b": tan, "tan_phi_b_sq": tan * tan, "mu": float(micro.get("MU", MU_DEFAULT)),
             "k_star": float(micro["K_STAR"]), "t_over_c": float(micro["T_BOND"]) / float(micro["C_BOND"])}
 
 
@@ -105,17 +108,31 @@ def mu_is_lever(fit: dict) -> bool:
     return "mu" in fit["terms"] and hi > lo
 
 
-def _corners(fit: dict, micro: dict) -> list[dict]:
-    """The micro-parameters at the ends of the levers' ranges (φb, and μ where it is a lever)."""
-    mus = mu_bounds(fit) if mu_is_lever(fit) else (float(micro.get("MU", MU_DEFAULT)),)
-    return [dict(micro, PHI_B=p, MU=m) for p in phi_b_bounds(fit) for m in mus]
+PHI_B_TERMS = ("tan_phi_b", "tan_phi_b_sq")
+# φb values at which a relationship curved in tan φb is scanned: its extremes and its roots lie
+# between neighbours 0.5° apart or closer, well inside what the loop resolves
+PHI_B_GRID_STEP = 0.5
+
+
+def _phi_b_grid(fit: dict) -> np.ndarray:
+    lo, hi = phi_b_bounds(fit)
+    return np.linspace(lo, hi, max(2, int(math.ceil((hi - lo) / PHI_B_GRID_STEP)) + 1))
+
+
+def _mus(fit: dict, micro: dict) -> tuple:
+    """μ at the ends of its range where it is a lever (the relationship is linear in μ), else the micro's."""
+    return mu_bounds(fit) if mu_is_lever(fit) else (float(micro.get("MU", MU_DEFAULT)),)
+
+
+def _points(fit: dict, micro: dict) -> list[dict]:
+    """The levers' range as micro-parameters: φb along its grid, μ at its ends where it is a lever."""
+    return [dict(micro, PHI_B=float(p), MU=m) for p in _phi_b_grid(fit) for m in _mus(fit, micro)]
 
 
 def reachable(fit: dict, micro: dict) -> tuple[float, float]:
     """The m_i (or φ) range the relationship gives over its fitted φb range (and μ range, where μ is a
-    lever), the other micro-parameters fixed.  The relationship is monotone in each lever, so the
-    range's ends lie at the corners."""
-    values = sorted(predict(fit, m) for m in _corners(fit, micro))
+    lever), the other micro-parameters fixed (φb scanned: the relationship may curve in tan φb)."""
+    values = sorted(predict(fit, m) for m in _points(fit, micro))
     return values[0], values[-1]
 
 
@@ -130,7 +147,7 @@ def _ranges_text(fit: dict) -> str:
 
 def check_reachable(target: EnvelopeTarget, fit: dict, micro: dict, factor: float = 1.0):
     target.check()
-    if "tan_phi_b" not in fit["terms"]:
+    if not any(t in fit["terms"] for t in PHI_B_TERMS):
         raise EnvelopeError(f"the fitted {target.kind} relationship does not depend on φb "
                             f"(terms kept: {', '.join(fit['terms']) or 'none'}): φb cannot calibrate it")
     lo, hi = reachable(fit, micro)
@@ -147,10 +164,33 @@ def _scaled(kind, value, factor):
     return value * factor if kind == "m_i" else value + factor - 1.0
 
 
-def _solve(target: EnvelopeTarget, fit: dict, micro: dict, factor: float, name: str, lo: float, hi: float):
-    """The value of ``name`` in [lo, hi] at which (the misfit applied to) the relationship gives the
-    target, the others fixed; None if it does not lie in that range."""
-    f = lambda v: _scaled(target.kind, predict(fit, dict(micro, **{name: v})), factor) - target.value
+def _gap(target: EnvelopeTarget, fit: dict, factor: float):
+    return lambda m: _scaled(target.kind, predict(fit, m), factor) - target.value
+
+
+def _solve_phi_b(target: EnvelopeTarget, fit: dict, micro: dict, factor: float):
+    """φb in the fitted range at which (the misfit applied to) the relationship gives the target, the
+    others fixed; None if none.  Where the relationship curves so that two φb give it, the one on a
+    rising branch (a larger φb giving a larger m_i or φ), the smallest such."""
+    f = lambda p: _gap(target, fit, factor)(dict(micro, PHI_B=float(p)))
+    grid = _phi_b_grid(fit)
+    values = [f(p) for p in grid]
+    crossings = [(a, b, fa, fb) for a, b, fa, fb in zip(grid[:-1], grid[1:], values[:-1], values[1:])
+                 if fa == 0 or fa * fb < 0 or (fb == 0 and b == grid[-1])]
+    if not crossings:
+        return None
+    a, b, fa, fb = next((c for c in crossings if c[3] > c[2]), crossings[0])
+    if fa == 0:
+        return float(a)
+    if fb == 0:
+        return float(b)
+    return float(brentq(f, a, b, xtol=1e-8))
+
+
+def _solve_mu(target: EnvelopeTarget, fit: dict, micro: dict, factor: float):
+    """μ in its fitted range giving the target at ``micro``'s φb (linear in μ); None if none."""
+    f = lambda m: _gap(target, fit, factor)(dict(micro, MU=float(m)))
+    lo, hi = mu_bounds(fit)
     f_lo, f_hi = f(lo), f(hi)
     if f_lo == 0:
         return lo
@@ -158,7 +198,7 @@ def _solve(target: EnvelopeTarget, fit: dict, micro: dict, factor: float, name: 
         return hi
     if f_lo * f_hi > 0:
         return None
-    return float(brentq(f, lo, hi, xtol=1e-8))
+    return float(brentq(f, lo, hi, xtol=1e-10))
 
 
 def phi_b_for(target: EnvelopeTarget, fit: dict, micro: dict, factor: float = 1.0) -> float:
@@ -168,23 +208,23 @@ def phi_b_for(target: EnvelopeTarget, fit: dict, micro: dict, factor: float = 1.
 
 def levers_for(target: EnvelopeTarget, fit: dict, micro: dict, factor: float = 1.0) -> dict:
     """The calibrated levers for the target: {"PHI_B": φb} at the default μ where φb alone reaches it,
-    else, where μ is a lever, {"PHI_B": the end of φb's range nearer the target, "MU": the μ that gives
-    it}; a lever that is not calibrated is not in the answer.  Refused where both ranges fall short."""
+    else, where μ is a lever, {"PHI_B": the φb of the fitted range that comes nearest, "MU": the μ
+    that gives the rest}; a lever that is not calibrated is not in the answer.  Refused where both
+    ranges fall short."""
     check_reachable(target, fit, micro, factor)
-    p_lo, p_hi = phi_b_bounds(fit)
     if not mu_is_lever(fit):
-        return {"PHI_B": _solve(target, fit, micro, factor, "PHI_B", p_lo, p_hi)}
+        return {"PHI_B": _solve_phi_b(target, fit, micro, factor)}
     at_default = dict(micro, MU=MU_DEFAULT)
-    phi_b = _solve(target, fit, at_default, factor, "PHI_B", p_lo, p_hi)
+    phi_b = _solve_phi_b(target, fit, at_default, factor)
     if phi_b is not None:
         return {"PHI_B": phi_b, "MU": MU_DEFAULT}
-    gap = lambda p: abs(_scaled(target.kind, predict(fit, dict(at_default, PHI_B=p)), factor) - target.value)
-    end = min((p_lo, p_hi), key=gap)
-    mu = _solve(target, fit, dict(micro, PHI_B=end), factor, "MU", *mu_bounds(fit))
+    gap = _gap(target, fit, factor)
+    nearest = float(min(_phi_b_grid(fit), key=lambda p: abs(gap(dict(at_default, PHI_B=float(p))))))
+    mu = _solve_mu(target, fit, dict(micro, PHI_B=nearest), factor)
     if mu is None:     # the default μ outside the fitted range: no path along the edge
         raise EnvelopeError(f"{target.kind}={target.value:g}: not reached with phi_b at the default mu, nor by mu "
-                            f"at phi_b {end:g}° ({_ranges_text(fit)})")
-    return {"PHI_B": end, "MU": mu}
+                            f"at phi_b {nearest:g}° ({_ranges_text(fit)})")
+    return {"PHI_B": nearest, "MU": mu}
 
 
 def misfit(kind: str, achieved_value: float, predicted_value: float) -> float:
@@ -202,13 +242,13 @@ def correct_phi_b(target: EnvelopeTarget, fit: dict, micro: dict, achieved_value
 
 def correct_levers(target: EnvelopeTarget, fit: dict, micro: dict, achieved_value: float) -> dict:
     """Next levers (``levers_for``) from one verification: the measured misfit taken out; beyond the
-    ranges after the misfit, the corner nearest the target (the loop decides)."""
+    ranges after the misfit, the point of the ranges nearest the target (the loop decides)."""
     factor = misfit(target.kind, achieved_value, predict(fit, micro))
     try:
         return levers_for(target, fit, micro, factor)
     except EnvelopeError:
-        corners = _corners(fit, micro)
-        best = min(corners, key=lambda m: abs(_scaled(target.kind, predict(fit, m), factor) - target.value))
+        gap = _gap(target, fit, factor)
+        best = min(_points(fit, micro), key=lambda m: abs(gap(m)))
         return {"PHI_B": best["PHI_B"], **({"MU": best["MU"]} if mu_is_lever(fit) else {})}
 
 
@@ -259,8 +299,9 @@ def fit_relationship(table, kind: str = "m_i") -> dict:
     coefficients with standard errors and 95 % intervals, R², the drop-one tests of the starting
     form, the leave-one-out error of m_i (or φ) itself, and the fitted domain of φb and μ."""
     import pandas as pd
+    tan = np.tan(np.radians(table["PHI_B"].astype(float)))
     d = pd.DataFrame({
-        "tan_phi_b": np.tan(np.radians(table["PHI_B"].astype(float))),
+        "tan_phi_b": tan, "tan_phi_b_sq": tan ** 2,
         "mu": table["MU"].astype(float) if "MU" in table else 0.5,
         "k_star": table["K_STAR"].astype(float),
         "t_over_c": table["T_BOND"].astype(float) / table["C_BOND"].astype(float)})

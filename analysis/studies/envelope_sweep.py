@@ -118,7 +118,7 @@ def relationships(seeds: pd.DataFrame) -> dict:
 def relationship_markdown(rels: dict) -> list:
     lines = ["", "## The calibration's first-guess relationships", "",
              "Each seed's own envelope (its peaks at the four confinements) at every point with the rotation limit; "
-             "candidate terms tan φb, μ, k* and t/c (one point each for the last two), each kept only if it earns its "
+             "candidate terms tan φb, tan² φb, μ, k* and t/c (one point each for the last two), each kept only if it earns its "
              "place (F-test at 5 % and AIC). `make calibrate MI=…` (or PHI=…) inverts them for φb, and moves μ as "
              "well where the relationship keeps μ and φb over its fitted range cannot reach the target at the "
              "default μ (docs/calibration.md).", ""]
