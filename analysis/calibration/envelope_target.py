@@ -9,7 +9,7 @@ first guess   a relationship fitted on real confined runs (``fit_relationship``;
               its place, as for Eq 20) is inverted for φb at the other micro-parameters
               (``phi_b_for``), inside the φb range it was fitted on.  Where φb alone cannot reach
               the target and the relationship kept μ, μ moves too (``levers_for``): φb goes to the
-              end of its range nearer the target and μ, from its default, to the value that gives
+              value of its range that comes nearest the target and μ, from its default, to the value that gives
               it, inside the μ range fitted.  φb is the first lever, as the bond's own friction; μ,
               the broken interfaces' friction, moves only for what φb cannot give.  A target outside
               what both ranges give is refused with the reachable range (``check_reachable``).
