@@ -367,6 +367,14 @@ def test_the_rocks_steps_are_estimated_from_each_rock_s_last_calibration_and_the
     at30 = ws.rock_steps_estimate([made], done, rates, envelope_wd=30.0)
     assert at30["envelopes"] > (30 / 20) ** 3 * hours["envelopes"] * 0.99
     assert ws.rock_steps_estimate([granite], four_done, rates, envelope_wd=30.0)["envelope calibrations"] > h["envelope calibrations"]
+    # a rock with m_i: its envelope's levels at 0, 0.25 and 0.5 UCS are its envelope calibration's last
+    # runs (copied), so only the other two levels cost
+    from analysis.fits import envelope as fits
+    levels = fits.confinements(float(rock["UCS_MPa"]), ws.ENVELOPE_LEVELS)
+    others = [s3 for s3 in levels if s3 not in [0.0] + ws_confinements(float(rock["UCS_MPa"]))]
+    assert len(others) == 2
+    assert h["envelopes"] * 3600 == pytest.approx(3 * sum(ws.run_seconds("confined", micro, 20.0, rates, s3) for s3 in others))
+    assert hours["envelopes"] > h["envelopes"]                  # coal (no m_i) runs all five
 
 
 def test_a_rock_s_calibration_counts_only_on_the_current_model_and_with_its_envelope_where_it_has_m_i(tmp_path):
@@ -629,3 +637,8 @@ def test_plan_says_what_the_w_d_the_check_chose_would_cost(monkeypatch, capsys):
     last = capsys.readouterr().out.splitlines()[-1]
     assert last.startswith("at the w/d make envelope-resolution chose (30; parameters.ENVELOPE_WD is 20)")
     assert float(re.search(r"envelopes (\d+\.\d) core-hours", last).group(1)) > 0
+
+
+def ws_confinements(ucs):
+    from analysis.calibration import envelope_target
+    return envelope_target.confinements(ucs)
