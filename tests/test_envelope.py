@@ -191,6 +191,10 @@ def test_envelope_sweep_fits_the_calibrations_first_guess_relationship_per_seed(
                                  sigma1_peak_MPa=float(env.hoek_brown_sigma1(s3, ucs, m_i)), stopped_by="post_peak_drop"))
     seeds = es.per_seed(pd.DataFrame(rows))
     assert len(seeds) == 18 and "norolling" not in set(seeds["point"])
+    # a seed whose unconfined run is still to come (a sweep under way) waits: no unanchored σci
+    partial = pd.DataFrame([r for r in rows if r["job"] != "biaxial_phib60_s3-0_seed3"])
+    assert len(es.per_seed(partial)) == 17 and not ((es.per_seed(partial)["point"] == "phib60")
+                                                    & (es.per_seed(partial)["seed"] == 3)).any()
     rels = es.relationships(seeds)
     fit = rels["m_i"]
     assert fit["terms"] == ["tan_phi_b"]

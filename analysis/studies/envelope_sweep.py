@@ -82,7 +82,10 @@ def fit_points(runs: pd.DataFrame) -> pd.DataFrame:
 
 def per_seed(runs: pd.DataFrame) -> pd.DataFrame:
     """One row per (point, seed) with the rotation limit on: the micro-parameters and that seed's
-    own Hoek–Brown m_i and Mohr–Coulomb φ (its peaks at every confinement)."""
+    own Hoek–Brown m_i and Mohr–Coulomb φ (its peaks at every confinement).  A seed without its
+    unconfined peak is left out, as the calibration's seeds always have one: Hoek–Brown's σci fitted
+    to confined points alone is unanchored (a partial sweep gave a seed of φb 60° m_i 29,908 from its
+    peaks at 12 to 36 MPa)."""
     parsed = runs["job"].str.extract(JOB)
     runs = runs.assign(point=parsed["point"], seed=parsed["seed"].astype(int))
     if "BROKEN_ROLLING" in runs:
@@ -92,6 +95,8 @@ def per_seed(runs: pd.DataFrame) -> pd.DataFrame:
         found = group["stopped_by"].map(records.peak_found).to_numpy(bool)
         try:
             s3, s1 = group["SIGMA3"].to_numpy(float)[found], group["sigma1_peak_MPa"].to_numpy(float)[found]
+            if not (s3 == 0).any():
+                continue
             hb, mc = envelope.fit_hoek_brown(s3, s1), envelope.fit_mohr_coulomb(s3, s1)
         except envelope.EnvelopeError:
             continue
