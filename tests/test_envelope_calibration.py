@@ -82,37 +82,41 @@ def mu_table(n=30, seed=1):
     return pd.DataFrame({"PHI_B": phi, "K_STAR": 2.0, "MU": mu, "T_BOND": 4.0, "C_BOND": 40.0, "m_i": m})
 
 
-def test_mu_moves_only_for_what_phi_b_alone_cannot_reach():
+def test_mu_is_the_first_lever_and_phi_b_moves_only_for_what_mu_cannot_give():
     fit = et.fit_relationship(mu_table())
     assert et.mu_is_lever(fit) and {"tan_phi_b", "mu"} <= set(fit["terms"]) and "k_star" not in fit["terms"]
     p_lo, p_hi = et.phi_b_bounds(fit)
-    top_at_default = et.predict(fit, dict(BASE, PHI_B=p_hi, MU=et.MU_DEFAULT))
-    # within φb's reach at the default μ: μ stays at its default
-    inside = et.levers_for(et.EnvelopeTarget("m_i", 0.8 * top_at_default), fit, BASE)
-    assert inside["MU"] == et.MU_DEFAULT and p_lo < inside["PHI_B"] < p_hi
-    # beyond it: φb at the top of its range, μ raised to give the rest
-    beyond = et.EnvelopeTarget("m_i", 1.3 * top_at_default)
-    levers = et.levers_for(beyond, fit, BASE)
-    assert levers["PHI_B"] == p_hi and et.MU_DEFAULT < levers["MU"] <= et.mu_bounds(fit)[1]
+    m_lo, m_hi = et.mu_bounds(fit)
+    top_at_home = et.predict(fit, dict(BASE, PHI_B=35.0, MU=m_hi))
+    # within μ's reach at the calibration's φb: φb stays, μ gives the target
+    inside = et.levers_for(et.EnvelopeTarget("m_i", 0.9 * top_at_home), fit, BASE, home_phi_b=35.0)
+    assert inside["PHI_B"] == 35.0 and m_lo < inside["MU"] < m_hi
+    assert et.predict(fit, dict(BASE, **inside)) == pytest.approx(0.9 * top_at_home, rel=1e-6)
+    # the home φb defaults to the micro-parameters' own
+    assert et.levers_for(et.EnvelopeTarget("m_i", 0.9 * top_at_home), fit, dict(BASE, PHI_B=35.0)) == inside
+    # beyond it: μ at the top of its range, φb raised to give the rest
+    beyond = et.EnvelopeTarget("m_i", 1.3 * top_at_home)
+    levers = et.levers_for(beyond, fit, BASE, home_phi_b=35.0)
+    assert levers["MU"] == m_hi and 35.0 < levers["PHI_B"] <= p_hi
     assert et.predict(fit, dict(BASE, **levers)) == pytest.approx(beyond.value, rel=1e-6)
-    # below φb's reach at the default μ: φb at the bottom, μ lowered
-    low_at_default = et.predict(fit, dict(BASE, PHI_B=p_lo, MU=et.MU_DEFAULT))
-    below = et.levers_for(et.EnvelopeTarget("m_i", 0.9 * low_at_default), fit, BASE)
-    assert below["PHI_B"] == p_lo and below["MU"] < et.MU_DEFAULT
+    # below μ's reach: μ at the bottom, φb lowered
+    low_at_home = et.predict(fit, dict(BASE, PHI_B=35.0, MU=m_lo))
+    below = et.levers_for(et.EnvelopeTarget("m_i", 0.9 * low_at_home), fit, BASE, home_phi_b=35.0)
+    assert below["MU"] == m_lo and below["PHI_B"] < 35.0
     # beyond both ranges: refused, naming both
     lo, hi = et.reachable(fit, BASE)
-    assert hi == pytest.approx(et.predict(fit, dict(BASE, PHI_B=p_hi, MU=et.mu_bounds(fit)[1])))
+    assert hi == pytest.approx(et.predict(fit, dict(BASE, PHI_B=p_hi, MU=m_hi)))
     with pytest.raises(et.EnvelopeError, match=r"out of reach; with .* <= phi_b <= .* and .* <= mu <= .* gives"):
         et.check_reachable(et.EnvelopeTarget("m_i", min(59.0, 1.2 * hi)), fit, BASE)
     # a correction beyond both ranges goes to the nearest corner
-    corner = et.correct_levers(beyond, fit, dict(BASE, **levers), 0.5 * beyond.value)
-    assert corner == {"PHI_B": p_hi, "MU": et.mu_bounds(fit)[1]}
+    corner = et.correct_levers(beyond, fit, dict(BASE, **levers), 0.2 * beyond.value, home_phi_b=35.0)
+    assert corner == {"PHI_B": p_hi, "MU": m_hi}
 
 
-def test_an_envelope_calibration_raises_mu_where_phi_b_alone_falls_short(tmp_path, monkeypatch):
-    """The lab's m_i is 1.2 x the relationship's (SyntheticLab); a target above what φb gives at the
-    default μ is reached with φb at the top of its range and μ raised, which every confined run
-    then carries, as the result's micro-parameters do."""
+def test_an_envelope_calibration_moves_mu_and_keeps_phi_b_where_mu_reaches(tmp_path, monkeypatch):
+    """The lab's m_i is 1.2 x the relationship's (SyntheticLab).  A target μ reaches at φb 35° is
+    calibrated on μ alone, which every confined run then carries, as the result's micro-parameters
+    do; one above what μ gives there raises φb too, μ at the top of its range."""
     from analysis.calibration import calibrate_rock as cr
     from analysis.calibration import inversion as cal
     from analysis.campaign import records
@@ -120,17 +124,22 @@ def test_an_envelope_calibration_raises_mu_where_phi_b_alone_falls_short(tmp_pat
     monkeypatch.setattr(cr.subprocess, "run", SyntheticLab(fit))
     target = cal.Target("granite", 192.0, 13.0, 72.0, 0.200)
     micro = cal.first_guess(target, paper_coefficients(), 35.0)
-    top = et.predict(fit, dict(micro, PHI_B=et.phi_b_bounds(fit)[1], MU=et.MU_DEFAULT))
-    m_i = round(min(1.25 * top, 0.9 * 1.2 * et.reachable(fit, micro)[1]), 1)
-    assert m_i > 1.2 * top * 1.02
-    result = cr.calibrate(target, paper_coefficients(), phi_b=35.0, wd=10.0, seeds=(1, 2), max_iter=6, jobs=1,
-                          work=str(tmp_path), echo=lambda s: None, elastic_iter=0,
-                          envelope=et.EnvelopeTarget("m_i", m_i), envelope_fit=fit)
-    assert result["converged"] and abs(result["envelope"]["error"]) <= 10.0, (result["errors_pct"], result["envelope"])
-    final = result["micro_parameters"]
-    assert final["PHI_B"] == pytest.approx(et.phi_b_bounds(fit)[1]) and final["MU"] > et.MU_DEFAULT
-    folder = tmp_path / "envelope" / os.path.basename(result["final_records"])
+    m_hi = et.mu_bounds(fit)[1]
+    top = et.predict(fit, dict(micro, PHI_B=35.0, MU=m_hi))
+    common = dict(phi_b=35.0, wd=10.0, seeds=(1, 2), max_iter=6, jobs=1, echo=lambda s: None, elastic_iter=0,
+                  envelope_fit=fit)
+    reached = cr.calibrate(target, paper_coefficients(), work=str(tmp_path / "mu"),
+                           envelope=et.EnvelopeTarget("m_i", round(0.8 * 1.2 * top, 1)), **common)
+    assert reached["converged"] and abs(reached["envelope"]["error"]) <= 10.0
+    final = reached["micro_parameters"]
+    assert final["PHI_B"] == 35.0 and final["MU"] != et.MU_DEFAULT
+    folder = tmp_path / "mu" / "envelope" / os.path.basename(reached["final_records"])
     assert {records.read(str(p))["MU"] for p in folder.glob("*.json")} == {final["MU"]}
+    beyond = cr.calibrate(target, paper_coefficients(), work=str(tmp_path / "both"),
+                          envelope=et.EnvelopeTarget("m_i", round(min(1.25 * 1.2 * top, 0.9 * 1.2 * et.reachable(fit, micro)[1]), 1)),
+                          **common)
+    assert beyond["converged"] and abs(beyond["envelope"]["error"]) <= 10.0, beyond["envelope"]
+    assert beyond["micro_parameters"]["MU"] == pytest.approx(m_hi) and beyond["micro_parameters"]["PHI_B"] > 35.0
 
 
 def test_a_friction_angle_target_is_corrected_by_an_offset():

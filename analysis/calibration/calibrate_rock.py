@@ -20,10 +20,10 @@ relationship_m_i.json or relationship_phi_deg.json, made by ``make envelope-swee
 iteration adds confined tests at σ3 = 0, 0.25 and 0.5 × the target UCS on every seed, and the loop
 stops when m_i is also within 10 % (φ within 2°).  The confined tests of an iteration run first:
 where they miss the envelope, its UCS tests and DTTs are not run (they would verify micro-parameters
-about to change) and φb is corrected at once, c following it (Eq 20 with the last full
+about to change) and the levers are corrected at once, c following φb (Eq 20 with the last full
 verification's misfit); the last iteration allowed is always a full one.  Where the relationship
-keeps μ and φb over its fitted range cannot reach the target at the default μ, μ moves too
-(envelope_target.levers_for) and the micro-parameters carry MU.  Where a four-property calibration of the same
+keeps μ, μ is the lever and φb stays at PHI_B (35°) unless μ over its fitted range cannot reach
+the target (envelope_target.levers_for); the micro-parameters then carry MU.  Where a four-property calibration of the same
 target and options is there (results/calibration/<rock>.json before it is replaced, or
 <rock>_four_properties.json; same regression fit), the envelope calibration starts from it
 instead of the regressions: its micro-parameters corrected from what it measured, φb for the
@@ -613,7 +613,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         if envelope is not None and it < max_iter - 1:
             # the confined tests first (w/d 20, minutes): where they miss the envelope, the iteration's
             # UCS and tensile tests at the calibration's w/d (the costly part) would verify
-            # micro-parameters about to change, so they are not run; φb is corrected at once
+            # micro-parameters about to change, so they are not run; μ (or φb) is corrected at once
             achieved, recs = verify_here(confined_kinds)
             value = achieved["envelope"][envelope.kind]["mean"]
             if not et.within_tolerance(envelope, value):
@@ -624,7 +624,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
                                    "envelope_error": miss})
                 echo(f"  achieved {envelope.kind} {value:.4g} ({miss:+.2f}{' %' if envelope.kind == 'm_i' else '°'}):"
                      " the UCS and tensile tests wait for the corrected φb")
-                levers = et.correct_levers(envelope, envelope_fit, micro, value)
+                levers = et.correct_levers(envelope, envelope_fit, micro, value, home_phi_b=phi_b)
                 if measured_at:
                     micro = with_levers(cal.correct(measured_at[0], target, measured_at[1], coefficients,
                                                     phi_b=levers["PHI_B"]), levers)
@@ -652,7 +652,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
             done = done and et.within_tolerance(envelope, value)
         if done:
             break
-        levers = {} if envelope is None else et.correct_levers(envelope, envelope_fit, micro, value)
+        levers = {} if envelope is None else et.correct_levers(envelope, envelope_fit, micro, value, home_phi_b=phi_b)
         measured_at = (dict(micro), mean)
         micro = with_levers(cal.correct(micro, target, mean, coefficients, phi_b=levers.get("PHI_B")), levers)
     final = full[-1]
@@ -801,14 +801,15 @@ def full_iterations_so_far(folder: str) -> list:
     return out
 
 
-def _phi_b_and_c(envelope, fit, micro: dict, step) -> dict:
-    """The levers for the envelope target (φb, and μ where φb alone cannot reach it: the relationship
+def _phi_b_and_c(envelope, fit, micro: dict, step, home_phi_b=None) -> dict:
+    """The levers for the envelope target (μ first where the relationship keeps it, φb for what μ cannot
+    give; φb alone where it does not: the relationship
     at ``micro``) and the micro-parameters ``step(φb)`` gives for them, repeated until they agree,
     since t/c (a candidate regressor of the relationship) moves with c; refused before any
     simulation if out of reach."""
     try:
         for _ in range(20):
-            levers = et.levers_for(envelope, fit, micro)
+            levers = et.levers_for(envelope, fit, micro, home_phi_b=home_phi_b)
             nxt = with_levers(step(levers["PHI_B"]), levers)
             if abs(nxt["PHI_B"] - micro["PHI_B"]) < 1e-6 and abs(nxt["C_BOND"] - micro["C_BOND"]) < 1e-9 * micro["C_BOND"] \
                     and abs(nxt.get("MU", et.MU_DEFAULT) - micro.get("MU", et.MU_DEFAULT)) < 1e-9:
@@ -821,7 +822,8 @@ def _phi_b_and_c(envelope, fit, micro: dict, step) -> dict:
 
 def envelope_first_guess(target, coefficients, envelope, fit, micro) -> dict:
     """From the regressions: φb for the envelope target, and c for that φb (Eq 20)."""
-    return _phi_b_and_c(envelope, fit, micro, lambda phi_b: cal.first_guess(target, coefficients, phi_b))
+    return _phi_b_and_c(envelope, fit, micro, lambda phi_b: cal.first_guess(target, coefficients, phi_b),
+                        home_phi_b=micro["PHI_B"])
 
 
 def warm_first_guess(target, coefficients, envelope, fit, four: dict) -> dict:
@@ -831,7 +833,8 @@ def warm_first_guess(target, coefficients, envelope, fit, four: dict) -> dict:
     with that calibration's own misfit factor)."""
     base = dict(four["micro_parameters"])
     mean = {k: four["achieved"][k]["mean"] for k in PROPS}
-    return _phi_b_and_c(envelope, fit, base, lambda phi_b: cal.correct(base, target, mean, coefficients, phi_b=phi_b))
+    return _phi_b_and_c(envelope, fit, base, lambda phi_b: cal.correct(base, target, mean, coefficients, phi_b=phi_b),
+                        home_phi_b=base["PHI_B"])
 
 
 def four_property_start(paths, target, o: dict):

@@ -7,12 +7,12 @@ calibrated micro-parameter:
 first guess   a relationship fitted on real confined runs (``fit_relationship``; the response is
               ln m_i or φ, the candidate regressors tan φb, tan² φb, μ, k* and t/c, each kept only if it earns
               its place, as for Eq 20) is inverted for φb at the other micro-parameters
-              (``phi_b_for``), inside the φb range it was fitted on.  Where φb alone cannot reach
-              the target and the relationship kept μ, μ moves too (``levers_for``): φb goes to the
-              value of its range that comes nearest the target and μ, from its default, to the value that gives
-              it, inside the μ range fitted.  φb is the first lever, as the bond's own friction; μ,
-              the broken interfaces' friction, moves only for what φb cannot give.  A target outside
-              what both ranges give is refused with the reachable range (``check_reachable``).
+              (``phi_b_for``), inside the φb range it was fitted on.  Where the relationship kept μ
+              (the broken interfaces' friction), μ is the first lever (``levers_for``): the sweep found
+              it moves m_i and φ without moving the UCS, so φb keeps the calibration's value (the
+              paper's 35°) and the four calibrated properties stay; φb moves only for what μ over
+              its fitted range cannot give.  A target outside what both ranges give is refused
+              with the reachable range (``check_reachable``).
 measurement   every verification adds confined tests at σ3 = CONFINEMENT_FRACTIONS × the target
               UCS on every seed; each seed's UCS peak and its confined peaks give that seed's
               Hoek–Brown m_i and Mohr–Coulomb φ (``achieved``; mean and sd over the seeds).
@@ -206,25 +206,31 @@ def phi_b_for(target: EnvelopeTarget, fit: dict, micro: dict, factor: float = 1.
     return levers_for(target, fit, micro, factor)["PHI_B"]
 
 
-def levers_for(target: EnvelopeTarget, fit: dict, micro: dict, factor: float = 1.0) -> dict:
-    """The calibrated levers for the target: {"PHI_B": φb} at the default μ where φb alone reaches it,
-    else, where μ is a lever, {"PHI_B": the φb of the fitted range that comes nearest, "MU": the μ
-    that gives the rest}; a lever that is not calibrated is not in the answer.  Refused where both
-    ranges fall short."""
+def levers_for(target: EnvelopeTarget, fit: dict, micro: dict, factor: float = 1.0, home_phi_b: float | None = None) -> dict:
+    """The calibrated levers for the target.  Where the relationship keeps μ: {"PHI_B": home_phi_b
+    (the calibration's own φb, the paper's 35° by default; ``micro``'s if not given), "MU": the μ that
+    gives the target} where μ over its fitted range reaches it, else {"PHI_B": the φb that gives it,
+    "MU": the end of μ's range that comes nearer}.  Where it does not: {"PHI_B": the φb that gives it}.
+    μ comes first because the sweep found it moves m_i and φ without moving the UCS (67.3, 67.3 and
+    68.5 MPa at μ 0.1, 0.5, 1.0, against 48.5 to 92.7 MPa over φb 0 to 60°): the four calibrated
+    properties stay where the four-property calibration put them, and φb keeps the paper's value.
+    Refused where both ranges fall short."""
     check_reachable(target, fit, micro, factor)
     if not mu_is_lever(fit):
         return {"PHI_B": _solve_phi_b(target, fit, micro, factor)}
-    at_default = dict(micro, MU=MU_DEFAULT)
-    phi_b = _solve_phi_b(target, fit, at_default, factor)
-    if phi_b is not None:
-        return {"PHI_B": phi_b, "MU": MU_DEFAULT}
+    home = dict(micro, PHI_B=float(micro["PHI_B"] if home_phi_b is None else home_phi_b))
+    if not phi_b_bounds(fit)[0] <= home["PHI_B"] <= phi_b_bounds(fit)[1]:
+        raise EnvelopeError(f"phi_b {home['PHI_B']:g}°: outside the range the relationship was fitted on ({_ranges_text(fit)})")
+    mu = _solve_mu(target, fit, home, factor)
+    if mu is not None:
+        return {"PHI_B": home["PHI_B"], "MU": mu}
     gap = _gap(target, fit, factor)
-    nearest = float(min(_phi_b_grid(fit), key=lambda p: abs(gap(dict(at_default, PHI_B=float(p))))))
-    mu = _solve_mu(target, fit, dict(micro, PHI_B=nearest), factor)
-    if mu is None:     # the default μ outside the fitted range: no path along the edge
-        raise EnvelopeError(f"{target.kind}={target.value:g}: not reached with phi_b at the default mu, nor by mu "
-                            f"at phi_b {nearest:g}° ({_ranges_text(fit)})")
-    return {"PHI_B": nearest, "MU": mu}
+    end = min(mu_bounds(fit), key=lambda m: abs(gap(dict(home, MU=m))))
+    phi_b = _solve_phi_b(target, fit, dict(micro, MU=end), factor)
+    if phi_b is None:
+        raise EnvelopeError(f"{target.kind}={target.value:g}: not reached by mu at phi_b {home['PHI_B']:g}°, nor by "
+                            f"phi_b at mu {end:g} ({_ranges_text(fit)})")
+    return {"PHI_B": phi_b, "MU": end}
 
 
 def misfit(kind: str, achieved_value: float, predicted_value: float) -> float:
@@ -240,12 +246,13 @@ def correct_phi_b(target: EnvelopeTarget, fit: dict, micro: dict, achieved_value
     return correct_levers(target, fit, micro, achieved_value)["PHI_B"]
 
 
-def correct_levers(target: EnvelopeTarget, fit: dict, micro: dict, achieved_value: float) -> dict:
+def correct_levers(target: EnvelopeTarget, fit: dict, micro: dict, achieved_value: float,
+                   home_phi_b: float | None = None) -> dict:
     """Next levers (``levers_for``) from one verification: the measured misfit taken out; beyond the
     ranges after the misfit, the point of the ranges nearest the target (the loop decides)."""
     factor = misfit(target.kind, achieved_value, predict(fit, micro))
     try:
-        return levers_for(target, fit, micro, factor)
+        return levers_for(target, fit, micro, factor, home_phi_b)
     except EnvelopeError:
         gap = _gap(target, fit, factor)
         best = min(_points(fit, micro), key=lambda m: abs(gap(m)))

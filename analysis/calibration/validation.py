@@ -322,10 +322,10 @@ def envelope_markdown(t6: pd.DataFrame, folder: str) -> str:
     lines += ["", "m_i within 10 % (φ within 2°) is the envelope's tolerance; each seed's m_i is a Hoek–Brown fit "
               "to its own confined peaks at 0, 0.25 and 0.5 × the target UCS, at the envelopes' w/d "
               f"({parameters.ENVELOPE_WD:g}). A calibration started from the four-property one (its verified "
-              "micro-parameters, φb for the target, no elastic probes) costs what the envelope adds to it; "
-              "one started from the regressions costs the whole. μ stays at its default unless φb alone, over the "
-              "range the envelope sweep fitted, cannot reach the target; an iteration whose confined tests miss the "
-              "envelope runs no UCS test or DTT."]
+              "micro-parameters, μ (or φb) for the target, no elastic probes) costs what the envelope adds to it; "
+              "one started from the regressions costs the whole. μ (the broken interfaces' friction) is the envelope's "
+              "lever, φb staying at 35° unless μ over the range the envelope sweep fitted cannot reach the target; an "
+              "iteration whose confined tests miss the envelope runs no UCS test or DTT."]
     return "\n".join(lines)
 
 

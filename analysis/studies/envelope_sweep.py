@@ -124,9 +124,9 @@ def relationship_markdown(rels: dict) -> list:
     lines = ["", "## The calibration's first-guess relationships", "",
              "Each seed's own envelope (its peaks at the four confinements) at every point with the rotation limit; "
              "candidate terms tan φb, tan² φb, μ, k* and t/c (one point each for the last two), each kept only if it earns its "
-             "place (F-test at 5 % and AIC). `make calibrate MI=…` (or PHI=…) inverts them for φb, and moves μ as "
-             "well where the relationship keeps μ and φb over its fitted range cannot reach the target at the "
-             "default μ (docs/calibration.md).", ""]
+             "place (F-test at 5 % and AIC). `make calibrate MI=…` (or PHI=…) inverts them for μ where they keep it "
+             "(φb kept at 35°), and for φb too where μ over its fitted range cannot reach the target, or for φb "
+             "alone where they do not keep μ (docs/calibration.md).", ""]
     for kind, fit in rels.items():
         response = "ln m_i" if kind == "m_i" else "φ (°)"
         if "error" in fit:
