@@ -1059,21 +1059,25 @@ def collect(rows: list[dict], out_csv: str) -> str:
     return out_csv
 
 
-def write_table(path: str, jobs: list[dict], comment: str = ""):
-    """Write a campaign table from job dicts (description, !SCRIPT, OUT and inputs)."""
+def table_text(jobs: list[dict], comment: str = "") -> str:
+    """A campaign table's text from job dicts (description, !SCRIPT, OUT and inputs)."""
     columns = list(SPECIAL)
     for job in jobs:
         columns += [k for k in job if k not in columns]
+    lines = [f"# {line}" for line in comment.strip().splitlines()] + [" ".join(columns)]
+    for job in jobs:
+        # a cell the job leaves out takes its own test's default (the DTT's speed is not the UCS's)
+        own = parameters.defaults(test_of(job["!SCRIPT"]))
+        cells = [_cell(job.get(c, own.get(c, ""))) for c in columns]
+        cells[columns.index("OUT")] = f"'{job['OUT']}'"   # a path: quoted so yade reads it as text
+        lines.append(" ".join(cells))
+    return "".join(line + "\n" for line in lines)
+
+
+def write_table(path: str, jobs: list[dict], comment: str = ""):
+    """Write a campaign table from job dicts (description, !SCRIPT, OUT and inputs)."""
     with open(path, "w") as f:
-        for line in comment.strip().splitlines():
-            f.write(f"# {line}\n")
-        f.write(" ".join(columns) + "\n")
-        for job in jobs:
-            # a cell the job leaves out takes its own test's default (the DTT's speed is not the UCS's)
-            own = parameters.defaults(test_of(job["!SCRIPT"]))
-            cells = [_cell(job.get(c, own.get(c, ""))) for c in columns]
-            cells[columns.index("OUT")] = f"'{job['OUT']}'"   # a path: quoted so yade reads it as text
-            f.write(" ".join(cells) + "\n")
+        f.write(table_text(jobs, comment))
 
 
 def _cell(value) -> str:

@@ -149,11 +149,7 @@ def plan(study: dict, jobs_: int = 2) -> dict:
         coefficients = json.load(open(os.path.join(REPO, "results", "regression", "coefficients.json")))
         ucs, ucs_from = inversion.predict_macro(study["micro"], coefficients)["UCS_MPa"], "Eq 20's estimate; the envelope measures it first"
     levels = envelope.confinements(ucs, study["levels"])
-    import tempfile
-    with tempfile.TemporaryDirectory() as tmp:     # the rows as the written table would hold them
-        scratch = os.path.join(tmp, "plan.table")
-        cr.write_table(scratch, jobs(study, levels), comment="plan")
-        rows = cr.read_table(scratch)
+    rows = cr.parse_table(cr.table_text(jobs(study, levels)))      # as the written table would hold them
     est = cr.estimate_rows(rows, table_path(study), jobs_)
     return {"name": study["name"], "wd": study["wd"], "seeds": study["seeds"], "confinements_MPa": levels,
             "ucs_MPa": ucs, "ucs_from": ucs_from, **{k: est[k] for k in
