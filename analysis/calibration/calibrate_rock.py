@@ -623,7 +623,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
                 iterations.append({"stage": "envelope", "micro": dict(micro), "achieved": achieved,
                                    "envelope_error": miss})
                 echo(f"  achieved {envelope.kind} {value:.4g} ({miss:+.2f}{' %' if envelope.kind == 'm_i' else '°'}):"
-                     " the UCS and tensile tests wait for the corrected φb")
+                     " the UCS and tensile tests wait for the corrected levers")
                 levers = et.correct_levers(envelope, envelope_fit, micro, value, home_phi_b=phi_b)
                 if measured_at:
                     micro = with_levers(cal.correct(measured_at[0], target, measured_at[1], coefficients,
@@ -801,7 +801,7 @@ def full_iterations_so_far(folder: str) -> list:
     return out
 
 
-def _phi_b_and_c(envelope, fit, micro: dict, step, home_phi_b=None) -> dict:
+def _levers_and_c(envelope, fit, micro: dict, step, home_phi_b=None) -> dict:
     """The levers for the envelope target (μ first where the relationship keeps it, φb for what μ cannot
     give; φb alone where it does not: the relationship
     at ``micro``) and the micro-parameters ``step(φb)`` gives for them, repeated until they agree,
@@ -822,7 +822,7 @@ def _phi_b_and_c(envelope, fit, micro: dict, step, home_phi_b=None) -> dict:
 
 def envelope_first_guess(target, coefficients, envelope, fit, micro) -> dict:
     """From the regressions: φb for the envelope target, and c for that φb (Eq 20)."""
-    return _phi_b_and_c(envelope, fit, micro, lambda phi_b: cal.first_guess(target, coefficients, phi_b),
+    return _levers_and_c(envelope, fit, micro, lambda phi_b: cal.first_guess(target, coefficients, phi_b),
                         home_phi_b=micro["PHI_B"])
 
 
@@ -833,7 +833,7 @@ def warm_first_guess(target, coefficients, envelope, fit, four: dict) -> dict:
     with that calibration's own misfit factor)."""
     base = dict(four["micro_parameters"])
     mean = {k: four["achieved"][k]["mean"] for k in PROPS}
-    return _phi_b_and_c(envelope, fit, base, lambda phi_b: cal.correct(base, target, mean, coefficients, phi_b=phi_b),
+    return _levers_and_c(envelope, fit, base, lambda phi_b: cal.correct(base, target, mean, coefficients, phi_b=phi_b),
                         home_phi_b=base["PHI_B"])
 
 

@@ -309,7 +309,7 @@ def fit_relationship(table, kind: str = "m_i") -> dict:
     tan = np.tan(np.radians(table["PHI_B"].astype(float)))
     d = pd.DataFrame({
         "tan_phi_b": tan, "tan_phi_b_sq": tan ** 2,
-        "mu": table["MU"].astype(float) if "MU" in table else 0.5,
+        "mu": table["MU"].astype(float) if "MU" in table else MU_DEFAULT,
         "k_star": table["K_STAR"].astype(float),
         "t_over_c": table["T_BOND"].astype(float) / table["C_BOND"].astype(float)})
     values = table[kind].astype(float)
