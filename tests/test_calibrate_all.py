@@ -3,6 +3,8 @@ import os
 import sys
 import time
 
+import pytest
+
 from analysis.calibration import calibrate_all as ca
 from analysis.campaign import core_slots
 
@@ -122,3 +124,23 @@ def test_inside_make_study_validate_shares_the_study_s_cores_and_leaves_them(mon
     monkeypatch.setenv(core_slots.CORE_RANK, "7")
     assert ca.main(["JOBS=2"]) == 0
     assert seen == {"jobs": 2, "cores_dir": str(tmp_path), "first_rank": 7} and tmp_path.is_dir()
+
+
+def test_plan_prints_every_rock_s_plan_and_runs_nothing(monkeypatch, capsys):
+    """make validate PLAN=1: each rock's calibration is asked for its plan (PLAN=1, the user's JOBS,
+    no deadline), and no calibration starts."""
+    asked = []
+
+    class Done:
+        returncode, stdout = 0, "a plan\n"
+
+    def fake_subprocess_run(cmd, **kwargs):
+        asked.append(cmd)
+        return Done()
+    monkeypatch.setattr(ca.subprocess, "run", fake_subprocess_run)
+    monkeypatch.setattr(ca, "run_all", lambda *a, **k: pytest.fail("PLAN=1 started a calibration"))
+    assert ca.main(["PLAN=1", "JOBS=2", "FINISH_BY=23:00"]) == 0
+    assert [c[c.index("-m") + 2] for c in asked] == [f"ROCK={r}" for r in ca.rock_names()]
+    assert all(c[-1] == "PLAN=1" and "JOBS=2" in c and not any(a.startswith("FINISH_BY") for a in c) for c in asked)
+    assert capsys.readouterr().out.count("a plan") == len(ca.rock_names())
+    assert ca.main(["PLAN=2"]) == 2 and "PLAN=2" in capsys.readouterr().err

@@ -1,6 +1,6 @@
 """``make validate``'s first step: calibrate every rock of ``campaigns/rocks.csv``.
 
-    /usr/bin/python3 -m analysis.calibration.calibrate_all [JOBS=2] [EXECUTOR=local|slurm] [SLURM options]
+    /usr/bin/python3 -m analysis.calibration.calibrate_all [JOBS=2] [PLAN=1] [EXECUTOR=local|slurm] [SLURM options]
 
 Locally, every rock's calibration starts at once, each with JOBS workers, and their lab tests share
 JOBS cores (``analysis.campaign.core_slots``): a free core goes to the first rock in the order that
@@ -14,6 +14,9 @@ lane, which comes after every rock).
 Each calibration's output goes to ``cache/logs/validate/<rock>.log``, and its summary line is echoed
 when it ends. With EXECUTOR=slurm the rocks go one after the other, each submitting its iterations
 as job arrays (the cluster does the packing).
+
+PLAN=1: every rock's plan (``make calibrate ROCK=<rock> PLAN=1``), one after the other; nothing runs,
+nothing is written.
 
 FINISH_BY=HH:MM (or epoch seconds; local only): no calibration starts a run that would not end
 before it (calibrate_rock's FINISH_BY, checked when the run gets its core), and the command ends
@@ -55,6 +58,11 @@ def command(rock: str, workers: int, opts: dict) -> list[str]:
     passed = [f"{k}={opts[k]}" for k in PASSED + ("FINISH_BY",) if opts.get(k)]
     return [sys.executable, "-m", "analysis.calibration.calibrate_rock", f"ROCK={rock}", f"JOBS={workers}",
             "REUSE=1"] + passed
+
+
+def plan_command(rock: str, workers: int, opts: dict) -> list[str]:
+    """A rock's plan (nothing runs): its calibration's command with PLAN=1."""
+    return command(rock, workers, {k: v for k, v in opts.items() if k != "FINISH_BY"}) + ["PLAN=1"]
 
 
 def ucs_cost(rock: dict) -> float:
@@ -131,9 +139,12 @@ def main(argv=None) -> int:
     try:
         opts = command_line.key_values(sys.argv[1:] if argv is None else argv, CalibrateAllError)
         jobs = command_line.integer(opts, "JOBS", 2, 1, CalibrateAllError)
-        unknown = sorted(set(opts) - set(PASSED) - {"JOBS", "FINISH_BY"})
+        unknown = sorted(set(opts) - set(PASSED) - {"JOBS", "FINISH_BY", "PLAN"})
         if unknown:
-            raise CalibrateAllError(f"unknown option {unknown[0]}: allowed JOBS, FINISH_BY, {', '.join(PASSED)}")
+            raise CalibrateAllError(f"unknown option {unknown[0]}: allowed JOBS, FINISH_BY, PLAN, {', '.join(PASSED)}")
+        if opts.get("PLAN", "0") not in ("", "0", "1"):
+            raise CalibrateAllError(f"PLAN={opts['PLAN']}: must be 0 or 1")
+        plan_only = opts.get("PLAN") == "1"
         try:
             finish_by = campaign_runner.parse_finish_by(opts.get("FINISH_BY", ""))
         except campaign_runner.CampaignError as err:
@@ -147,6 +158,15 @@ def main(argv=None) -> int:
         return 2
     rows = rock_rows()
     rocks = [row["name"] for row in rows]
+    if plan_only:      # each rock's own plan, in the table's order; no cores, no logs
+        status = 0
+        for rock in rocks:
+            done = subprocess.run(plan_command(rock, jobs, opts), cwd=REPO, stdout=subprocess.PIPE,
+                                  stderr=subprocess.STDOUT, text=True)
+            print(done.stdout.rstrip(), flush=True)
+            status = status or done.returncode
+        print(f"(locally the rocks calibrate at once and share the {jobs} cores: their core-hours add up)")
+        return status
     local = opts.get("EXECUTOR", "local") != "slurm"     # on SLURM the cluster packs the job arrays
     cores_dir, given, base = None, None, 0
     if local:
