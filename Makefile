@@ -31,8 +31,14 @@ SLURM_ARGS = --partition '$(PARTITION)' --account '$(ACCOUNT)' --time '$(TIME)' 
              --cpus-per-task '$(or $(CPUS_PER_TASK),1)' --sbatch-args '$(SBATCH_ARGS)'
 # FINISH_BY=HH:MM: when this machine stops (a session's end); the runner then orders the jobs so that
 # the last hour runs ones that end before it, instead of starting long ones that would be lost
+# PLAN=1 on any target that runs simulations: what it would run and cost, nothing run, nothing written
+# (a campaign's target: the runner's --estimate of the jobs it has left; its analysis, which would
+# rewrite results/ from the records as they are, is skipped, as are single tests and benchmarks)
+PLANNING = $(filter 1,$(PLAN))
+# (`echo … || command`: the echo succeeds, so the command, pipe included, does not run)
+UNLESS_PLAN = $(if $(PLANNING),echo "PLAN=1: skipped (nothing run, nothing written)" ||,)
 RUNNER = $(PY) -m analysis.campaign.campaign_runner --executor '$(EXECUTOR)' $(SLURM_ARGS) -j $(JOBS) \
-         --finish-by '$(FINISH_BY)'
+         --finish-by '$(FINISH_BY)' $(if $(PLANNING),--estimate)
 
 # the main job's rock when none is named (neither ROCK= nor NAME=)
 ROCK ?= $(if $(NAME),,granite)
@@ -53,28 +59,28 @@ slurm-local: setup
 
 ## benchmark-executors: the same small campaign through yade-batch and through SLURM, timed in one run
 benchmark-executors: slurm-local
-	$(PY) -m analysis.studies.benchmark_executors
+	$(UNLESS_PLAN) $(PY) -m analysis.studies.benchmark_executors
 
 ## ucs: one uniaxial compression test (record: OUT, default results/ucs/ucs_wd<WD>_seed<SEED>.json)
 ucs: setup
 	@$(PY) -m analysis.model.parameters ucs $(PARAM_ARGS)
-	@$(PARAM_ENV) $(CLAIM) $(YADE) yade_scripts/uniaxial_compression.py 2>&1 | $(QUIET_YADE)
+	@$(UNLESS_PLAN) $(PARAM_ENV) $(CLAIM) $(YADE) yade_scripts/uniaxial_compression.py 2>&1 | $(QUIET_YADE)
 
 ## biaxial: one confined compression test at SIGMA3 (MPa) (record: OUT, default results/biaxial/biaxial_s3-<SIGMA3>_wd<WD>_seed<SEED>.json)
 biaxial: setup
 	@$(PY) -m analysis.model.parameters biaxial $(PARAM_ARGS)
-	@$(PARAM_ENV) $(CLAIM) $(YADE) yade_scripts/confined_compression.py 2>&1 | $(QUIET_YADE)
+	@$(UNLESS_PLAN) $(PARAM_ENV) $(CLAIM) $(YADE) yade_scripts/confined_compression.py 2>&1 | $(QUIET_YADE)
 
 ## brazilian: one Brazilian (diametral compression) test of a disc of DIAMETER (m, default 54 mm) carved at resolution WD
 ##   (record: OUT, default results/brazilian/brazilian_wd<WD>_seed<SEED>.json)
 brazilian: setup
 	@$(PY) -m analysis.model.parameters brazilian $(PARAM_ARGS)
-	@$(PARAM_ENV) $(CLAIM) $(YADE) yade_scripts/brazilian.py 2>&1 | $(QUIET_YADE)
+	@$(UNLESS_PLAN) $(PARAM_ENV) $(CLAIM) $(YADE) yade_scripts/brazilian.py 2>&1 | $(QUIET_YADE)
 
 ## dtt: one direct tension test (record: OUT, default results/dtt/dtt_wd<WD>_seed<SEED>.json)
 dtt: setup
 	@$(PY) -m analysis.model.parameters dtt $(PARAM_ARGS)
-	@$(PARAM_ENV) $(CLAIM) $(YADE) yade_scripts/direct_tension.py 2>&1 | $(QUIET_YADE)
+	@$(UNLESS_PLAN) $(PARAM_ENV) $(CLAIM) $(YADE) yade_scripts/direct_tension.py 2>&1 | $(QUIET_YADE)
 
 ## test: the test suite (tiny specimens and a real single-node SLURM), in two pytest-xdist workers, one per
 ##   core (each test is one single-threaded scene or less): about 10 minutes on two cores
@@ -87,55 +93,55 @@ clean-cache:
 ## cost-accuracy: the accuracy/time campaign (resumable) and its table, plot and chosen defaults
 cost-accuracy: setup
 	$(RUNNER) campaigns/cost_accuracy.table
-	$(PY) -m analysis.studies.cost_accuracy
+	$(UNLESS_PLAN) $(PY) -m analysis.studies.cost_accuracy
 
 ## benchmark-body-order: a step's cost with the particles in the packing's random order and numbered row by row
 ##   (what a renumbered specimen, a new model version, would save), timed in one run (WD=45 default)
 benchmark-body-order: setup
-	FJM_WD='$(or $(WD),45)' $(YADE) yade_scripts/benchmarks/body_order.py 2>&1 | grep '^body_order:'
+	$(UNLESS_PLAN) FJM_WD='$(or $(WD),45)' $(YADE) yade_scripts/benchmarks/body_order.py 2>&1 | grep '^body_order:'
 
 ## benchmark: defaults vs a naive scene and vs every effect on, timed in one run (WD=45 default)
 benchmark: setup
-	WD='$(WD)' $(PY) -m analysis.studies.benchmark_loading
+	$(UNLESS_PLAN) WD='$(WD)' $(PY) -m analysis.studies.benchmark_loading
 
 ## model-change: the corrected model at the Table 4 base, w/d 45, seeds 1-3, against the old one's records
 model-change: setup
 	$(RUNNER) campaigns/model_change.table
-	$(PY) -m analysis.studies.model_change
+	$(UNLESS_PLAN) $(PY) -m analysis.studies.model_change
 
 ## stop-rule: w/d 10 tests by the default rule and followed to half their peak; every candidate rule replayed
 stop-rule: setup
 	$(RUNNER) campaigns/stop_rule.table
-	$(PY) -m analysis.studies.stop_rule
+	$(UNLESS_PLAN) $(PY) -m analysis.studies.stop_rule
 
 ## g0-rule: g0 = R/6 against the fixed 1e-4 m at w/d 20 and 30 (w/d 45 from model-change)
 g0-rule: setup model-change
 	$(RUNNER) campaigns/g0_rule.table
-	$(PY) -m analysis.studies.g0_rule
+	$(UNLESS_PLAN) $(PY) -m analysis.studies.g0_rule
 
 ## sensitivity: one-at-a-time campaign at w/d 45 (resumable), Table 5, Fig 8, the rate effect and the report
 sensitivity: setup
 	$(RUNNER) campaigns/sensitivity.table campaigns/sensitivity_fixed_speed.table
-	$(PY) -m analysis.studies.sensitivity
+	$(UNLESS_PLAN) $(PY) -m analysis.studies.sensitivity
 
 ## wd-sweep: 11 ratios x 10 seeds of UCS tests (resumable), Fig 7, COV table and report
 wd-sweep: setup
 	$(RUNNER) campaigns/wd_sweep.table
-	$(PY) -m analysis.studies.wd_sweep
+	$(UNLESS_PLAN) $(PY) -m analysis.studies.wd_sweep
 
 ## regression: the 46-set campaign (32 Sobol, 4 more of the sequence, 10 weak-rock; resumable), fits of Eqs 15/17/19/20, coefficients.json, report
 ##   FIT_ONLY=1 fits the records already there without running more jobs (a partial campaign is
 ##   marked as such in coefficients.json and the report)
 regression: setup
 	if [ -z '$(FIT_ONLY)' ]; then $(RUNNER) campaigns/regression.table; fi
-	$(PY) -m analysis.fits.regression
+	$(UNLESS_PLAN) $(PY) -m analysis.fits.regression
 
 ## crack-thresholds: crack initiation and damage (σci/σc, σcd/σc) of the regression's UCS curves, fitted on
 ##   k*, t/c, φb, against the lab's ranges; the calibrated rocks placed on the fit; the base under the
 ##   default and the reference loading (cost-accuracy's runs); results/crack_thresholds/
 crack-thresholds: setup
 	$(RUNNER) campaigns/regression.table campaigns/cost_accuracy.table
-	$(PY) -m analysis.studies.crack_thresholds
+	$(UNLESS_PLAN) $(PY) -m analysis.studies.crack_thresholds
 
 ## regression-design: how many Sobol sets the fit needs: prefixes of a finished campaign refitted (default: model
 ##   version 2's 74 sets, results/regression/model_v2/; OLD=<rev> the runs at a revision, e.g. version 1's
@@ -168,37 +174,37 @@ envelope: setup
 ##   boundaries at 10 MPa (resumable); results/biaxial_cost/ table, plot, chosen loading, report
 biaxial-cost: setup
 	$(RUNNER) campaigns/biaxial_cost.table
-	$(PY) -m analysis.studies.cost_accuracy biaxial_cost
+	$(UNLESS_PLAN) $(PY) -m analysis.studies.cost_accuracy biaxial_cost
 
 ## envelope-sweep: phi_b, mu, a point of k* and two of t/c, and the broken interfaces' rotation limit around the base,
 ##   4 confinements x 3 seeds, w/d 20 (parameters.ENVELOPE_WD)
 ##   (resumable); results/envelope_sweep/ table (phi, c, m_i per point), figure, report
 envelope-sweep: setup
 	$(RUNNER) campaigns/envelope_sweep.table
-	$(PY) -m analysis.studies.envelope_sweep
+	$(UNLESS_PLAN) $(PY) -m analysis.studies.envelope_sweep
 
 ## envelope-resolution: whether the envelopes' w/d resolves the confined strength: the base at sigma3 = 36 MPa,
 ##   w/d 20 (6 seeds), 30 (3 seeds) and 45 (1 seed), unconfined at w/d 20 (resumable); results/envelope_resolution/
 ##   table, the curves compared at fixed strains, chosen envelope w/d (make study waits for it before the envelopes), report
 envelope-resolution: setup
 	$(RUNNER) campaigns/envelope_resolution.table
-	$(PY) -m analysis.studies.envelope_resolution
+	$(UNLESS_PLAN) $(PY) -m analysis.studies.envelope_resolution
 
 ## brazilian-rate: the Brazilian test's loading settings at the base x 3 seeds (w/d 45; resumable); results/brazilian_rate/
 brazilian-rate: setup
 	$(RUNNER) campaigns/brazilian_rate.table
-	$(PY) -m analysis.studies.cost_accuracy brazilian_rate
+	$(UNLESS_PLAN) $(PY) -m analysis.studies.cost_accuracy brazilian_rate
 
 ## bts-ratio: a Brazilian test and a DTT at the base and a few points of k*, t, phi_b x 3 seeds (w/d 45; resumable);
 ##   results/bts_ratio/ table.csv, report.md
 bts-ratio: setup
 	$(RUNNER) campaigns/bts_ratio.table
-	$(PY) -m analysis.studies.bts_ratio
+	$(UNLESS_PLAN) $(PY) -m analysis.studies.bts_ratio
 
 ## bts-rocks: a Brazilian test of every calibrated rock on each calibration seed (resumable), paired with the
 ##   calibration's direct tension test of that seed; results/bts_rocks/ table.csv, report.md, bts_over_ts.png
 bts-rocks: setup
-	$(PY) -m analysis.studies.bts_rocks ROCKS='$(ROCKS)' JOBS='$(JOBS)' FIT_ONLY='$(FIT_ONLY)' FINISH_BY='$(FINISH_BY)' \
+	$(PY) -m analysis.studies.bts_rocks ROCKS='$(ROCKS)' JOBS='$(JOBS)' FIT_ONLY='$(FIT_ONLY)' FINISH_BY='$(FINISH_BY)' PLAN='$(PLAN)' \
 	    EXECUTOR='$(EXECUTOR)' PARTITION='$(PARTITION)' ACCOUNT='$(ACCOUNT)' TIME='$(TIME)' \
 	    CPUS_PER_TASK='$(CPUS_PER_TASK)' SBATCH_ARGS='$(SBATCH_ARGS)'
 
@@ -207,7 +213,7 @@ bts-rocks: setup
 ##   results/carving/ table.csv, ucs.csv, report.md
 carving: setup
 	$(RUNNER) campaigns/carving.table
-	$(PY) -m analysis.studies.carving
+	$(UNLESS_PLAN) $(PY) -m analysis.studies.carving
 
 ## findings: what the corrected model changed in the paper's findings (Table 5, Eqs 15-20, UCS/TS, size effect),
 ##   old model (from git history) against new; results/model_change/findings.json, findings.md

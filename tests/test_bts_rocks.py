@@ -2,6 +2,7 @@
 tension tests their calibrations ran on the same seeds, set beside the ratio published for the rock's
 class, and bad input is refused before anything runs."""
 import json
+import re
 
 import pandas as pd
 import pytest
@@ -102,3 +103,13 @@ def test_a_rock_whose_discs_crack_diffusely_before_they_split_is_named_with_its_
 def test_bad_jobs_is_refused_naming_it(calibrated, capsys):
     assert bts_rocks.main(["ROCKS=granite", f"CALIBRATION_DIR={calibrated}", "JOBS=0", "FIT_ONLY=1"]) == 2
     assert "JOBS=0 is out of range" in capsys.readouterr().err
+
+
+def test_plan_prices_the_discs_left_and_writes_nothing(calibrated, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert bts_rocks.main(["ROCKS=granite,coal", f"CALIBRATION_DIR={calibrated}", f"OUT_DIR={out}", "PLAN=1"]) == 0
+    said = capsys.readouterr().out
+    # a disc per seed of each rock, and coal's DTTs (its calibration ran none); none run there yet
+    assert re.search(r"0 of 9 tests done, 9 to run, about [\d.]+ core-hours", said) and "granite, coal" in said
+    assert not out.exists()
+    assert bts_rocks.main(["ROCKS=granite", f"CALIBRATION_DIR={calibrated}", "PLAN=2"]) == 2

@@ -1138,7 +1138,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.estimate:
         try:
-            for table in args.table:
+            for table in args.table + args.fill:
                 e = estimate(table, args.jobs)
                 print(f"{e['campaign']}: {e['done']} of {e['jobs']} jobs done, {e['to_run']} to run"
                       + (f" ({e['to_copy']} more to copy from the same runs of other campaigns)" if e["to_copy"] else "")

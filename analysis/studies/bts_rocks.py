@@ -1,6 +1,7 @@
 """`make bts-rocks`: the Brazilian strength of every calibrated rock beside its direct tensile strength.
 
-    /usr/bin/python3 -m analysis.studies.bts_rocks [ROCKS=granite,coal] [JOBS=2] [FIT_ONLY=1] [EXECUTOR=local|slurm]
+    /usr/bin/python3 -m analysis.studies.bts_rocks [ROCKS=granite,coal] [JOBS=2] [FIT_ONLY=1] [PLAN=1] [EXECUTOR=local|slurm]
+    PLAN=1: the tests left to run and their core-hours; nothing runs, nothing is written.
     CALIBRATION_DIR=<folder>: read <rock>.json there (default results/calibration/); OUT_DIR=<folder>:
     write the table, records and results under <folder> instead of the repository
 
@@ -250,12 +251,20 @@ def main(argv=None) -> int:
             cr.slurm_options_from(opts)
         cr.parse_finish_by(opts.get("FINISH_BY", ""))
         jobs_n = command_line.integer(opts, "JOBS", 2, 1, BtsRocksError)
+        if opts.get("PLAN", "0") not in ("", "0", "1"):
+            raise BtsRocksError(f"PLAN={opts['PLAN']}: must be 0 or 1")
     except ValueError as err:       # BtsRocksError, ParameterError, CampaignError, a bad JOBS
         print(f"error: {err}", file=sys.stderr)
         return 2
     root = os.path.abspath(opts.get("OUT_DIR", REPO))
     results = os.path.join(root, "results", "bts_rocks")
     table_path = os.path.join(root, "campaigns", "bts_rocks.table")
+    if opts.get("PLAN") == "1":     # priced as the table would hold them, the table not written
+        e = cr.estimate_rows(cr.parse_table(cr.table_text(jobs(rocks, results))), table_path, jobs_n)
+        print(f"bts-rocks: the plan (PLAN=1: nothing runs, nothing is written): {e['done']} of {e['jobs']} tests "
+              f"done, {e['to_run']} to run, about {e['core_hours']:.1f} core-hours, {e['wall_hours']:.1f} h on {jobs_n} cores "
+              f"({', '.join(r['name'] for r in rocks)})")
+        return 0
     os.makedirs(os.path.dirname(table_path), exist_ok=True)
     cr.write_table(table_path, jobs(rocks, results),
                    comment="Brazilian tests of the calibrated rocks (results/calibration/<rock>.json), one per seed")
