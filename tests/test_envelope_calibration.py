@@ -58,8 +58,21 @@ def test_unreachable_envelopes_are_refused_with_the_reachable_range(fit):
     with pytest.raises(et.EnvelopeError, match=r"PHI=80: must be a number in \[5, 75\]"):
         et.EnvelopeTarget("phi_deg", 80.0).check()
     flat = dict(fit, terms=["k_star"])
-    with pytest.raises(et.EnvelopeError, match="does not depend on φb"):
+    with pytest.raises(et.EnvelopeError, match="depends on neither φb nor μ"):
         et.check_reachable(et.EnvelopeTarget("m_i", 20.0), flat, BASE)
+
+
+def test_a_relationship_on_mu_alone_calibrates_through_mu():
+    """A refit that drops φb's terms (μ alone significant) still calibrates: μ is the lever, φb stays home."""
+    fit = et.fit_relationship(mu_table())
+    mu_only = dict(fit, terms=["mu"])
+    lo, hi = et.reachable(mu_only, BASE)
+    assert lo < hi
+    target = et.EnvelopeTarget("m_i", 0.5 * (lo + hi))
+    levers = et.levers_for(target, mu_only, BASE, home_phi_b=35.0)
+    assert levers["PHI_B"] == 35.0 and et.predict(mu_only, dict(BASE, **levers)) == pytest.approx(target.value, rel=1e-6)
+    with pytest.raises(et.EnvelopeError, match=r"out of reach; .* and .* <= mu <= .* gives"):
+        et.check_reachable(et.EnvelopeTarget("m_i", hi * 1.01), mu_only, BASE)
 
 
 def test_a_systematic_misfit_of_the_relationship_is_taken_out_in_one_correction(fit):

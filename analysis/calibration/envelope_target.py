@@ -147,9 +147,9 @@ def _ranges_text(fit: dict) -> str:
 
 def check_reachable(target: EnvelopeTarget, fit: dict, micro: dict, factor: float = 1.0):
     target.check()
-    if not any(t in fit["terms"] for t in PHI_B_TERMS):
-        raise EnvelopeError(f"the fitted {target.kind} relationship does not depend on φb "
-                            f"(terms kept: {', '.join(fit['terms']) or 'none'}): φb cannot calibrate it")
+    if not any(t in fit["terms"] for t in PHI_B_TERMS) and not mu_is_lever(fit):
+        raise EnvelopeError(f"the fitted {target.kind} relationship depends on neither φb nor μ "
+                            f"(terms kept: {', '.join(fit['terms']) or 'none'}): they cannot calibrate it")
     lo, hi = reachable(fit, micro)
     lo, hi = _scaled(target.kind, lo, factor), _scaled(target.kind, hi, factor)
     if not lo <= target.value <= hi:
