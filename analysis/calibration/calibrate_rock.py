@@ -716,7 +716,8 @@ def starting_point(target, coefficients, phi_b, envelope, envelope_fit, warm, ts
         for kind in kinds:      # a confinement the scene cannot hold is refused now, not in a run
             if sigma3_of(kind) is not None:
                 try:
-                    parameters.validate(scene_inputs(kind, micro, 45.0, 1)[1], "biaxial")
+                    # (scene_inputs gives a confined test the envelope's w/d, whatever is passed)
+                    parameters.validate(scene_inputs(kind, micro, parameters.ENVELOPE_WD, 1)[1], "biaxial")
                 except parameters.ParameterError as err:
                     raise cal.CalibrationError(f"the envelope's confined tests at the first guess: {err}") from None
     return micro, elastic_iter, kinds, work
