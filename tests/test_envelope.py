@@ -351,3 +351,19 @@ def test_the_crack_damage_ratio_is_read_in_deviator_terms_per_confinement():
     # records without the onset (older scenes): no ratio
     old = est.summarize(study, pd.DataFrame(rows).drop(columns=["dilatancy_onset_MPa"]))
     assert all(b["crack_damage_q_ratio_mean"] is None for b in old["by_confinement"])
+
+
+def test_a_rock_s_confinements_come_from_its_target_ucs_once_calibrated_to_its_envelope(tmp_path):
+    """A four-property calibration: the specimens' mean UCS (what they carry); an envelope calibration:
+    the target's, at whose 0.25 and 0.5 its last confined tests ran (so that those runs serve)."""
+    import json
+    import os
+    from conftest import REPO
+    from analysis.studies import envelope_study as es
+    cal = json.load(open(os.path.join(REPO, "results", "calibration", "coal.json")))
+    four = es.resolve({"ROCK": "coal"})
+    assert four["ucs"] == cal["achieved"]["UCS_MPa"]["mean"] and four["ucs_from"] == "the calibrated specimens' mean"
+    (tmp_path / "coal.json").write_text(json.dumps(dict(cal, envelope={"kind": "m_i"})))
+    enveloped = es.resolve({"ROCK": "coal", "CALIBRATION_DIR": str(tmp_path)})
+    assert enveloped["ucs"] == cal["target"]["UCS_MPa"] and enveloped["ucs_from"] == "the calibration's target"
+    assert "the calibration's target" in "\n".join(es.plan_lines(enveloped, es.plan(dict(enveloped, root=str(tmp_path)))))

@@ -86,6 +86,7 @@ def resolve(opts: dict) -> dict:
         # tests ran at 0.25 and 0.5 of it: three of these levels, served by those runs), else the
         # calibrated specimen's mean
         ucs = float(cal["target"]["UCS_MPa"] if "envelope" in cal else cal["achieved"]["UCS_MPa"]["mean"])
+        ucs_from = "the calibration's target" if "envelope" in cal else "the calibrated specimens' mean"
         wd = parameters.ENVELOPE_WD
         row = rocks.get(name, {})
         m_i = float(row["m_i"]) if row.get("m_i") else None
@@ -97,6 +98,7 @@ def resolve(opts: dict) -> dict:
         name = opts["NAME"]
         micro = {k: opts[k] for k in MICRO_KEYS if k in opts}
         ucs = float(opts["UCS"]) if "UCS" in opts else None
+        ucs_from = "given"
         wd = parameters.ENVELOPE_WD
         m_i = float(opts["MI"]) if "MI" in opts else None
         source = "command line (Table 4 base for the rest)"
@@ -111,7 +113,7 @@ def resolve(opts: dict) -> dict:
         if not 0 < top <= high:
             raise EnvelopeStudyError(f"UCS={ucs:g} MPa: the confinements up to {top:g} MPa must lie in (0, {high:g}] MPa")
     root = os.path.abspath(opts.get("OUT_DIR", REPO))
-    return {"name": name, "micro": {k: float(checked[k]) for k in MICRO_KEYS}, "wd": wd, "ucs": ucs,
+    return {"name": name, "micro": {k: float(checked[k]) for k in MICRO_KEYS}, "wd": wd, "ucs": ucs, "ucs_from": ucs_from,
             "m_i_lab": m_i, "seeds": seeds, "levels": levels, "source": source, "root": root,
             "results": os.path.join(root, "results", "envelope")}
 
@@ -143,7 +145,7 @@ def plan(study: dict, jobs_: int = 2) -> dict:
     given it is measured first (the σ3 = 0 runs); the confinements priced are then those of the
     regressions' UCS (Eq 20) at these micro-parameters, said as an estimate."""
     ucs = study["ucs"]
-    ucs_from = "the calibration's" if study["source"].startswith("results/calibration") else "given"
+    ucs_from = study["ucs_from"]
     if ucs is None:
         from analysis.calibration import inversion
         coefficients = json.load(open(os.path.join(REPO, "results", "regression", "coefficients.json")))
