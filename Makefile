@@ -253,9 +253,10 @@ study: setup
 
 ## validate: calibrate every rock of the table (keeping results already there; locally all at once, sharing JOBS
 ##   cores longest UCS test first, logs in cache/logs/validate/), then Tables 6-7, R2, AAREP, Fig 12;
-##   PLAN=1: every rock's plan (what it would run and cost), nothing runs
+##   ROCKS=granite,sandstone: those rocks only (the others' results kept); PLAN=1: every rock's plan (what it
+##   would run and cost), nothing runs
 validate: setup
-	$(PY) -m analysis.calibration.calibrate_all JOBS='$(JOBS)' FINISH_BY='$(FINISH_BY)' PLAN='$(PLAN)' \
+	$(PY) -m analysis.calibration.calibrate_all ROCKS='$(ROCKS)' JOBS='$(JOBS)' FINISH_BY='$(FINISH_BY)' PLAN='$(PLAN)' \
 	    EXECUTOR='$(EXECUTOR)' PARTITION='$(PARTITION)' ACCOUNT='$(ACCOUNT)' TIME='$(TIME)' \
 	    CPUS_PER_TASK='$(CPUS_PER_TASK)' SBATCH_ARGS='$(SBATCH_ARGS)'
 	if [ '$(PLAN)' != 1 ]; then $(PY) -m analysis.calibration.validation; fi

@@ -84,7 +84,9 @@ def test_a_calibration_is_told_its_workers_and_the_slurm_options_pass_on():
 
 def test_bad_input_is_refused_naming_the_parameter(capsys):
     assert ca.main(["JOBS=0"]) == 2 and "JOBS=0" in capsys.readouterr().err
-    assert ca.main(["ROCKS=x"]) == 2 and "unknown option ROCKS" in capsys.readouterr().err
+    assert ca.main(["ROCKSS=x"]) == 2 and "unknown option ROCKSS" in capsys.readouterr().err
+    assert ca.main(["ROCKS=granite,basalt"]) == 2
+    assert "ROCKS: 'basalt' is not in campaigns/rocks.csv (its rocks: granite, sandstone" in capsys.readouterr().err
 
 
 def test_the_longest_rock_goes_first():
@@ -144,3 +146,16 @@ def test_plan_prints_every_rock_s_plan_and_runs_nothing(monkeypatch, capsys):
     assert all(c[-1] == "PLAN=1" and "JOBS=2" in c and not any(a.startswith("FINISH_BY") for a in c) for c in asked)
     assert capsys.readouterr().out.count("a plan") == len(ca.rock_names())
     assert ca.main(["PLAN=2"]) == 2 and "PLAN=2" in capsys.readouterr().err
+
+
+def test_rocks_names_the_rocks_calibrated_in_their_cost_order(monkeypatch, capsys):
+    seen = {}
+
+    def fake_run_all(rocks, jobs, make_command, log_dir, echo, finish_by, cores_dir, first_rank=0):
+        seen.update(rocks=rocks)
+        return [], []
+    monkeypatch.setattr(ca, "run_all", fake_run_all)
+    monkeypatch.delenv(core_slots.SHARED_CORES, raising=False)
+    assert ca.main(["ROCKS=sandstone, granite", "JOBS=2"]) == 0
+    assert sorted(seen["rocks"]) == ["granite", "sandstone"]
+    assert ca.chosen_rocks("", ["a", "b"]) == ["a", "b"]

@@ -1,6 +1,8 @@
 """``make validate``'s first step: calibrate every rock of ``campaigns/rocks.csv``.
 
-    /usr/bin/python3 -m analysis.calibration.calibrate_all [JOBS=2] [PLAN=1] [EXECUTOR=local|slurm] [SLURM options]
+    /usr/bin/python3 -m analysis.calibration.calibrate_all [ROCKS=granite,sandstone] [JOBS=2] [PLAN=1] [EXECUTOR=local|slurm] [SLURM options]
+
+ROCKS: the rocks of the table to calibrate (default every one), the others' results kept as they are.
 
 Locally, every rock's calibration starts at once, each with JOBS workers, and their lab tests share
 JOBS cores (``analysis.campaign.core_slots``): a free core goes to the first rock in the order that
@@ -58,6 +60,15 @@ def command(rock: str, workers: int, opts: dict) -> list[str]:
     passed = [f"{k}={opts[k]}" for k in PASSED + ("FINISH_BY",) if opts.get(k)]
     return [sys.executable, "-m", "analysis.calibration.calibrate_rock", f"ROCK={rock}", f"JOBS={workers}",
             "REUSE=1"] + passed
+
+
+def chosen_rocks(text: str, known: list[str]) -> list[str]:
+    """The rocks ROCKS= names (comma-separated; empty: every rock of the table), each checked."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    for name in names:
+        if name not in known:
+            raise CalibrateAllError(f"ROCKS: {name!r} is not in campaigns/rocks.csv (its rocks: {', '.join(known)})")
+    return names or list(known)
 
 
 def plan_command(rock: str, workers: int, opts: dict) -> list[str]:
@@ -139,9 +150,10 @@ def main(argv=None) -> int:
     try:
         opts = command_line.key_values(sys.argv[1:] if argv is None else argv, CalibrateAllError)
         jobs = command_line.integer(opts, "JOBS", 2, 1, CalibrateAllError)
-        unknown = sorted(set(opts) - set(PASSED) - {"JOBS", "FINISH_BY", "PLAN"})
+        unknown = sorted(set(opts) - set(PASSED) - {"JOBS", "FINISH_BY", "PLAN", "ROCKS"})
         if unknown:
-            raise CalibrateAllError(f"unknown option {unknown[0]}: allowed JOBS, FINISH_BY, PLAN, {', '.join(PASSED)}")
+            raise CalibrateAllError(f"unknown option {unknown[0]}: allowed ROCKS, JOBS, FINISH_BY, PLAN, {', '.join(PASSED)}")
+        chosen = chosen_rocks(opts.get("ROCKS", ""), rock_names())
         if opts.get("PLAN", "0") not in ("", "0", "1"):
             raise CalibrateAllError(f"PLAN={opts['PLAN']}: must be 0 or 1")
         plan_only = opts.get("PLAN") == "1"
@@ -156,7 +168,7 @@ def main(argv=None) -> int:
     except CalibrateAllError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    rows = rock_rows()
+    rows = [row for row in rock_rows() if row["name"] in chosen]
     rocks = [row["name"] for row in rows]
     if plan_only:      # each rock's own plan, in the table's order; no cores, no logs
         status = 0
