@@ -50,7 +50,11 @@ def test_rocks_start_at_once_on_shared_cores_in_their_order_and_a_failure_is_nam
     assert max(s for s, _ in when.values()) < min(e for _, e in when.values())      # all at once
     assert "granite: granite: converged after 1 full iteration(s)" in said
     assert any(s.startswith("coal: FAILED (exit 1)") for s in said)
-    assert (tmp_path / "logs" / "granite.log").read_text().count("\n") == 3
+    log = (tmp_path / "logs" / "granite.log").read_text().splitlines()
+    assert len(log) == 4 and log[0].startswith("=== ") and " granite: " in log[0]    # the call, then its output
+    # a second call (a resumed calibration) appends to the log
+    ca.run_all(["granite"], 2, stand_in, str(tmp_path / "logs"), echo=said.append, poll_s=0.05)
+    assert (tmp_path / "logs" / "granite.log").read_text().splitlines()[:4] == log
     # each rock's place in line was held from before any started until it ended (these ask for no core)
     assert os.listdir(tmp_path / "cores" / "waiting") == []
 

@@ -13,8 +13,8 @@ is three UCS tests and three shorter tensile tests (its elastic stage, three pro
 share of the cores one of them would idle while the rock's last UCS test runs, but here the next
 rock's runs take it. Inside ``make study`` the cores are the study's (shared with the campaigns'
 lane, which comes after every rock).
-Each calibration's output goes to ``cache/logs/validate/<rock>.log``, and its summary line is echoed
-when it ends. With EXECUTOR=slurm the rocks go one after the other, each submitting its iterations
+Each calibration's output is appended to ``cache/logs/validate/<rock>.log`` (a line naming the call
+first), and its summary line is echoed when it ends. With EXECUTOR=slurm the rocks go one after the other, each submitting its iterations
 as job arrays (the cluster does the packing).
 
 PLAN=1: every rock's plan (``make calibrate ROCK=<rock> PLAN=1``), one after the other; nothing runs,
@@ -114,23 +114,29 @@ def run_all(rocks: list[str], jobs: int, make_command, log_dir: str, echo=print,
         while pending and len(running) < at_once:
             rock = pending.pop(0)
             log = os.path.join(log_dir, f"{rock}.log")
-            handle = open(log, "w")
+            # appended (a resumed calibration's log keeps the calls before it), this call's part read back
+            cmd = make_command(rock, jobs)
+            handle = open(log, "a")
+            handle.write(f"=== {time.strftime('%Y-%m-%d %H:%M:%S')} {rock}: {' '.join(cmd[1:])}\n")
+            handle.flush()
+            start = handle.tell()
             # a rock's own stop is told by its exit status here, not by the mark of the whole command
             env = {k: v for k, v in os.environ.items() if k != command_line.DEADLINE_MARK}
             if cores_dir:
                 env.update(core_slots.environment(jobs, cores_dir, first_rank + rocks.index(rock)))
-            running[rock] = (subprocess.Popen(make_command(rock, jobs), cwd=REPO, stdout=handle, env=env,
-                                              stderr=subprocess.STDOUT), handle, log)
+            running[rock] = (subprocess.Popen(cmd, cwd=REPO, stdout=handle, env=env,
+                                              stderr=subprocess.STDOUT), handle, log, start)
             echo(f"{rock}: calibrating (log {os.path.relpath(log, REPO)})")
         time.sleep(poll_s)
-        for rock, (proc, handle, log) in list(running.items()):
+        for rock, (proc, handle, log, start) in list(running.items()):
             if proc.poll() is None:
                 continue
             handle.close()
             del running[rock]
             if cores_dir:      # it ended without asking for a core: the rocks after it need not wait
                 core_slots.arrived(cores_dir, first_rank + rocks.index(rock))
-            with open(log) as f:
+            with open(log, errors="replace") as f:
+                f.seek(start)
                 lines = [line.rstrip() for line in f if line.strip()]
             # the calibration's own summary ("granite: converged after ...", "already calibrated", an error)
             said = [line for line in lines if line.startswith((f"{rock}:", "error:"))]
