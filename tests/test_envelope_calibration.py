@@ -199,8 +199,8 @@ class SyntheticLab:
     (UCS 8 % above Eq 20, as a resolution effect would make it) and an m_i 1.2 x the fitted
     relationship's; counts runs and can be made to die after a number of them (a killed calibration)."""
 
-    def __init__(self, fit, die_after=None):
-        self.fit, self.die_after, self.calls = fit, die_after, 0
+    def __init__(self, fit, die_after=None, m_i_factor=1.2):
+        self.fit, self.die_after, self.calls, self.m_i_factor = fit, die_after, 0, m_i_factor
 
     def __call__(self, cmd, cwd=None, env=None, capture_output=True, text=True):
         from analysis.calibration import inversion as cal
@@ -211,13 +211,17 @@ class SyntheticLab:
         inputs = {k[4:]: float(v) for k, v in env.items() if k.startswith("FJM_") and k != "FJM_OUT"}
         macro = cal.predict_macro(inputs, paper_coefficients())
         ucs = 1.08 * macro["UCS_MPa"]
-        rec = dict(inputs, model_version=records.MODEL_VERSION, wall_time_s=1.0, stopped_by="post_peak_drop",
+        from analysis.model import parameters
+        # every input the scene ran with, its defaults too, as a scene's record holds them
+        test = records.SCENE_TESTS[os.path.basename(cmd[-1])[:-3]]
+        rec = dict(parameters.defaults(test), **inputs)
+        rec.update(model_version=records.MODEL_VERSION, wall_time_s=1.0, stopped_by="post_peak_drop",
                    E_GPa=macro["E_GPa"], nu=macro["nu"], UCS_MPa=ucs, TS_MPa=macro["TS_MPa"])
         if cmd[-1].endswith("brazilian.py"):   # a Brazilian strength 1.3 x the direct one, as a disc gives
             rec.update(test="brazilian", BTS_MPa=1.3 * macro["TS_MPa"])
             del rec["TS_MPa"]
         if "SIGMA3" in inputs:
-            m_i = 1.2 * et.predict(self.fit, inputs)
+            m_i = self.m_i_factor * et.predict(self.fit, inputs)
             rec["sigma1_peak_MPa"] = float(env_module.hoek_brown_sigma1(inputs["SIGMA3"], ucs, m_i))
         import json
         with open(env["FJM_OUT"], "w") as f:
@@ -350,6 +354,14 @@ def test_the_curves_figure_gains_the_envelope(tmp_path, monkeypatch):
     assert result["converged"] and len(result["envelope"]["ucs_MPa"]) == 2
     cr.plot_curves(result, str(tmp_path / "curves.png"))
     assert (tmp_path / "curves.png").stat().st_size > 10000
+    # no curves at hand (only records, as on a clone): a figure drawn with the envelope is kept, one
+    # without (the four-property calibration's) is drawn again, with the envelope
+    figure = tmp_path / "sandstone_curves.png"
+    figure.write_bytes(b"a figure")
+    cr.plot_curves(dict(result, final_records=str(tmp_path / "nowhere")), str(figure), drawn_envelope=True)
+    assert figure.read_bytes() == b"a figure"
+    cr.plot_curves(dict(result, final_records=str(tmp_path / "nowhere")), str(figure), drawn_envelope=False)
+    assert figure.stat().st_size > 10000
 
 
 def test_a_brazilian_target_is_verified_with_the_brazilian_scene(tmp_path, monkeypatch):
@@ -706,3 +718,39 @@ def test_a_relationship_curved_in_tan_phi_b_is_inverted_on_its_rising_branch():
     assert phi_b > 14.0 and et.predict(fit, dict(BASE, PHI_B=phi_b)) == pytest.approx(twice, rel=1e-6)
     with pytest.raises(et.EnvelopeError, match="out of reach"):
         et.check_reachable(et.EnvelopeTarget("m_i", 0.95 * lo), fit, BASE)
+
+
+def test_a_warm_start_whose_levers_already_give_the_envelope_keeps_them_and_copies_its_runs(tmp_path, monkeypatch):
+    """Where the relationship puts the four-property calibration's own φb and μ within half the
+    tolerance of the target, those micro-parameters are kept: only the confined tests run, its UCS
+    tests and DTTs are copied (named as such, neither counted as simulations nor timed), and the
+    result is the four-property one with the envelope added.  A target further off moves μ as before."""
+    from analysis.calibration import calibrate_rock as cr
+    from analysis.calibration import inversion as cal
+    from analysis.campaign import records
+    fit = et.fit_relationship(mu_table())
+    lab = SyntheticLab(fit, m_i_factor=1.0)        # the lab's m_i is the relationship's
+    monkeypatch.setattr(cr.subprocess, "run", lab)
+    monkeypatch.setattr(cr, "REPO", str(tmp_path))
+    target = cal.Target("granite", 192.0, 13.0, 72.0, 0.200)
+    common = dict(phi_b=35.0, wd=10.0, seeds=(1, 2), max_iter=6, jobs=1, echo=lambda s: None, elastic_iter=0)
+    four = cr.calibrate(target, paper_coefficients(), work=str(tmp_path / "four"), **common)
+    assert four["converged"]
+    at_home = et.predict(fit, dict(four["micro_parameters"], MU=et.MU_DEFAULT))
+    near = et.EnvelopeTarget("m_i", round(1.03 * at_home, 2))             # 3 % off: kept
+    calls = lab.calls
+    kept = cr.calibrate(target, paper_coefficients(), work=str(tmp_path / "kept"), envelope=near, envelope_fit=fit,
+                        warm=four, **common)
+    assert kept["converged"] and kept["micro_parameters"] == dict(four["micro_parameters"], MU=et.MU_DEFAULT)
+    assert kept["full_iterations"] == 1 and kept["runs_copied"] == 4
+    assert kept["simulations_by_kind"] == {"ucs": 0, "dtt": 0, "elastic": 0, "confined": 6}
+    assert lab.calls - calls == 6 == kept["simulations"] and kept["simulation_time_s"] == 6.0
+    assert kept["achieved"]["UCS_MPa"] == four["achieved"]["UCS_MPa"]
+    copy = records.read(str(tmp_path / "kept" / "envelope" / "iter0" / "ucs_seed1.json"))
+    assert copy["copied_from"].endswith(os.path.join(four["final_records"], "ucs_seed1.json"))
+    # 8 % off (beyond half the 10 % tolerance): μ moves, c with it, and the UCS tests run again
+    far = et.EnvelopeTarget("m_i", round(1.08 * at_home, 2))
+    moved = cr.calibrate(target, paper_coefficients(), work=str(tmp_path / "moved"), envelope=far, envelope_fit=fit,
+                         warm=four, **common)
+    assert moved["first_guess"]["MU"] > et.MU_DEFAULT and moved["runs_copied"] == 0
+    assert moved["simulations_by_kind"]["ucs"] >= 2

@@ -113,6 +113,11 @@ def test_the_envelope_table_says_where_each_calibration_started_and_sets_the_fou
     assert "four-property calibration | 15, 150" in row and "| 44 | 0.5 |" in row
     assert "marble" not in text                         # not calibrated to its envelope
     assert all(line.count("|") == 12 for line in text.splitlines() if line.startswith("|"))
+    # its micro-parameters kept, the four-property runs copied: said beside the simulations run
+    (tmp_path / "granite.json").write_text(json.dumps({"micro_parameters": {"PHI_B": 35.0, "MU": 0.5}, "runs_copied": 6,
+                                                       "first_guess_from": "four-property calibration"}))
+    row = next(line for line in validation.envelope_markdown(t6, str(tmp_path)).splitlines() if line.startswith("| granite"))
+    assert "| 21 (+6 copied) |" in row
 
 
 def test_a_rock_whose_tangent_nu50_exceeds_one_is_said_to_dilate_before_half_its_strength():

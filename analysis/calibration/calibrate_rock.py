@@ -28,7 +28,8 @@ target and options is there (results/calibration/<rock>.json before it is replac
 <rock>_four_properties.json; same regression fit), the envelope calibration starts from it
 instead of the regressions: its micro-parameters corrected from what it measured, φb for the
 target and c for that φb, and no elastic probes (its E* and k* already gave E and ν, and φb does not
-move them).  The confined tests run at the envelopes' w/d
+move them); where the relationship gives the target within half the tolerance at its own φb and μ,
+its micro-parameters as they are, its UCS tests and DTTs copied (warm_first_guess).  The confined tests run at the envelopes' w/d
 (parameters.ENVELOPE_WD, 20), where ``make envelope`` measures m_i and the relationship was
 fitted, each seed's m_i from its own three peaks: at the calibration's w/d 45 they would cost
 about seven times the UCS test and DTT of an iteration.  ``ENVELOPE=0`` ignores the envelope target.  A
@@ -69,6 +70,7 @@ import csv
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -79,7 +81,7 @@ import numpy as np
 from analysis import command_line
 from analysis.calibration import envelope_target as et
 from analysis.calibration import inversion as cal
-from analysis.campaign import campaign_runner, core_slots, records
+from analysis.campaign import campaign_runner, core_slots, record_reuse, records
 from analysis.model import parameters
 from analysis.campaign.executors import slurm as slurm_executor
 
@@ -288,13 +290,18 @@ def measures(kind: str) -> tuple:
 
 def keep_four_property(path: str, folder: str, stem: str):
     """Before an envelope calibration replaces a four-property one of the same model version, keep
-    that one as <stem>_four_properties.json, so that validation can set their costs side by side."""
+    that one as <stem>_four_properties.json, so that validation can set their costs side by side,
+    and its curves figure as <stem>_four_properties_curves.png (an envelope calibration that keeps
+    its micro-parameters copies its runs' records, whose curves a clone does not have)."""
     if not os.path.exists(path):
         return
     old = records.read(path)
     if "envelope" not in old and records.model_version(old) == records.MODEL_VERSION:
         with open(path) as src, open(os.path.join(folder, f"{stem}_four_properties.json"), "w") as dst:
             dst.write(src.read())
+        figure = os.path.join(folder, f"{stem}_curves.png")
+        if os.path.exists(figure):
+            shutil.copyfile(figure, os.path.join(folder, f"{stem}_four_properties_curves.png"))
 
 
 def scene_inputs(kind, micro, wd, seed) -> tuple[str, dict]:
@@ -495,12 +502,17 @@ def run_local(one, tasks, jobs) -> list:
 
 
 def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initial", slurm=None,
-           finish_by=None, per_cost=None) -> tuple[dict, list]:
+           finish_by=None, per_cost=None, donors=()) -> tuple[dict, list]:
     """Run ``kinds`` on every seed (on SLURM as one job array when ``slurm`` options are given);
-    mean, sd and values of each property they measure.  Each run is announced to ``echo`` as it
-    finishes (what it measured, how long it took).  With ``finish_by``, ``per_cost`` (kind -> seconds
-    per unit of cost weight) estimates each run, and one that would not end before it is not started."""
+    mean, sd and values of each property they measure, and the records (kinds, then seeds, in the
+    order given).  Each run is announced to ``echo`` as it finishes (what it measured, how long it
+    took).  With ``finish_by``, ``per_cost`` (kind -> seconds per unit of cost weight) estimates each
+    run, and one that would not end before it is not started.  A finished run of the very same inputs
+    in one of the ``donors`` folders is copied, not run (``copy_from_donors``)."""
     os.makedirs(folder, exist_ok=True)
+    for kind in kinds:
+        for seed in seeds:
+            copy_from_donors(kind, seed, scene_inputs(kind, micro, wd, seed)[1], folder, donors)
     # the costliest runs first (stable, so each kind keeps the seeds' order): with two workers, three
     # UCS tests and three DTTs then end together (2 UCS times) instead of one core idling while the
     # last UCS test runs alone (2.15); confined tests, longer the higher their σ3, before them
@@ -526,12 +538,13 @@ def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initi
             rec = run_scene(kind, micro, wd, seed, folder)
         if echo:
             shown = ", ".join(f"{k} {measured(rec, k, modulus):.4g}" for k in measures(kind))
+            took = f"copied from {rec['copied_from']}" if rec.get("copied_from") else f"{time.time() - start:.0f} s"
             warning = ("" if records.peak_found(rec.get("stopped_by"))
                        else " WARNING: no peak before MAX_STRAIN, UCS is a lower bound")
             ke = rec.get("max_ke_over_work_prepeak")
             if not records.quasi_static(ke):     # as set098 of the regression
                 warning += f" WARNING: not quasi-static (kinetic energy {ke:.3g} times the platens' work before the peak)"
-            echo(f"    {kind} seed {seed}: {shown} ({time.time() - start:.0f} s){warning}")
+            echo(f"    {kind} seed {seed}: {shown} ({took}){warning}")
         return rec
     if slurm is not None:
         results = run_on_slurm(tasks, micro, wd, folder, slurm, echo)
@@ -556,7 +569,37 @@ def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initi
         points = {seed: [(sigma3_of(k), peaks[k][seed]["sigma1_peak_MPa"]) for k in confined if k != unconfined]
                   for seed in ucs}
         achieved["envelope"] = et.achieved(ucs, points)
-    return achieved, results
+    by_task = dict(zip(tasks, results))
+    return achieved, [by_task[(kind, seed)] for kind in kinds for seed in seeds]
+
+
+def copy_from_donors(kind, seed, inputs, folder, donors) -> bool:
+    """Copy into ``folder`` a finished run of these very inputs (same scene, every input equal, the
+    current model) from the first of ``donors`` that has one under the same name, unless ``folder``
+    has it already: an envelope calibration that keeps the four-property calibration's micro-
+    parameters takes that one's UCS tests and DTTs (``record_reuse.copy``: ``copied_from`` names the
+    run, the curve and picture go along where they are at hand)."""
+    name = f"{kind}_seed{seed}.json"
+    out = os.path.join(folder, name)
+    if reusable(out, inputs):
+        return False
+    for donor in donors:
+        source = os.path.join(donor, name)
+        if os.path.abspath(source) != os.path.abspath(out) and reusable(source, inputs):
+            record_reuse.copy(source, records.read(source), out)
+            return True
+    return False
+
+
+def own_runs(kinds, seeds, recs) -> dict:
+    """How many of an iteration's runs (``verify``'s records, kinds then seeds) were run, not copied,
+    by kind ("confined" for every σ3), and their wall time."""
+    count, seconds = {}, 0.0
+    for (kind, _seed), rec in zip(((k, s) for k in kinds for s in seeds), recs):
+        if not rec.get("copied_from"):
+            count[kind_group(kind)] = count.get(kind_group(kind), 0) + 1
+            seconds += rec.get("wall_time_s", 0.0)
+    return {"count": count, "seconds": seconds}
 
 
 def _log(echo, micro, label, seeds):
@@ -605,11 +648,15 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
     # micro-parameters and what they measured), or the warm start's, else Eqs 19-20 at k* and E* now
     measured_at = (warm["micro_parameters"], {k: warm["achieved"][k]["mean"] for k in PROPS}) if warm else None
     confined_kinds = tuple(k for k in kinds if sigma3_of(k) is not None)
+    # the warm start's final runs serve where its micro-parameters are kept (warm_first_guess)
+    donors = (os.path.join(REPO, warm["final_records"]),) if warm and warm.get("final_records") else ()
+    copied = 0
     for it in range(max_iter):                 # stage 2: full verification, all four properties
         _log(echo, micro, f"iteration {it}", seeds)
         folder = os.path.join(work, f"iter{it}" if modulus == "initial" else f"{modulus}_iter{it}")
         verify_here = lambda which: verify(micro, wd, seeds, folder, jobs, kinds=which, echo=echo, modulus=modulus,
-                                           slurm=slurm, finish_by=finish_by, per_cost=deadline_rate())
+                                           slurm=slurm, finish_by=finish_by, per_cost=deadline_rate(),
+                                           donors=donors)
         if envelope is not None and it < max_iter - 1:
             # the confined tests first (w/d 20, minutes): where they miss the envelope, the iteration's
             # UCS and tensile tests at the calibration's w/d (the costly part) would verify
@@ -617,8 +664,10 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
             achieved, recs = verify_here(confined_kinds)
             value = achieved["envelope"][envelope.kind]["mean"]
             if not et.within_tolerance(envelope, value):
-                runs["confined"] += len(confined_kinds) * len(seeds)
-                sim_seconds += sum(r.get("wall_time_s", 0.0) for r in recs)
+                own = own_runs(confined_kinds, seeds, recs)
+                runs["confined"] += own["count"].get("confined", 0)
+                sim_seconds += own["seconds"]
+                copied += len(recs) - sum(own["count"].values())
                 miss = et.error(envelope, value)
                 iterations.append({"stage": "envelope", "micro": dict(micro), "achieved": achieved,
                                    "envelope_error": miss})
@@ -635,9 +684,11 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         # every kind (the confined runs just made are read back, not run again)
         achieved, recs = verify_here(kinds)
         folders.append(folder)
-        for kind in kinds:
-            runs["confined" if sigma3_of(kind) is not None else kind] += len(seeds)
-        sim_seconds += sum(r.get("wall_time_s", 0.0) for r in recs)
+        own = own_runs(kinds, seeds, recs)
+        for group, n in own["count"].items():
+            runs[group] += n
+        sim_seconds += own["seconds"]
+        copied += len(recs) - sum(own["count"].values())
         mean = {k: achieved[k]["mean"] for k in PROPS}
         errors = cal.errors_pct(target, mean)
         full.append({"stage": "full", "micro": dict(micro), "achieved": achieved, "errors_pct": errors})
@@ -680,6 +731,8 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
         # relative to the repository, so that a clean clone anywhere writes the same result
         "final_records": os.path.relpath(folders[-1], REPO),
     }
+    if donors:      # runs copied from the warm start's (the same inputs): no simulation, no time
+        result["runs_copied"] = copied
     if envelope is not None:
         add_envelope(result, final, envelope, envelope_fit)
         result["first_guess_from"] = "four-property calibration" if warm is not None else "regressions"
@@ -747,13 +800,21 @@ def plan(target, coefficients, o: dict, envelope=None, envelope_fit=None, warm=N
         scene, inputs = scene_inputs(kind, micro, o["WD"], 1)
         return seconds_per_cost(work, cache, kind=kind) * campaign_runner.cost_weight(dict(inputs, **{"!SCRIPT": scene}))
     per_run = {kind: seconds(kind) for kind in kinds + (("elastic",) if probes else ())}
+    # the warm start's runs of the very same inputs are copied, not run (warm_first_guess keeps its levers)
+    donors = (os.path.join(REPO, warm["final_records"]),) if warm and warm.get("final_records") else ()
+    copyable = lambda kind, seed: any(reusable(os.path.join(d, f"{kind}_seed{seed}.json"),
+                                               scene_inputs(kind, micro, o["WD"], seed)[1]) for d in donors)
     full = [per_run[k] for k in kinds for _ in seeds]
+    first = [per_run[k] for k in kinds for s in seeds if not copyable(k, s)]
     confined = [per_run[k] for k in kinds if sigma3_of(k) is not None for _ in seeds]
     probe = [per_run["elastic"] for _ in seeds] if probes else []
     return {"micro": micro, "first_guess_from": "four-property calibration" if warm is not None else "regressions",
             "seeds": len(seeds), "wd": o["WD"], "jobs": o["JOBS"], "per_run_s": per_run,
             "elastic_probes_max": probes, "probe": {"runs": len(probe), "core_s": sum(probe), "wall_s": makespan(probe, o["JOBS"])},
             "full": {"runs": len(full), "core_s": sum(full), "wall_s": makespan(full, o["JOBS"])},
+            # the first full iteration, less the runs it copies
+            "first": {"runs": len(first), "core_s": sum(first), "wall_s": makespan(first, o["JOBS"]),
+                      "copied": len(full) - len(first)},
             "envelope_only": ({"runs": len(confined), "core_s": sum(confined), "wall_s": makespan(confined, o["JOBS"])}
                               if envelope is not None else None),
             "max_iter": o["MAX_ITER"], "history": sorted(history)}
@@ -772,9 +833,14 @@ def plan_lines(name: str, p: dict) -> list:
     if p["elastic_probes_max"]:
         lines.append(f"  elastic probes: at most {p['elastic_probes_max']}, each {p['probe']['runs']} runs, "
                      f"{hours(p['probe']['core_s'])} core-hours ({hours(p['probe']['wall_s'])} h on {p['jobs']} cores)")
-    f = p["full"]
+    f, first = p["full"], p["first"]
     lines.append(f"  a full iteration: {f['runs']} runs, {hours(f['core_s'])} core-hours "
                  f"({hours(f['wall_s'])} h on {p['jobs']} cores)")
+    if first["copied"]:
+        lines.append(f"  the first copies {first['copied']} runs of the four-property calibration (its micro-parameters "
+                     f"kept): {first['runs']} runs, {hours(first['core_s'])} core-hours ({hours(first['wall_s'])} h)")
+    # n full iterations: the first (less its copies) and n - 1 whole ones
+    wall = lambda n: first["wall_s"] + (n - 1) * f["wall_s"]
     if p["envelope_only"]:
         e = p["envelope_only"]
         lines.append(f"  an iteration whose confined tests miss the envelope: {e['runs']} runs, {hours(e['core_s'])} "
@@ -783,11 +849,11 @@ def plan_lines(name: str, p: dict) -> list:
     if p["history"]:
         lo, hi = p["history"][0], p["history"][-1]
         lines.append(f"  the calibrations made so far took {lo}–{hi} full iteration(s): about "
-                     f"{hours(lo * f['wall_s'] + probe_wall)}–{hours(hi * f['wall_s'] + probe_wall)} h on {p['jobs']} cores "
-                     f"(at most {p['max_iter']} iterations: {hours(p['max_iter'] * f['wall_s'] + p['elastic_probes_max'] * probe_wall)} h)")
+                     f"{hours(wall(lo) + probe_wall)}–{hours(wall(hi) + probe_wall)} h on {p['jobs']} cores "
+                     f"(at most {p['max_iter']} iterations: {hours(wall(p['max_iter']) + p['elastic_probes_max'] * probe_wall)} h)")
     else:
-        lines.append(f"  at least {hours(f['wall_s'] + probe_wall)} h on {p['jobs']} cores (one full iteration), "
-                     f"at most {hours(p['max_iter'] * f['wall_s'] + p['elastic_probes_max'] * probe_wall)} h")
+        lines.append(f"  at least {hours(wall(1) + probe_wall)} h on {p['jobs']} cores (one full iteration), "
+                     f"at most {hours(wall(p['max_iter']) + p['elastic_probes_max'] * probe_wall)} h")
     return lines
 
 
@@ -827,12 +893,25 @@ def envelope_first_guess(target, coefficients, envelope, fit, micro) -> dict:
                         home_phi_b=micro["PHI_B"])
 
 
+# where the relationship puts the four-property calibration's own levers (φb, μ) within this share of
+# the envelope's tolerance of the target, the envelope calibration keeps them (warm_first_guess)
+KEEP_LEVERS_SHARE = 0.5
+
+
 def warm_first_guess(target, coefficients, envelope, fit, four: dict) -> dict:
-    """An envelope calibration's start from a four-property calibration of the same target: its
-    verified micro-parameters corrected, as after a verification iteration, from what it measured,
-    with φb for the envelope (the relationship at those micro-parameters) and c for that φb (Eq 20
-    with that calibration's own misfit factor)."""
+    """An envelope calibration's start from a four-property calibration of the same target.  Where
+    the relationship gives the target within half the envelope's tolerance at that calibration's own
+    φb and μ (the scenes' 0.5 where it gave none): its micro-parameters as they are, μ named, so that
+    only the confined tests run and its UCS tests and DTTs serve (copied: they verified these very
+    micro-parameters); moving μ by a few per cent to close a gap far inside the relationship's own
+    leave-one-out error would cost a full iteration for nothing.  Else its verified micro-parameters
+    corrected, as after a verification iteration, from what it measured, with the levers for the
+    envelope (the relationship at those micro-parameters) and c for them (Eq 20 with that
+    calibration's own misfit factor)."""
     base = dict(four["micro_parameters"])
+    own = dict(base, MU=float(base.get("MU", et.MU_DEFAULT))) if et.mu_is_lever(fit) else base
+    if abs(et.error(envelope, et.predict(fit, own))) <= KEEP_LEVERS_SHARE * et.TOLERANCE[envelope.kind][1]:
+        return own
     mean = {k: four["achieved"][k]["mean"] for k in PROPS}
     return _levers_and_c(envelope, fit, base, lambda phi_b: cal.correct(base, target, mean, coefficients, phi_b=phi_b),
                         home_phi_b=base["PHI_B"])
@@ -870,14 +949,17 @@ def add_envelope(result: dict, final: dict, envelope, fit):
     if not ok:
         result["not_reached"].append(kind)
 
-def plot_curves(result: dict, path: str):
+def plot_curves(result: dict, path: str, drawn_envelope: bool = True):
     """The final runs' stress-strain curves beside the lab strengths (and the envelope).  The
     verification runs' curves are not committed, only their records: a calibration resumed from
-    those in a fresh clone has none to draw, and then keeps the figure it already has."""
+    those in a fresh clone has none to draw, and then keeps the figure it already has, unless that
+    figure lacks the envelope this result has (``drawn_envelope`` False: the figure was a four-property
+    calibration's); a panel without curves then says where they are drawn."""
     folder = os.path.join(REPO, result["final_records"])     # (absolute in results written before)
     curves = [records.curve_path(os.path.join(folder, f"{kind}_seed{seed}.json"))
               for seed in result["seeds"] for kind in ("ucs", "dtt")]
-    if os.path.exists(path) and not any(os.path.exists(c) for c in curves):
+    at_hand = any(os.path.exists(c) for c in curves)
+    if os.path.exists(path) and not at_hand and (drawn_envelope or not result.get("envelope")):
         print(f"note: the final runs' curves are not here (only their records are committed): kept {path}")
         return
     import matplotlib
@@ -898,10 +980,17 @@ def plot_curves(result: dict, path: str):
     b.axhline(t["TS_MPa"], color="k", ls=":", lw=0.8, label="lab TS")
     a.set_title(f"{result['rock']}: uniaxial compression")
     b.set_title("direct tension")
+    stem = os.path.basename(path)[:-len("_curves.png")]
+    first = os.path.join(folder, f"ucs_seed{result['seeds'][0]}.json")
+    copied = os.path.exists(first) and records.read(first).get("copied_from")
+    note = (f"the curves of these runs (copied from the\nfour-property calibration's): {stem}_four_properties_curves.png"
+            if copied else "the curves are not at hand\n(only the runs' records are committed)")
     for ax in (a, b):
         ax.set_xlabel("axial strain (%)")
         ax.set_ylabel("stress (MPa)")
         ax.legend(fontsize=8)
+        if not at_hand:
+            ax.text(0.5, 0.5, note, transform=ax.transAxes, ha="center", va="center", fontsize=8)
     if envelope:
         plot_envelope(axes[2], result)
     fig.tight_layout()
@@ -1036,6 +1125,8 @@ def main(argv=None) -> int:
     folder = os.path.join(REPO, "results", "calibration")
     os.makedirs(folder, exist_ok=True)
     out = previous
+    # whether the figure there already draws an envelope (else it is the four-property calibration's)
+    drawn_envelope = os.path.exists(out) and "envelope" in records.read(out)
     keep_older_model(out, folder, stem)
     if envelope is not None:
         keep_four_property(out, folder, stem)
@@ -1045,7 +1136,7 @@ def main(argv=None) -> int:
     with open(tmp, "w") as f:
         json.dump(result, f, indent=1)
     os.replace(tmp, out)
-    plot_curves(result, os.path.join(folder, f"{stem}_curves.png"))
+    plot_curves(result, os.path.join(folder, f"{stem}_curves.png"), drawn_envelope)
     print(f"\n{target.name}: {'converged' if result['converged'] else 'NOT converged: ' + ', '.join(result['not_reached'])} "
           f"after {result['full_iterations']} full iteration(s), {result['simulations']} simulations "
           f"({result['simulations_by_kind']['elastic']} elastic probes), {result['wall_time_s']:.0f} s "

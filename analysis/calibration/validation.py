@@ -317,12 +317,15 @@ def envelope_markdown(t6: pd.DataFrame, folder: str) -> str:
         lines.append(f"| {rock} | {_num(r['lab_m_i'])} | {_num(r['yade_m_i'])} ± {_num(r['sd_m_i'], 2)} | "
                      f"{err:+.1f}{' %' if kind == 'm_i' else '°'} | {_num(r['yade_phi_deg'], 3)} | "
                      f"{_num(result['micro_parameters']['PHI_B'], 3)} | "
-                     f"{_num(result['micro_parameters'].get('MU', parameters.SPECS['MU'].default), 3)} | {r['simulations']} | "
+                     f"{_num(result['micro_parameters'].get('MU', parameters.SPECS['MU'].default), 3)} | {r['simulations']}"
+                     + (f" (+{result['runs_copied']} copied)" if result.get("runs_copied") else "") + " | "
                      f"{_num(r['simulation_time_min'], 3)} | {result.get('first_guess_from', 'regressions')} | {other} |")
     lines += ["", "m_i within 10 % (φ within 2°) is the envelope's tolerance; each seed's m_i is a Hoek–Brown fit "
               "to its own confined peaks at 0, 0.25 and 0.5 × the target UCS, at the envelopes' w/d "
               f"({parameters.ENVELOPE_WD:g}). A calibration started from the four-property one (its verified "
               "micro-parameters, μ (or φb) for the target, no elastic probes) costs what the envelope adds to it; "
+              "where the relationship already gives the target within half the tolerance at its own φb and μ, "
+              "those micro-parameters are kept and its UCS tests and DTTs copied (not run again: \"copied\"); "
               "one started from the regressions costs the whole. μ (the broken interfaces' friction) is the envelope's "
               "lever, φb staying at 35° unless μ over the range the envelope sweep fitted cannot reach the target; an "
               "iteration whose confined tests miss the envelope runs no UCS test or DTT."]

@@ -118,16 +118,17 @@ def _copy_file(source: str, target: str):
 def copy(donor_path: str, donor: dict, target: str) -> dict:
     """Copy a record to ``target`` with its curve and picture (each atomically, the record last, so
     that a record that exists is complete); the copy names its origin in ``copied_from`` (the first
-    run, relative to the repository when it lies in it)."""
+    run, relative to the repository when it lies in it).  A curve or picture the donor names but has
+    not at hand (a calibration's verification run on a clone: only its record is committed) is not
+    copied; the copy names it as the donor does, as absent."""
     folder = os.path.dirname(os.path.abspath(donor_path))
     os.makedirs(os.path.dirname(os.path.abspath(target)), exist_ok=True)
     copied = dict(donor)
-    if donor.get("curve_csv"):
-        _copy_file(os.path.join(folder, donor["curve_csv"]), records.curve_path(target))
-        copied["curve_csv"] = os.path.basename(records.curve_path(target))
-    if donor.get("picture_png"):
-        _copy_file(os.path.join(folder, donor["picture_png"]), failure_picture.picture_path(target))
-        copied["picture_png"] = os.path.basename(failure_picture.picture_path(target))
+    for key, path_of in (("curve_csv", records.curve_path), ("picture_png", failure_picture.picture_path)):
+        if donor.get(key):
+            copied[key] = os.path.basename(path_of(target))
+            if os.path.exists(os.path.join(folder, donor[key])):
+                _copy_file(os.path.join(folder, donor[key]), path_of(target))
     origin = os.path.abspath(donor_path)
     copied["copied_from"] = donor.get("copied_from") or (
         os.path.relpath(origin, records.REPO) if origin.startswith(records.REPO + os.sep) else origin)
