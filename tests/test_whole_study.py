@@ -375,6 +375,30 @@ def test_the_rocks_steps_are_estimated_from_each_rock_s_last_calibration_and_the
     assert len(others) == 2
     assert h["envelopes"] * 3600 == pytest.approx(3 * sum(ws.run_seconds("confined", micro, 20.0, rates, s3) for s3 in others))
     assert hours["envelopes"] > h["envelopes"]                  # coal (no m_i) runs all five
+    # one whose envelope calibration keeps its four-property micro-parameters (calibrate_rock.kept_micro):
+    # its confined tests once, its UCS tests, DTTs and Brazilian tests copied
+    kept = ws.rock_steps_estimate([dict(granite, keeps_micro=True)], four_done, rates)
+    confined = sum(ws.run_seconds("confined", micro, 20.0, rates, s3) for s3 in [0.0] + ws_confinements(70.0))
+    assert kept["envelope calibrations"] * 3600 == pytest.approx(3 * confined)
+    assert kept["Brazilian tests"] * 3600 == pytest.approx(3 * one["brazilian"])
+
+
+def test_a_rock_keeps_its_micro_parameters_where_the_relationship_gives_its_m_i_there(tmp_path):
+    import json
+    import shutil
+    from analysis.campaign import records
+    sweep = tmp_path / "results" / "envelope_sweep"
+    sweep.mkdir(parents=True)
+    shutil.copy(os.path.join(ws.REPO, "results", "envelope_sweep", "relationship_m_i.json"), sweep)
+    fit = json.load(open(sweep / "relationship_m_i.json"))
+    from analysis.calibration import envelope_target as et
+    micro = {"K_STAR": 2.5, "E_STAR": 12.5, "T_BOND": 7.0, "C_BOND": 25.0, "PHI_B": 35.0}
+    here = et.predict(fit, dict(micro, MU=et.MU_DEFAULT))
+    last = {"model_version": records.MODEL_VERSION, "micro_parameters": micro}
+    assert ws.keeps_micro({"m_i": f"{1.02 * here:.3f}"}, last, str(tmp_path))
+    assert not ws.keeps_micro({"m_i": f"{1.3 * here:.3f}"}, last, str(tmp_path))
+    assert not ws.keeps_micro({"m_i": ""}, last, str(tmp_path))
+    assert not ws.keeps_micro({"m_i": "17"}, dict(last, envelope={"kind": "m_i"}), str(tmp_path))   # done already
 
 
 def test_a_rock_s_calibration_counts_only_on_the_current_model_and_with_its_envelope_where_it_has_m_i(tmp_path):

@@ -898,6 +898,16 @@ def envelope_first_guess(target, coefficients, envelope, fit, micro) -> dict:
 KEEP_LEVERS_SHARE = 0.5
 
 
+def kept_micro(envelope, fit, micro: dict) -> dict | None:
+    """A four-property calibration's ``micro``-parameters as an envelope calibration keeps them (μ
+    named where it is a lever), if the relationship gives the target there within KEEP_LEVERS_SHARE
+    of the tolerance; else None."""
+    own = dict(micro, MU=float(micro.get("MU", et.MU_DEFAULT))) if et.mu_is_lever(fit) else dict(micro)
+    if abs(et.error(envelope, et.predict(fit, own))) <= KEEP_LEVERS_SHARE * et.TOLERANCE[envelope.kind][1]:
+        return own
+    return None
+
+
 def warm_first_guess(target, coefficients, envelope, fit, four: dict) -> dict:
     """An envelope calibration's start from a four-property calibration of the same target.  Where
     the relationship gives the target within half the envelope's tolerance at that calibration's own
@@ -909,8 +919,8 @@ def warm_first_guess(target, coefficients, envelope, fit, four: dict) -> dict:
     envelope (the relationship at those micro-parameters) and c for them (Eq 20 with that
     calibration's own misfit factor)."""
     base = dict(four["micro_parameters"])
-    own = dict(base, MU=float(base.get("MU", et.MU_DEFAULT))) if et.mu_is_lever(fit) else base
-    if abs(et.error(envelope, et.predict(fit, own))) <= KEEP_LEVERS_SHARE * et.TOLERANCE[envelope.kind][1]:
+    own = kept_micro(envelope, fit, base)
+    if own is not None:
         return own
     mean = {k: four["achieved"][k]["mean"] for k in PROPS}
     return _levers_and_c(envelope, fit, base, lambda phi_b: cal.correct(base, target, mean, coefficients, phi_b=phi_b),

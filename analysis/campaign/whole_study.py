@@ -559,7 +559,10 @@ def rock_steps_estimate(rocks: list, state: State, rates: dict, envelope_wd: flo
             hours["Brazilian calibration"] += (four - runs.get("dtt", 0) * (sec["dtt"] - sec["brazilian"])) / 3600
         confined = [run_seconds("confined", micro, env_wd, rates, s3)
                     for s3 in [0.0] + envelope_target.confinements(float(rock["UCS_MPa"]))]
-        if rock["m_i"] and not have.envelope:
+        if rock["m_i"] and not have.envelope and rock.get("keeps_micro"):
+            # it keeps the four-property micro-parameters: their confined tests, the rest copied
+            hours["envelope calibrations"] += seeds * sum(confined) / 3600
+        elif rock["m_i"] and not have.envelope:
             iterations = max(1, runs.get("ucs", seeds) // seeds)
             hours["envelope calibrations"] += iterations * seeds * (sec["ucs"] + sec["dtt"] + sum(confined)) / 3600
         made_here = rock.get("envelope_done") and abs(float(rock.get("envelope_wd") or env_wd) - env_wd) < 1e-9
@@ -571,7 +574,7 @@ def rock_steps_estimate(rocks: list, state: State, rates: dict, envelope_wd: flo
                 run_seconds("confined", micro, env_wd, rates, s3)
                 for s3 in fits.confinements(float(rock["UCS_MPa"]), ENVELOPE_LEVELS) if s3 not in served) / 3600
         # measured on the calibration there is, and again on the envelope calibration of a rock with m_i
-        times = (not rock.get("bts_done")) + bool(rock["m_i"] and not have.envelope)
+        times = (not rock.get("bts_done")) + bool(rock["m_i"] and not have.envelope and not rock.get("keeps_micro"))
         hours["Brazilian tests"] += times * seeds * sec["brazilian"] / 3600
     return hours
 
@@ -600,11 +603,25 @@ def read_rock_rows(root: str = REPO) -> list:
             path = os.path.join(folder, f"{row['name']}.json")
             env = os.path.join(root, "results", "envelope", f"{row['name']}.json")
             envelope = records.read(env) if os.path.exists(env) else {}
+            last = records.read(path) if os.path.exists(path) else None
             out.append({"name": row["name"], "UCS_MPa": row["UCS_MPa"], "WD": row.get("WD") or 45, "m_i": bool((row.get("m_i") or "").strip()),
-                        "last": records.read(path) if os.path.exists(path) else None,
+                        "last": last, "keeps_micro": keeps_micro(row, last, root),
                         "envelope_done": bool(envelope) and records.current(envelope), "envelope_wd": envelope.get("wd"),
                         "bts_done": bts_done})
     return out
+
+
+def keeps_micro(row: dict, last: dict | None, root: str = REPO) -> bool:
+    """Whether the rock's envelope calibration will keep its four-property calibration's micro-
+    parameters (calibrate_rock.kept_micro: the relationship gives its m_i there), so that only its
+    confined tests run."""
+    from analysis.calibration import envelope_target
+    m_i = (row.get("m_i") or "").strip()
+    fit_path = os.path.join(root, "results", "envelope_sweep", "relationship_m_i.json")
+    if not m_i or not last or "envelope" in last or not records.current(last) or not os.path.exists(fit_path):
+        return False
+    fit = json.load(open(fit_path))
+    return calibrate_rock.kept_micro(envelope_target.EnvelopeTarget("m_i", float(m_i)), fit, last["micro_parameters"]) is not None
 
 
 def campaign_complete(name: str) -> bool:
