@@ -1000,7 +1000,7 @@ def plot_curves(result: dict, path: str, drawn_envelope: bool = True):
         ax.set_ylabel("stress (MPa)")
         ax.legend(fontsize=8)
         if not at_hand:
-            ax.text(0.5, 0.5, note, transform=ax.transAxes, ha="center", va="center", fontsize=8)
+            ax.text(0.5, 0.25, note, transform=ax.transAxes, ha="center", va="center", fontsize=8)   # below the lab line
     if envelope:
         plot_envelope(axes[2], result)
     fig.tight_layout()
