@@ -1,11 +1,13 @@
 """Validation tables: our calibrated properties beside the lab's and the paper's numerical ones."""
 import json
+import os
 
 import pandas as pd
 import pytest
 
 from analysis.calibration import validation
 from analysis.calibration.calibrate_rock import PROPS
+from analysis.campaign.records import REPO
 
 
 def fake_result(name, target, achieved):
@@ -127,3 +129,20 @@ def test_a_rock_whose_tangent_nu50_exceeds_one_is_said_to_dilate_before_half_its
     text = validation.moduli_markdown({"stiff": rock(0.45), "weak": rock(1.2)})
     assert "ν50 above 1 (weak)" in text and "stiff)" not in text
     assert "ν50 above 1" not in validation.moduli_markdown({"stiff": rock(0.45)})
+
+
+def test_an_envelope_calibration_s_first_guess_is_traced_to_the_regressions_through_its_four_property_start(tmp_path):
+    """An envelope first guess names μ, which the regressions do not give (compared on the four they
+    give); one started from the four-property calibration is that one's first guess."""
+    import json
+    from analysis.calibration import inversion as cal
+    from analysis.calibration import validation
+    coefficients = json.load(open(os.path.join(REPO, "results", "regression", "coefficients.json")))
+    target = {"UCS_MPa": 107.5, "TS_MPa": 11.3, "E_GPa": 35.4, "nu": 0.252}
+    guess = cal.first_guess(cal.Target("sandstone", *target.values()), coefficients, phi_b=35.0, check=False)
+    four = {"rock": "sandstone", "target": target, "first_guess": guess}
+    assert validation.from_current_fit(dict(four, first_guess=dict(guess, MU=0.6)), coefficients) is True
+    assert validation.from_current_fit(dict(four, first_guess=dict(guess, C_BOND=1.0)), coefficients) is False
+    enveloped = dict(four, first_guess=dict(guess, C_BOND=1.0, MU=0.5), first_guess_from="four-property calibration")
+    (tmp_path / "sandstone_four_properties.json").write_text(json.dumps(four))
+    assert validation.from_current_fit(validation.chain_start(enveloped, str(tmp_path), "sandstone"), coefficients) is True

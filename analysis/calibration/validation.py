@@ -38,7 +38,9 @@ def paper_numerical(paper: dict) -> dict:
 
 
 def from_current_fit(result: dict, coefficients) -> bool | None:
-    """Whether ``coefficients`` reproduce the first guess stored in ``result`` (None: cannot tell)."""
+    """Whether ``coefficients`` reproduce the first guess stored in ``result`` (None: cannot tell):
+    the four micro-parameters the regressions give at its φb (an envelope calibration's first guess
+    also names μ, which the regressions do not give)."""
     old = result.get("first_guess")
     if not old or not coefficients:
         return None
@@ -48,7 +50,16 @@ def from_current_fit(result: dict, coefficients) -> bool | None:
         new = cal.first_guess(target, coefficients, phi_b=old["PHI_B"], check=False)
     except (KeyError, ValueError):
         return False
-    return all(math.isclose(new[k], v, rel_tol=1e-9) for k, v in old.items())
+    return all(k in old and math.isclose(v, old[k], rel_tol=1e-9) for k, v in new.items())
+
+
+def chain_start(result: dict, folder: str, name: str) -> dict:
+    """The result whose first guess the regressions made: an envelope calibration started from the
+    four-property one (kept as <rock>_four_properties.json) goes back to that one."""
+    four = os.path.join(folder, f"{name}_four_properties.json")
+    if result.get("first_guess_from") == "four-property calibration" and os.path.exists(four):
+        return json.load(open(four))
+    return result
 
 
 def main(argv=None, folder=None, coefficients_path=None) -> int:
@@ -73,7 +84,7 @@ def main(argv=None, folder=None, coefficients_path=None) -> int:
                "converged": r["converged"],
                # which regression fit made the first guess (results older than this field: unknown)
                "first_guess_fit_sets": fit.get("sets_fitted"),
-               "first_guess_from_current_fit": from_current_fit(r, coefficients)}
+               "first_guess_from_current_fit": from_current_fit(chain_start(r, folder, name), coefficients)}
         for k in PROPS:
             row[f"lab_{k}"] = r["target"][k]
             row[f"yade_{k}"] = r["achieved"][k]["mean"]
