@@ -573,22 +573,32 @@ def verify(micro, wd, seeds, folder, jobs, kinds=FULL, echo=None, modulus="initi
     return achieved, [by_task[(kind, seed)] for kind in kinds for seed in seeds]
 
 
+def donor_folders(warm) -> tuple:
+    """Where an envelope calibration may find its runs already made: the warm start's final runs."""
+    return (os.path.join(REPO, warm["final_records"]),) if warm and warm.get("final_records") else ()
+
+
+def donor_record(kind, seed, inputs, donors, other_than=None) -> str | None:
+    """The first of ``donors`` holding a finished run of these very inputs (same scene, every input
+    equal, the current model) under the run's name: its record's path, or None."""
+    for donor in donors:
+        source = os.path.join(donor, f"{kind}_seed{seed}.json")
+        if (other_than is None or os.path.abspath(source) != os.path.abspath(other_than)) and reusable(source, inputs):
+            return source
+    return None
+
+
 def copy_from_donors(kind, seed, inputs, folder, donors) -> bool:
-    """Copy into ``folder`` a finished run of these very inputs (same scene, every input equal, the
-    current model) from the first of ``donors`` that has one under the same name, unless ``folder``
+    """Copy into ``folder`` a donor's run of these very inputs (``donor_record``), unless ``folder``
     has it already: an envelope calibration that keeps the four-property calibration's micro-
     parameters takes that one's UCS tests and DTTs (``record_reuse.copy``: ``copied_from`` names the
     run, the curve and picture go along where they are at hand)."""
-    name = f"{kind}_seed{seed}.json"
-    out = os.path.join(folder, name)
-    if reusable(out, inputs):
+    out = os.path.join(folder, f"{kind}_seed{seed}.json")
+    source = None if reusable(out, inputs) else donor_record(kind, seed, inputs, donors, other_than=out)
+    if source is None:
         return False
-    for donor in donors:
-        source = os.path.join(donor, name)
-        if os.path.abspath(source) != os.path.abspath(out) and reusable(source, inputs):
-            record_reuse.copy(source, records.read(source), out)
-            return True
-    return False
+    record_reuse.copy(source, records.read(source), out)
+    return True
 
 
 def own_runs(kinds, seeds, recs) -> dict:
@@ -648,8 +658,7 @@ def calibrate(target: cal.Target, coefficients: dict, phi_b=35.0, wd=45.0, seeds
     # micro-parameters and what they measured), or the warm start's, else Eqs 19-20 at k* and E* now
     measured_at = (warm["micro_parameters"], {k: warm["achieved"][k]["mean"] for k in PROPS}) if warm else None
     confined_kinds = tuple(k for k in kinds if sigma3_of(k) is not None)
-    # the warm start's final runs serve where its micro-parameters are kept (warm_first_guess)
-    donors = (os.path.join(REPO, warm["final_records"]),) if warm and warm.get("final_records") else ()
+    donors = donor_folders(warm)     # they serve where its micro-parameters are kept (warm_first_guess)
     copied = 0
     for it in range(max_iter):                 # stage 2: full verification, all four properties
         _log(echo, micro, f"iteration {it}", seeds)
@@ -801,9 +810,8 @@ def plan(target, coefficients, o: dict, envelope=None, envelope_fit=None, warm=N
         return seconds_per_cost(work, cache, kind=kind) * campaign_runner.cost_weight(dict(inputs, **{"!SCRIPT": scene}))
     per_run = {kind: seconds(kind) for kind in kinds + (("elastic",) if probes else ())}
     # the warm start's runs of the very same inputs are copied, not run (warm_first_guess keeps its levers)
-    donors = (os.path.join(REPO, warm["final_records"]),) if warm and warm.get("final_records") else ()
-    copyable = lambda kind, seed: any(reusable(os.path.join(d, f"{kind}_seed{seed}.json"),
-                                               scene_inputs(kind, micro, o["WD"], seed)[1]) for d in donors)
+    donors = donor_folders(warm)
+    copyable = lambda kind, seed: donor_record(kind, seed, scene_inputs(kind, micro, o["WD"], seed)[1], donors) is not None
     full = [per_run[k] for k in kinds for _ in seeds]
     first = [per_run[k] for k in kinds for s in seeds if not copyable(k, s)]
     confined = [per_run[k] for k in kinds if sigma3_of(k) is not None for _ in seeds]
