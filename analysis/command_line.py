@@ -32,6 +32,15 @@ def key_values(argv, error=ValueError) -> dict:
     return opts
 
 
+def flag(opts: dict, key: str, error=ValueError) -> bool:
+    """``opts[key]`` as an on/off switch: 1 is on, 0 or absent off; anything else raises ``error``
+    naming the option."""
+    value = opts.get(key, "0")
+    if value not in ("", "0", "1"):
+        raise error(f"{key}={value}: must be 0 or 1")
+    return value == "1"
+
+
 def integer(opts: dict, key: str, default: int, low: int, error=ValueError) -> int:
     """``opts[key]`` (else ``default``) as an integer of at least ``low``; anything else raises
     ``error`` naming the option and its range."""

@@ -160,9 +160,7 @@ def main(argv=None) -> int:
         if unknown:
             raise CalibrateAllError(f"unknown option {unknown[0]}: allowed ROCKS, JOBS, FINISH_BY, PLAN, {', '.join(PASSED)}")
         chosen = chosen_rocks(opts.get("ROCKS", ""), rock_names())
-        if opts.get("PLAN", "0") not in ("", "0", "1"):
-            raise CalibrateAllError(f"PLAN={opts['PLAN']}: must be 0 or 1")
-        plan_only = opts.get("PLAN") == "1"
+        plan_only = command_line.flag(opts, "PLAN", CalibrateAllError)
         try:
             finish_by = campaign_runner.parse_finish_by(opts.get("FINISH_BY", ""))
         except campaign_runner.CampaignError as err:

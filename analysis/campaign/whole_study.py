@@ -617,7 +617,7 @@ def keeps_micro(row: dict, last: dict | None, root: str = REPO) -> bool:
     confined tests run."""
     from analysis.calibration import envelope_target
     m_i = (row.get("m_i") or "").strip()
-    fit_path = os.path.join(root, "results", "envelope_sweep", "relationship_m_i.json")
+    fit_path = os.path.join(root, ENVELOPE_FIT)
     if not m_i or not last or "envelope" in last or not records.current(last) or not os.path.exists(fit_path):
         return False
     fit = json.load(open(fit_path))
@@ -742,9 +742,8 @@ def main(argv=None) -> int:
             raise WholeStudyError(f"unknown option(s) {', '.join(unknown)}; known: FINISH_BY, PLAN, KEEP_DEFAULTS, "
                                   f"{', '.join(PASSED)}")
         jobs = command_line.integer(opts, "JOBS", 2, 1, WholeStudyError)
-        for flag in ("PLAN", "KEEP_DEFAULTS"):
-            if opts.get(flag, "0") not in ("", "0", "1"):
-                raise WholeStudyError(f"{flag}={opts[flag]}: must be 0 or 1")
+        for name in ("PLAN", "KEEP_DEFAULTS"):
+            command_line.flag(opts, name, WholeStudyError)
         deadline = cr.parse_finish_by(opts.get("FINISH_BY", ""))
     except (WholeStudyError, cr.CampaignError) as err:
         print(f"error: {err}", file=sys.stderr)

@@ -251,8 +251,7 @@ def main(argv=None) -> int:
             cr.slurm_options_from(opts)
         cr.parse_finish_by(opts.get("FINISH_BY", ""))
         jobs_n = command_line.integer(opts, "JOBS", 2, 1, BtsRocksError)
-        if opts.get("PLAN", "0") not in ("", "0", "1"):
-            raise BtsRocksError(f"PLAN={opts['PLAN']}: must be 0 or 1")
+        command_line.flag(opts, "PLAN", BtsRocksError)
     except ValueError as err:       # BtsRocksError, ParameterError, CampaignError, a bad JOBS
         print(f"error: {err}", file=sys.stderr)
         return 2

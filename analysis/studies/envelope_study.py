@@ -357,8 +357,7 @@ def main(argv=None) -> int:
         if opts.get("EXECUTOR", "local") == "slurm":
             cr.slurm_options_from(opts)          # refused now, before any job, if SLURM is not usable
         cr.parse_finish_by(opts.get("FINISH_BY", ""))
-        if opts.get("PLAN", "0") not in ("0", "1"):
-            raise EnvelopeStudyError(f"PLAN={opts['PLAN']}: must be 0 or 1")
+        command_line.flag(opts, "PLAN", EnvelopeStudyError)
     except (EnvelopeStudyError, parameters.ParameterError, cr.CampaignError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
